@@ -1,0 +1,1 @@
+"""Vertex controller node, launcher, scenarios and the oddchain CLI."""

@@ -1,0 +1,528 @@
+"""The discrete odd chain (paper SI Sec. "Discrete simulations", eq. DiscreteEOM), in SI units.
+
+How the pieces fit
+------------------
+* **Nodes and vertices.** The engine integrates *nodes* in the table plane joined by stiff bonds
+  (stiffness k, rest length l0). The robot's *vertices* are nodes; a clamped end with
+  ``clamp_anchor`` adds one fixed *anchor* node beyond the end vertex (the clamp bar), so that the
+  end vertex keeps a hinge angle measured against the clamp (the von Mises truss of Methods Sec. 2:
+  theta_L is the angle between the support and the first bar). Hinges live on interior nodes.
+* **Angles.** theta_a is the counter-clockwise angle from bond (a -> a-1) to bond (a -> a+1); flat = pi
+  (SI: theta = Im Log(z_{a,a+1}/z_{a,a-1}), taken in (0, 2 pi)). dtheta_a = theta_a - theta0.
+* **Forces** (virtual work, F = -sum_a tau_a grad theta_a - grad E_bonds): angular tension
+  tau_a = B_a dtheta_a + Gamma_a dtheta_dot_a + tau_motor_a. The Gamma term is assembled as the
+  damping matrix G^T Gamma G (G = d theta / d x), so that the overdamped limit reads
+  (beta I + G^T Gamma G) x' = F_rest (DESIGN.md); plus gravity m g_eff, ground contact (one-sided
+  penalty normal force, friction mu N tanh(v/v_stick)) and circular obstacles.
+* **Constraints.** Positions are x = P q + c: free nodes own two generalised coordinates, fixed nodes
+  none (their position c is prescribed: clamps, compression), and a rigid group of fixed nodes
+  (a brace, or a clamp on a rail) shares translation coordinates along given directions.
+* **Integrator.** Linearly implicit Rosenbrock-W method ROS2 (Verwer et al. 1999, gamma = 1 + 1/sqrt2,
+  second order for any Jacobian approximation, L-stable) with its embedded first-order solution for
+  step-size control. The Jacobian uses the exact stiffness of bonds and hinges (Gauss-Newton term
+  plus the geometric term), so stiff bonds (k l0^2/B up to 1e4) need no microscopic steps.
+  Motor torques are held constant over a control period (zero-order hold); in ``continuous`` mode
+  the torque law is evaluated inside the right-hand side (the paper's model, for validation).
+* **Dynamics.** mass > 0: m x'' = F - (beta I + G^T Gamma G) x'. mass = 0: overdamped. With
+  beta = 0 the overdamped matrix is singular whenever a bond can stretch without changing an
+  angle (a free chain); the engine then stops with a clear error instead of producing garbage.
+
+Friction on the ground in the overdamped limit uses the previous step's velocity to form an
+effective drag mu N tanh(|v|/v_stick)/|v| (semi-implicit, documented limitation).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+from scipy.linalg import LinAlgError, lu_factor, lu_solve
+
+from .params import ChainParams
+
+GAMMA_ROS2 = 1.0 + 1.0 / math.sqrt(2.0)
+
+
+class SimulationDiverged(RuntimeError):
+    """The state became non-finite (or the step size collapsed); says when and where."""
+
+    def __init__(self, time: float, vertex: int, reason: str):
+        super().__init__(f'simulation diverged at t = {time:.6g} s, vertex {vertex}: {reason}')
+        self.time = time
+        self.vertex = vertex
+
+
+class SingularDynamics(RuntimeError):
+    """Overdamped dynamics with a singular friction/damping matrix."""
+
+
+def _perp(b: np.ndarray) -> np.ndarray:
+    return np.stack((-b[:, 1], b[:, 0]), axis=1)
+
+
+@dataclass
+class StepStats:
+    steps: int = 0
+    rejected: int = 0
+    rhs_evals: int = 0
+    jac_evals: int = 0
+
+
+class ChainEngine:
+    """The chain's state and dynamics. Units: SI throughout.
+
+    Typical use (local transport, zero-order hold)::
+
+        eng = ChainEngine(params)
+        for tick in range(n):
+            torques = controller(eng.dtheta())
+            eng.step(torques)
+    """
+
+    def __init__(self, params: ChainParams, motor_law: Optional[Callable[[np.ndarray], np.ndarray]] = None):
+        self.p = params.validate()
+        self._law = motor_law
+        N = params.n_vertices
+        l0 = params.arm_length
+        self.anchor_left = params.left_end == 'clamped' and params.clamp_anchor
+        self.anchor_right = params.right_end == 'clamped' and params.clamp_anchor
+        off = 1 if self.anchor_left else 0
+        self.n_nodes = n = N + off + (1 if self.anchor_right else 0)
+        self.vertex_node = np.arange(N) + off
+        self.hinge_nodes = np.arange(1, n - 1)
+        node_has_hinge = np.zeros(n, bool)
+        node_has_hinge[1:n - 1] = True
+        self.has_hinge = node_has_hinge[self.vertex_node]           # per vertex
+        # Per-hinge material (anchor nodes carry no hinge; anchor-side vertices use their own value).
+        b_v = np.array(params.per_vertex('hinge_stiffness'))
+        g_v = np.array(params.per_vertex('hinge_damping'))
+        b_node = np.zeros(n)
+        g_node = np.zeros(n)
+        b_node[self.vertex_node] = b_v
+        g_node[self.vertex_node] = g_v
+        self.B = b_node[1:n - 1]
+        self.Gam = g_node[1:n - 1]
+        self.k = params.k_bond
+        self.l0 = l0
+        self.beta = params.substrate_friction
+        self.inertial = params.mass > 0
+        self.m_node = np.full(n, params.mass)
+        self.theta0 = params.theta0
+        self.stats = StepStats()
+
+        # ------------------------------------------------------------ fixed nodes and groups
+        fixed = np.zeros(n, bool)
+        left_fixed, right_fixed = [], []
+        if params.left_end in ('pinned', 'clamped'):
+            left_fixed = [0] if params.left_end == 'pinned' else [0, 1]
+        if params.right_end in ('pinned', 'clamped'):
+            right_fixed = [n - 1] if params.right_end == 'pinned' else [n - 2, n - 1]
+        fixed[left_fixed + right_fixed] = True
+        self.fixed = fixed
+        self._left_fixed, self._right_fixed = left_fixed, right_fixed
+        if params.brace and params.slide_end:
+            raise ValueError('brace and slide_end cannot be combined')
+        groups: list[tuple[list[int], list[np.ndarray]]] = []
+        if params.brace and fixed.any():
+            groups.append((left_fixed + right_fixed, [np.array([1.0, 0.0]), np.array([0.0, 1.0])]))
+        if params.slide_end:
+            d = np.asarray(params.slide_direction, float)
+            groups.append((left_fixed if params.slide_end == 'left' else right_fixed, [d / np.linalg.norm(d)]))
+        cols = []
+        for i in np.flatnonzero(~fixed):
+            for c in (0, 1):
+                e = np.zeros(2 * n)
+                e[2 * i + c] = 1.0
+                cols.append(e)
+        self._n_free_cols = len(cols)
+        for nodes, dirs in groups:
+            for d in dirs:
+                e = np.zeros(2 * n)
+                for i in nodes:
+                    e[2 * i:2 * i + 2] = d
+                cols.append(e)
+        self.P = np.array(cols).T if cols else np.zeros((2 * n, 0))
+        self.nq = self.P.shape[1]
+        self.free_nodes = np.flatnonzero(~fixed)
+
+        # ------------------------------------------------------------ initial configuration
+        self._dir = np.asarray(params.chain_direction, float) / np.linalg.norm(params.chain_direction)
+        self._nrm = np.array([-self._dir[1], self._dir[0]]) * (1.0 if params.buckle_sign >= 0 else -1.0)
+        self._origin = np.asarray(params.origin, float) - off * l0 * self._dir
+        X = self._initial_shape(params.compression())
+        self.c = np.zeros(2 * n)
+        self.c[np.repeat(fixed, 2)] = X.reshape(-1)[np.repeat(fixed, 2)]
+        self.q = np.zeros(self.nq)
+        self.q[:self._n_free_cols] = X[self.free_nodes].reshape(-1)
+        self.u = np.zeros(self.nq)
+        self.t = 0.0
+        self.tick = 0
+        self.motor = np.zeros(N)                 # per-vertex motor torque (ZOH) [N m]
+        self._h = params.control_period / 4
+        self._v_lag = np.zeros(2 * n)            # last velocity, for overdamped ground friction
+        self.mass_q = self.P.T @ (np.repeat(self.m_node, 2)[:, None] * self.P) if self.inertial else None
+        self._last_x = self.x_flat()
+
+    # ---------------------------------------------------------------- geometry helpers
+    def _initial_shape(self, dl: float) -> np.ndarray:
+        """Straight chain, or a buckled first mode whose arc length matches the arms when compressed."""
+        n, l0 = self.n_nodes, self.l0
+        s = np.arange(n) * l0
+        y = np.zeros(n)
+        if dl != 0:
+            lf, rf = self._left_fixed, self._right_fixed
+            i0, i1 = max(lf), min(rf)
+            s = s.copy()
+            s[rf] -= dl
+            span = s[i1] - s[i0]
+            idx = np.arange(i0, i1 + 1)
+            u = (idx - i0) / (i1 - i0)
+            clamped = self.p.left_end == 'clamped' and self.p.right_end == 'clamped'
+            mode = (1 - np.cos(2 * np.pi * u)) / 2 if clamped else np.sin(np.pi * u)
+            target = (i1 - i0) * l0
+            xs = s[i0] + u * span
+
+            def arc(a: float) -> float:
+                return float(np.sum(np.hypot(np.diff(xs), np.diff(a * mode))))
+
+            lo, hi = 0.0, target
+            for _ in range(80):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if arc(mid) < target else (lo, mid)
+            s[idx] = xs
+            y[idx] = 0.5 * (lo + hi) * mode
+        return self._origin + s[:, None] * self._dir + y[:, None] * self._nrm
+
+    def x_flat(self, q: Optional[np.ndarray] = None) -> np.ndarray:
+        return self.P @ (self.q if q is None else q) + self.c
+
+    def node_positions(self) -> np.ndarray:
+        return self.x_flat().reshape(-1, 2)
+
+    def positions(self) -> np.ndarray:
+        """Vertex positions (N, 2) [m]."""
+        return self.node_positions()[self.vertex_node]
+
+    def velocities(self) -> np.ndarray:
+        """Vertex velocities (N, 2) [m/s]."""
+        v = (self.P @ self.u) if self.inertial else self._v_lag
+        return v.reshape(-1, 2)[self.vertex_node]
+
+    @staticmethod
+    def _bonds(X: np.ndarray):
+        b = X[1:] - X[:-1]
+        L2 = np.einsum('ij,ij->i', b, b)
+        return b, L2
+
+    def _node_dtheta(self, b: np.ndarray) -> np.ndarray:
+        cross = b[:-1, 0] * b[1:, 1] - b[:-1, 1] * b[1:, 0]
+        dot = np.einsum('ij,ij->i', b[:-1], b[1:])
+        return np.arctan2(cross, dot) + (math.pi - self.theta0)
+
+    def angles(self) -> np.ndarray:
+        """Vertex hinge angles theta [rad] (flat = pi; pi where a vertex has no hinge)."""
+        b, _ = self._bonds(self.node_positions())
+        theta = np.full(self.n_nodes, math.pi)
+        theta[1:-1] = self._node_dtheta(b) + self.theta0
+        return theta[self.vertex_node]
+
+    def dtheta(self) -> np.ndarray:
+        """theta - theta0 per vertex [rad] (0 where a vertex has no hinge)."""
+        b, _ = self._bonds(self.node_positions())
+        d = np.zeros(self.n_nodes)
+        d[1:-1] = self._node_dtheta(b)
+        return d[self.vertex_node]
+
+    # ---------------------------------------------------------------- forces and Jacobians
+    def _grad_phi(self, b, L2):
+        """Phi = d phi_j / d x (bond angles), dense (nb, 2n), and p_j = perp(b_j)/L_j^2."""
+        n = self.n_nodes
+        p = _perp(b) / L2[:, None]
+        nb = n - 1
+        Phi = np.zeros((nb, n, 2))
+        j = np.arange(nb)
+        Phi[j, j] = -p
+        Phi[j, j + 1] = p
+        return Phi.reshape(nb, 2 * n), p
+
+    def _assemble(self, x: np.ndarray, v: Optional[np.ndarray], want_jac: bool):
+        """Forces f(x) [N], damping matrix D(x) and (optionally) stiffness K = -df/dx, dfriction/dv."""
+        n = self.n_nodes
+        X = x.reshape(n, 2)
+        b, L2 = self._bonds(X)
+        L = np.sqrt(L2)
+        Phi, p = self._grad_phi(b, L2)
+        G = Phi[1:] - Phi[:-1]                  # d theta_hinge / d x, (nh, 2n)
+        dth = self._node_dtheta(b)
+        motor_node = np.zeros(n)
+        dtau = None
+        if self._law is not None:
+            d_v = np.zeros(n)
+            d_v[1:-1] = dth
+            tau_v, dtau = self._law(d_v[self.vertex_node])
+            motor_node[self.vertex_node] = tau_v
+        else:
+            motor_node[self.vertex_node] = self.motor
+        T = np.zeros(n)
+        T[1:-1] = self.B * dth + motor_node[1:-1]
+        U = T[:-1] - T[1:]
+        F = np.zeros((n, 2))
+        up = U[:, None] * p
+        F[:-1] += up
+        F[1:] -= up
+        ext = (L - self.l0)[:, None] * b / L[:, None] * self.k
+        F[:-1] += ext
+        F[1:] -= ext
+        pr = self.p
+        if pr.gravity > 0 and pr.mass > 0:
+            gd = np.asarray(pr.gravity_direction, float)
+            F += pr.mass * pr.gravity * gd / np.linalg.norm(gd)
+        D = (G.T * self.Gam) @ G
+        if self.beta > 0:
+            D[np.diag_indices(2 * n)] += self.beta
+        kc_diag = np.zeros(2 * n)
+        fric_dv = np.zeros(2 * n)
+        if pr.ground:
+            pen = pr.ground_y - X[:, 1]
+            touch = pen > 0
+            if touch.any():
+                N_ = pr.contact_stiffness * pen[touch]
+                F[touch, 1] += N_
+                kc_diag[2 * np.flatnonzero(touch) + 1] += pr.contact_stiffness
+                vs = pr.stick_velocity
+                mu = pr.friction_coefficient
+                vx = (v if v is not None else self._v_lag)[2 * np.flatnonzero(touch)]
+                if self.inertial:
+                    th = np.tanh(vx / vs)
+                    F[touch, 0] -= mu * N_ * th
+                    fric_dv[2 * np.flatnonzero(touch)] = mu * N_ / vs * (1 - th ** 2)
+                else:   # effective drag from the previous velocity (semi-implicit)
+                    speed = np.abs(vx)
+                    c = np.where(speed > 1e-12, mu * N_ * np.tanh(speed / vs) / np.maximum(speed, 1e-12),
+                                 mu * N_ / vs)
+                    D[2 * np.flatnonzero(touch), 2 * np.flatnonzero(touch)] += c
+        for (ox, oy, r) in pr.obstacles:
+            d = X - np.array([ox, oy])
+            dist = np.hypot(d[:, 0], d[:, 1])
+            inside = dist < r
+            if inside.any():
+                nvec = d[inside] / np.maximum(dist[inside], 1e-12)[:, None]
+                F[inside] += pr.contact_stiffness * (r - dist[inside])[:, None] * nvec
+                idx = np.flatnonzero(inside)
+                for c in (0, 1):
+                    kc_diag[2 * idx + c] += pr.contact_stiffness
+        f = F.reshape(-1)
+        if not want_jac:
+            return f, D, None, None
+        # Stiffness: per-bond 2x2 blocks (bond Hessian + tension x Hessian of the bond angle),
+        # plus G^T C G with C = dT/d theta (hinge B and, in continuous mode, the torque law).
+        bx, by = b[:, 0], b[:, 1]
+        L4 = L2 * L2
+        H = np.empty((len(b), 2, 2))
+        H[:, 0, 0] = 2 * bx * by / L4
+        H[:, 1, 1] = -H[:, 0, 0]
+        H[:, 0, 1] = H[:, 1, 0] = (by * by - bx * bx) / L4
+        bh = b / L[:, None]
+        outer = bh[:, :, None] * bh[:, None, :]
+        Q = self.k * (outer + (1 - self.l0 / L)[:, None, None] * (np.eye(2) - outer)) + U[:, None, None] * H
+        K4 = np.zeros((n, 2, n, 2))
+        j = np.arange(n - 1)
+        K4[j, :, j, :] += Q
+        K4[j + 1, :, j + 1, :] += Q
+        K4[j, :, j + 1, :] -= Q
+        K4[j + 1, :, j, :] -= Q
+        K = K4.reshape(2 * n, 2 * n)
+        C = np.diag(self.B)
+        if dtau is not None:        # continuous mode: d tau_motor / d dtheta of the torque law
+            c_node = np.zeros((n, n))
+            c_node[np.ix_(self.vertex_node, self.vertex_node)] = dtau
+            C = C + c_node[1:-1, 1:-1]
+        K += G.T @ C @ G
+        K[np.diag_indices(2 * n)] += kc_diag
+        return f, D, K, fric_dv
+
+    def _rhs(self, y: np.ndarray, want_jac: bool):
+        """F(y) of the reduced first-order system, and (optionally) its approximate Jacobian A."""
+        P = self.P
+        if self.inertial:
+            q, u = y[:self.nq], y[self.nq:]
+            x = P @ q + self.c
+            v = P @ u
+            f, D, K, fdv = self._assemble(x, v, want_jac)
+            rhs_u = P.T @ (f - D @ v)
+            minv = 1.0 / np.diag(self.mass_q)
+            F = np.concatenate((u, minv * rhs_u))
+            if not want_jac:
+                return F, None
+            Kq = P.T @ K @ P
+            Dq = P.T @ ((D + np.diag(fdv)) @ P)
+            nq = self.nq
+            A = np.zeros((2 * nq, 2 * nq))
+            A[:nq, nq:] = np.eye(nq)
+            A[nq:, :nq] = -minv[:, None] * Kq
+            A[nq:, nq:] = -minv[:, None] * Dq
+            return F, A
+        x = P @ y + self.c
+        f, D, K, _ = self._assemble(x, None, want_jac)
+        Mq = P.T @ D @ P
+        rhs = P.T @ f
+        try:
+            if want_jac:
+                lu = lu_factor(Mq, check_finite=False)
+                F = lu_solve(lu, rhs, check_finite=False)
+                A = -lu_solve(lu, P.T @ K @ P, check_finite=False)
+            else:
+                F = np.linalg.solve(Mq, rhs)
+                A = None
+        except (LinAlgError, np.linalg.LinAlgError):
+            raise SingularDynamics('overdamped dynamics are singular for this chain (a bond can stretch '
+                                   'without changing an angle): set substrate_friction > 0 or mass > 0')
+        if want_jac and (np.linalg.cond(Mq) > 1e14 or not np.all(np.isfinite(F))):
+            raise SingularDynamics('overdamped dynamics are singular for this chain (a bond can stretch '
+                                   'without changing an angle): set substrate_friction > 0 or mass > 0')
+        return F, A
+
+    # ---------------------------------------------------------------- state vector helpers
+    def _y(self) -> np.ndarray:
+        return np.concatenate((self.q, self.u)) if self.inertial else self.q.copy()
+
+    def _set_y(self, y: np.ndarray) -> None:
+        if self.inertial:
+            self.q, self.u = y[:self.nq].copy(), y[self.nq:].copy()
+        else:
+            self.q = y.copy()
+
+    def _scale(self, y: np.ndarray) -> np.ndarray:
+        tol = self.p.rtol
+        pos_scale = tol * self.l0
+        if self.inertial:
+            vel_scale = tol * self.l0 / max(self.p.time_unit, 1e-6)
+            return np.concatenate((np.full(self.nq, pos_scale), np.full(self.nq, vel_scale)))
+        return np.full(self.nq, pos_scale)
+
+    # ---------------------------------------------------------------- integration
+    def advance(self, duration: float) -> None:
+        """Integrate for ``duration`` seconds with the current motor torques (or law) held."""
+        if self.nq == 0 or duration <= 0:
+            self.t += max(duration, 0.0)
+            return
+        t_end = self.t + duration
+        y = self._y()
+        x_start = self.x_flat()
+        t_start = self.t
+        scale = self._scale(y)
+        h = min(self._h, duration)
+        g = GAMMA_ROS2
+        n_eye = np.eye(len(y))
+        while self.t < t_end - 1e-15 * max(1.0, abs(t_end)):
+            h = min(h, t_end - self.t)
+            F0, A = self._rhs(y, True)
+            self.stats.jac_evals += 1
+            try:
+                lu = lu_factor(n_eye - (g * h) * A, check_finite=False)
+            except (LinAlgError, ValueError):
+                raise SimulationDiverged(self.t, self._worst_vertex(y), 'singular step matrix')
+            k1 = lu_solve(lu, F0, check_finite=False)
+            F1, _ = self._rhs(y + h * k1, False)
+            k2 = lu_solve(lu, F1 - 2.0 * k1, check_finite=False)
+            self.stats.rhs_evals += 2
+            y_new = y + h * (1.5 * k1 + 0.5 * k2)
+            err = np.max(np.abs(0.5 * h * (k1 + k2)) / scale) if len(y) else 0.0
+            if not np.isfinite(err) or not np.all(np.isfinite(y_new)):
+                err = np.inf
+            if err <= 1.0:
+                y = y_new
+                self.t += h
+                self.stats.steps += 1
+                fac = 4.0 if err == 0 else min(4.0, max(0.2, 0.9 / math.sqrt(err)))
+                self._h = h * fac
+                h = self._h
+            else:
+                self.stats.rejected += 1
+                h *= 0.2 if not np.isfinite(err) else max(0.2, 0.9 / math.sqrt(err))
+                if h < 1e-12 * max(1.0, duration):
+                    self._set_y(y)
+                    raise SimulationDiverged(self.t, self._worst_vertex(y_new), 'step size collapsed '
+                                             '(state became non-finite or the dynamics are too stiff)')
+        self._h = min(self._h, self.p.control_period)
+        self._set_y(y)
+        x_end = self.x_flat()
+        if not self.inertial:
+            dt = self.t - t_start
+            self._v_lag = (x_end - x_start) / dt if dt > 0 else self._v_lag
+
+    def _worst_vertex(self, y: np.ndarray) -> int:
+        bad = ~np.isfinite(y[:self._n_free_cols])
+        if bad.any():
+            node = self.free_nodes[np.flatnonzero(bad)[0] // 2]
+            idx = np.flatnonzero(self.vertex_node == node)
+            if len(idx):
+                return int(idx[0])
+        return -1
+
+    def step(self, torques=None, duration: Optional[float] = None) -> None:
+        """One control tick: hold ``torques`` (per vertex, N m) for one control period."""
+        if torques is not None:
+            t = np.asarray(torques, float)
+            self.motor = np.where(self.has_hinge, t, 0.0)
+        self.advance(self.p.control_period if duration is None else duration)
+        self.tick += 1
+
+    # ---------------------------------------------------------------- perturbations and schedule
+    def kick(self, vertex: int, mode: str, dx: float, dy: float) -> None:
+        """Apply an impulse [N s] (inertial only) or a displacement [m] to one free vertex."""
+        if not 0 <= vertex < self.p.n_vertices:
+            raise ValueError(f'vertex = {vertex} is not allowed: must be in [0, {self.p.n_vertices - 1}]')
+        node = int(self.vertex_node[vertex])
+        if self.fixed[node]:
+            raise ValueError(f'vertex = {vertex} is clamped and cannot be kicked')
+        col = 2 * int(np.flatnonzero(self.free_nodes == node)[0])
+        if not (math.isfinite(dx) and math.isfinite(dy)):
+            raise ValueError(f'kick ({dx}, {dy}) is not allowed: must be finite')
+        if mode == 'impulse':
+            if not self.inertial:
+                raise ValueError('mode = impulse is not allowed with overdamped dynamics (mass = 0): '
+                                 'use displacement')
+            self.u[col] += dx / self.p.mass
+            self.u[col + 1] += dy / self.p.mass
+        elif mode == 'displacement':
+            self.q[col] += dx
+            self.q[col + 1] += dy
+        else:
+            raise ValueError(f"mode = {mode!r} is not allowed: 'impulse' or 'displacement'")
+
+    def set_strain(self, strain: float) -> None:
+        """Move the right clamp so that the compression is ``strain`` (schedule of the protocol)."""
+        new = self.p.replace(strain=float(strain)).validate()
+        delta = (new.compression() - self.p.compression()) * self._dir
+        for i in self._right_fixed:
+            self.c[2 * i:2 * i + 2] -= delta
+        self.p = new
+
+    # ---------------------------------------------------------------- energetics (validation)
+    def energy(self) -> float:
+        """Elastic energy of hinges and bonds (+ kinetic if inertial) [J]."""
+        b, L2 = self._bonds(self.node_positions())
+        dth = self._node_dtheta(b)
+        e = 0.5 * float(np.sum(self.B * dth ** 2)) + 0.5 * self.k * float(np.sum((np.sqrt(L2) - self.l0) ** 2))
+        if self.inertial:
+            e += 0.5 * float(self.u @ self.mass_q @ self.u)
+        return e
+
+    def rates(self):
+        """(dissipation rate [W], motor power input [W]) at the current state."""
+        y = self._y()
+        F, _ = self._rhs(y, False)
+        qdot = F[:self.nq]
+        xdot = self.P @ qdot
+        X = self.node_positions()
+        b, L2 = self._bonds(X)
+        Phi, _ = self._grad_phi(b, L2)
+        G = Phi[1:] - Phi[:-1]
+        thdot = G @ xdot
+        diss = float(np.sum(self.Gam * thdot ** 2)) + self.beta * float(xdot @ xdot)
+        motor = np.zeros(self.n_nodes)
+        motor[self.vertex_node] = self.motor
+        power_in = -float(np.sum(motor[1:-1] * thdot))
+        return diss, power_in

@@ -1,0 +1,191 @@
+"""Parameters of the discrete odd chain, in SI units, with the paper's material presets.
+
+Every field is validated before a run (:func:`ChainParams.validate`): a bad value raises
+:class:`ParameterError` whose message names the field, the value and the allowed range.
+Non-dimensional groups of SI Sec. "Non-dimensionalisation" are available as properties.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+#: Hinge materials calibrated in the paper (Methods "Experimental protocol"):
+#: hinge stiffness B [N m/rad] and hinge damping Gamma [N m s/rad].
+MATERIALS: dict[str, dict[str, float]] = {
+    'silicone': {'hinge_stiffness': 20e-3, 'hinge_damping': 0.4e-3},
+    'agilus-3mm': {'hinge_stiffness': 3.90e-3, 'hinge_damping': 7.38e-3},
+    'agilus-6mm': {'hinge_stiffness': 8.78e-3, 'hinge_damping': 22.04e-3},
+    # Purely digital stiffness on the air table (Fig. 3e): Gamma is not calibrated in the paper
+    # (dissipation by the air table); we use the silicone value as a stand-in, see README.
+    'digital-6.8': {'hinge_stiffness': 6.8e-3, 'hinge_damping': 0.4e-3},
+    'digital-8.5': {'hinge_stiffness': 8.5e-3, 'hinge_damping': 0.4e-3},
+}
+
+END_TYPES = ('free', 'pinned', 'clamped')
+
+
+class ParameterError(ValueError):
+    """A scenario or chain parameter is out of its allowed range."""
+
+
+def _check(name: str, value: Any, ok: bool, allowed: str) -> None:
+    if not ok:
+        raise ParameterError(f'{name} = {value!r} is not allowed: {allowed}')
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{name} = {value!r} is not allowed: must be a finite number')
+    _check(name, value, math.isfinite(v), 'must be a finite number')
+    return v
+
+
+@dataclass
+class ChainParams:
+    """Physical parameters of one chain (SI units).
+
+    Per-hinge quantities (``hinge_stiffness``, ``hinge_damping``) may be a scalar or one value per
+    vertex, so that defects can be modelled.
+    """
+    n_vertices: int = 4                       # N, number of motorised vertices
+    arm_length: float = 0.075                 # l0 [m], rest length of one arm (bond)
+    mass: float = 0.0                         # m [kg] per vertex; 0 = overdamped dynamics
+    hinge_stiffness: float | Sequence[float] = 20e-3   # B [N m/rad]
+    hinge_damping: float | Sequence[float] = 0.4e-3    # Gamma [N m s/rad]
+    bond_stiffness: float = 0.0               # k [N/m]; 0 = 1000 B / l0^2 (k l0^2/B = 1000, paper SI)
+    substrate_friction: float = 0.0           # beta [N s/m], viscous drag on every vertex
+    ko: float = 0.0                           # k^o [N m/rad], non-reciprocity of every motor
+    digital_stiffness: float = 0.0            # B_d [N m/rad], digital stiffness of the motors
+    tau_max: float = 12e-3                    # motor saturation [N m]
+    theta0: float = math.pi                   # rest angle [rad] (flat = pi)
+    gravity: float = 0.0                      # g_eff [m/s^2], in-plane effective gravity (tilted table)
+    gravity_direction: tuple[float, float] = (0.0, -1.0)   # unit vector of g_eff in the table plane
+    # Ground contact: a line y = ground_y; one-sided penalty normal force, regularised Coulomb friction.
+    ground: bool = False
+    ground_y: float = 0.0                     # [m]
+    contact_stiffness: float = 200.0          # [N/m], normal penalty stiffness
+    friction_coefficient: float = 0.5         # mu, Coulomb friction of the vertex feet
+    stick_velocity: float = 1e-3              # [m/s], regularisation of stick-slip: mu N tanh(v / v_stick)
+    obstacles: list[tuple[float, float, float]] = field(default_factory=list)  # circles (x, y, r) [m]
+    # Boundary conditions (see physics/boundary.py).
+    left_end: str = 'free'                    # free | pinned | clamped
+    right_end: str = 'free'
+    clamp_anchor: bool = False                # clamped end vertex keeps a hinge measured against the clamp
+    strain: float = 0.0                       # compression dl / span, span = bonds between the inner fixed vertices
+    brace: bool = False                       # fixed vertices move together as one rigid brace (crawler)
+    slide_end: str = ''                       # '' | left | right: that end's clamp slides along slide_direction
+    slide_direction: tuple[float, float] = (1.0, 0.0)
+    chain_direction: tuple[float, float] = (1.0, 0.0)  # direction from vertex 0 to vertex N-1 at rest
+    origin: tuple[float, float] = (0.0, 0.0)  # position of vertex 0 [m]
+    buckle_sign: float = 1.0                  # initial buckling to the left (+1) or right (-1) of the chain
+    control_period: float = 0.01              # [s], motor torque zero-order hold (100 Hz encoders)
+    rtol: float = 1e-6                        # integrator local error tolerance (relative to l0)
+
+    # ---------------------------------------------------------------- derived quantities
+    @property
+    def k_bond(self) -> float:
+        return self.bond_stiffness if self.bond_stiffness > 0 else 1000.0 * self.mean_b / self.arm_length ** 2
+
+    @property
+    def mean_b(self) -> float:
+        b = self.hinge_stiffness
+        return float(sum(b) / len(b)) if isinstance(b, (list, tuple)) else float(b)
+
+    @property
+    def mean_gamma(self) -> float:
+        g = self.hinge_damping
+        return float(sum(g) / len(g)) if isinstance(g, (list, tuple)) else float(g)
+
+    @property
+    def time_unit(self) -> float:
+        """Viscous time scale Gamma/B [s]."""
+        return self.mean_gamma / self.mean_b
+
+    def dimensionless(self) -> dict[str, float]:
+        """The groups of SI Sec. "Non-dimensionalisation"."""
+        b, g, l0 = self.mean_b, self.mean_gamma, self.arm_length
+        return {'ko_over_b': self.ko / b, 'm_tilde': self.mass * b * l0 ** 2 / g ** 2,
+                'beta_tilde': self.substrate_friction * l0 / g, 'k_tilde': self.k_bond * l0 ** 2 / b,
+                'N': self.n_vertices}
+
+    def per_vertex(self, name: str) -> list[float]:
+        v = getattr(self, name)
+        if isinstance(v, (list, tuple)):
+            return [float(x) for x in v]
+        return [float(v)] * self.n_vertices
+
+    # ---------------------------------------------------------------- validation
+    def validate(self) -> 'ChainParams':
+        _check('n_vertices', self.n_vertices, isinstance(self.n_vertices, int) and self.n_vertices >= 2,
+               'an integer >= 2')
+        _check('n_vertices', self.n_vertices, self.n_vertices <= 1000, 'an integer in [2, 1000]')
+        for name in ('arm_length', 'tau_max', 'control_period', 'rtol', 'stick_velocity'):
+            v = _finite(name, getattr(self, name))
+            _check(name, v, v > 0, 'must be > 0')
+        _check('rtol', self.rtol, self.rtol <= 1e-2, 'must be in (0, 1e-2]')
+        for name in ('mass', 'bond_stiffness', 'substrate_friction', 'gravity', 'contact_stiffness',
+                     'friction_coefficient'):
+            v = _finite(name, getattr(self, name))
+            _check(name, v, v >= 0, 'must be >= 0')
+        for name in ('ko', 'digital_stiffness', 'theta0', 'ground_y', 'buckle_sign'):
+            _finite(name, getattr(self, name))
+        _check('theta0', self.theta0, 0 < self.theta0 < 2 * math.pi, 'must be in (0, 2 pi) rad')
+        for name, allowed_min in (('hinge_stiffness', 0.0), ('hinge_damping', 0.0)):
+            values = self.per_vertex(name)
+            _check(name, getattr(self, name), len(values) == self.n_vertices,
+                   f'a number or a list of n_vertices = {self.n_vertices} numbers')
+            for i, v in enumerate(values):
+                v = _finite(f'{name}[{i}]', v)
+                _check(f'{name}[{i}]', v, v >= allowed_min, 'must be >= 0')
+        _check('hinge_stiffness', self.hinge_stiffness, self.mean_b > 0 or self.bond_stiffness > 0,
+               'must be > 0 somewhere, or set bond_stiffness')
+        for name in ('left_end', 'right_end'):
+            _check(name, getattr(self, name), getattr(self, name) in END_TYPES, f'one of {END_TYPES}')
+        _check('slide_end', self.slide_end, self.slide_end in ('', 'left', 'right'), "'', 'left' or 'right'")
+        if self.slide_end:
+            end = self.left_end if self.slide_end == 'left' else self.right_end
+            _check('slide_end', self.slide_end, end != 'free', 'the sliding end must be pinned or clamped')
+        for name in ('gravity_direction', 'slide_direction', 'chain_direction'):
+            vec = getattr(self, name)
+            _check(name, vec, len(vec) == 2 and all(math.isfinite(float(c)) for c in vec)
+                   and math.hypot(*vec) > 0, 'a non-zero 2-vector')
+        for i, ob in enumerate(self.obstacles):
+            _check(f'obstacles[{i}]', ob, len(ob) == 3 and all(math.isfinite(float(c)) for c in ob)
+                   and ob[2] > 0, '(x, y, radius) with radius > 0 [m]')
+        _finite('strain', self.strain)
+        span = self.span_bonds()
+        max_strain = 1.0 - 1e-3
+        _check('strain', self.strain, -0.5 <= self.strain <= max_strain,
+               f'must be in [-0.5, {max_strain}] (compression dl = strain x {span} arms must be shorter '
+               f'than the chain: strain >= 1 folds it flat)')
+        if self.strain != 0:
+            _check('strain', self.strain, span > 0,
+                   'needs fixed vertices at both ends (left_end and right_end pinned or clamped)')
+        return self
+
+    def span_bonds(self) -> int:
+        """Number of arms between the innermost fixed vertices of the two ends (0 if an end is free)."""
+        if self.left_end == 'free' or self.right_end == 'free':
+            return 0
+        inner_left = 1 if (self.left_end == 'clamped' and not self.clamp_anchor) else 0
+        inner_right = 1 if (self.right_end == 'clamped' and not self.clamp_anchor) else 0
+        return self.n_vertices - 1 - inner_left - inner_right
+
+    def compression(self) -> float:
+        """End-to-end compression dl [m]."""
+        return self.strain * self.span_bonds() * self.arm_length
+
+    def replace(self, **changes: Any) -> 'ChainParams':
+        return dataclasses.replace(self, **changes)
+
+
+def material(name: str) -> dict[str, float]:
+    """Hinge stiffness and damping of a paper material preset."""
+    try:
+        return dict(MATERIALS[name])
+    except KeyError:
+        raise ParameterError(f'material = {name!r} is not allowed: one of {sorted(MATERIALS)}')
