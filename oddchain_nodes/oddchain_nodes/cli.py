@@ -1,3 +1,149 @@
-"""placeholder, replaced below"""
-def main():
-    print("hi")
+"""``oddchain``: the command line of the emulation (one console entry point).
+
+Subcommands: run, analyze, replay, track, sweep, bench, report. Each has ``--help``. Errors in the
+input (a scenario field, a value out of range) give one line naming the field, the value and the
+allowed range, and exit code 1; a command-line usage error exits 2 (argparse).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from sim_bridge.physics import ParameterError, SingularDynamics
+
+PAPER_KO_C_OVER_B = 1.0 / (2.0 * 5 ** 0.5)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f'{v:.4g}'
+    return str(v)
+
+
+def _print_human(summary: dict) -> None:
+    skip = {'pids', 'launcher_events', 'trajectory_npz'}
+    for k, v in summary.items():
+        if k in skip:
+            continue
+        if isinstance(v, dict):
+            v = ', '.join(f'{a}={_fmt(b)}' for a, b in v.items())
+        print(f'  {k:28s} {_fmt(v)}')
+
+
+def _progress(done: int, total: int) -> None:
+    if sys.stderr.isatty():
+        width = 30
+        filled = int(width * done / max(total, 1))
+        sys.stderr.write(f'\r  [{"#" * filled}{"." * (width - filled)}] {done}/{total} ticks')
+        if done == total:
+            sys.stderr.write('\n')
+        sys.stderr.flush()
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .core.local_run import run_local
+    from .core.scenario import load, parse_set
+    overrides = parse_set(args.set or [])
+    if args.duration is not None:
+        overrides['duration'] = str(args.duration)
+    scn = load(args.scenario, overrides)
+    if args.record:
+        raise ParameterError(f'--record = {args.record!r} is not allowed yet: MCAP recording is issue 5 '
+                             '(not built in this revision)')
+    if args.transport == 'local':
+        if args.clock == 'realtime':
+            raise ParameterError("--clock = 'realtime' is not allowed with --transport local: "
+                                 'the local transport has no wall clock (use lockstep)')
+        res = run_local(scn, progress=None if args.json else _progress)
+        summary = res.summary
+        summary['processes'] = 1
+    else:
+        from .dds_run import run_dds
+        summary = run_dds(scn, overrides, clock=args.clock,
+                          say=(lambda s: None) if args.json else None)
+        summary.pop('pids', None)
+    if scn.analysis == 'truss':
+        summary['paper_ko_c_over_b'] = PAPER_KO_C_OVER_B
+    if args.json:
+        print(json.dumps(summary, indent=1, default=float))
+    else:
+        print(f'{scn.name}: {scn.description.strip().splitlines()[0] if scn.description else ""}')
+        _print_human(summary)
+        if scn.analysis == 'truss':
+            state = 'self-snapping' if summary.get('snapping') else 'static (polarised)'
+            print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}; paper: snapping above '
+                  f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}')
+    return 1 if summary.get('error') else 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from . import bench
+    return bench.main(args)
+
+
+def _not_built(issue: int, what: str):
+    def run(args: argparse.Namespace) -> int:
+        print(f'oddchain {args.command}: {what} is not built in this revision (issue {issue})', file=sys.stderr)
+        return 1
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .core.scenario import list_scenarios
+    ap = argparse.ArgumentParser(prog='oddchain', description='ROS 2 distributed emulation of the odd active '
+                                 'filament of "Nonreciprocal buckling makes active filaments polyfunctional".')
+    sub = ap.add_subparsers(dest='command', metavar='COMMAND', required=True)
+
+    run = sub.add_parser('run', help='run a scenario (local in-process, or distributed over DDS)',
+                         description='Run a scenario. Shipped scenarios: ' + ', '.join(list_scenarios())
+                         + '; or give the path of your own YAML file.')
+    run.add_argument('scenario', help='scenario name or YAML path')
+    run.add_argument('--transport', choices=('dds', 'local'), default='dds',
+                     help='dds: bridge + one process per vertex (default); local: in-process, no DDS')
+    run.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep',
+                     help='lockstep: deterministic, as fast as DDS allows; realtime: wall clock (DDS only)')
+    run.add_argument('--set', action='append', metavar='KEY=VALUE',
+                     help='override a scenario parameter, SI units (repeatable), e.g. --set ko=6e-3')
+    run.add_argument('--duration', type=float, help='simulated time [s] (same as --set duration=...)')
+    run.add_argument('--json', action='store_true', help='print one JSON object with the results')
+    run.add_argument('--record', metavar='PATH.mcap', help='record the run to MCAP (issue 5, not built yet)')
+    run.set_defaults(func=cmd_run)
+
+    bench = sub.add_parser('bench', help='benchmarks that print ratios side by side',
+                           description='Benchmarks. physics: engine vs scipy solve_ivp (Radau); '
+                           'dds: lockstep ticks/s and realtime latency of the distributed emulation.')
+    bench.add_argument('which', choices=('physics', 'dds', 'tracker', 'recorder'))
+    bench.add_argument('--json', action='store_true', help='print one JSON object with the figures')
+    bench.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests)')
+    bench.set_defaults(func=cmd_bench)
+
+    for name, issue, what, helptext in (
+            ('analyze', 5, 'analysis of MCAP recordings', 'analyse a recording (MCAP) like a lab recording'),
+            ('replay', 5, 'MCAP replay over DDS', 'republish a recording over DDS with its original timing'),
+            ('track', 4, 'offline marker tracking of video files', 'track markers in a video file (OpenCV)'),
+            ('sweep', 6, 'parameter sweeps', 'sweep one scenario parameter (resumable)'),
+            ('report', 6, 'the paper-comparison report', 'run the experiments and write the Markdown report')):
+        p = sub.add_parser(name, help=f'{helptext} [issue {issue}: not built yet]',
+                           description=f'{helptext}. Not built in this revision (issue {issue}).')
+        p.add_argument('args', nargs='*', help='arguments (not used yet)')
+        p.set_defaults(func=_not_built(issue, what))
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ParameterError, SingularDynamics) as exc:
+        print(f'oddchain {args.command}: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f'oddchain {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

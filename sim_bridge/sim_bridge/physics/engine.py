@@ -313,26 +313,17 @@ class ChainEngine:
                 for c in (0, 1):
                     kc_diag[2 * idx + c] += pr.contact_stiffness
         f = F.reshape(-1)
+        self._geom = (b, G, n)
         if not want_jac:
             return f, D, None, None
         # Stiffness: per-bond 2x2 blocks (bond Hessian + tension x Hessian of the bond angle),
         # plus G^T C G with C = dT/d theta (hinge B and, in continuous mode, the torque law).
-        bx, by = b[:, 0], b[:, 1]
-        L4 = L2 * L2
-        H = np.empty((len(b), 2, 2))
-        H[:, 0, 0] = 2 * bx * by / L4
-        H[:, 1, 1] = -H[:, 0, 0]
-        H[:, 0, 1] = H[:, 1, 0] = (by * by - bx * bx) / L4
+        H = self._phi_hessians(b, L2)
+        self._geom = (b, G, n, H)
         bh = b / L[:, None]
         outer = bh[:, :, None] * bh[:, None, :]
         Q = self.k * (outer + (1 - self.l0 / L)[:, None, None] * (np.eye(2) - outer)) + U[:, None, None] * H
-        K4 = np.zeros((n, 2, n, 2))
-        j = np.arange(n - 1)
-        K4[j, :, j, :] += Q
-        K4[j + 1, :, j + 1, :] += Q
-        K4[j, :, j + 1, :] -= Q
-        K4[j + 1, :, j, :] -= Q
-        K = K4.reshape(2 * n, 2 * n)
+        K = self._assemble_blocks(Q, n)
         C = np.diag(self.B)
         if dtau is not None:        # continuous mode: d tau_motor / d dtheta of the torque law
             c_node = np.zeros((n, n))
@@ -341,6 +332,51 @@ class ChainEngine:
         K += G.T @ C @ G
         K[np.diag_indices(2 * n)] += kc_diag
         return f, D, K, fric_dv
+
+    @staticmethod
+    def _phi_hessians(b: np.ndarray, L2: np.ndarray) -> np.ndarray:
+        """Hessians of the bond angles phi_j w.r.t. the bond vectors b_j, (nb, 2, 2)."""
+        bx, by = b[:, 0], b[:, 1]
+        L4 = L2 * L2
+        H = np.empty((len(b), 2, 2))
+        H[:, 0, 0] = 2 * bx * by / L4
+        H[:, 1, 1] = -H[:, 0, 0]
+        H[:, 0, 1] = H[:, 1, 0] = (by * by - bx * bx) / L4
+        return H
+
+    @staticmethod
+    def _assemble_blocks(Q: np.ndarray, n: int) -> np.ndarray:
+        """Node matrix sum_j [[Q_j, -Q_j], [-Q_j, Q_j]] over bonds (x_j, x_{j+1})."""
+        K4 = np.zeros((n, 2, n, 2))
+        j = np.arange(n - 1)
+        K4[j, :, j, :] += Q
+        K4[j + 1, :, j + 1, :] += Q
+        K4[j, :, j + 1, :] -= Q
+        K4[j + 1, :, j, :] -= Q
+        return K4.reshape(2 * n, 2 * n)
+
+    def _damping_jacobian(self, xdot: np.ndarray) -> np.ndarray:
+        """d(D(x) xdot)/dx at fixed xdot, D = G^T Gamma G (uses the last _assemble's geometry).
+
+        With a tiny beta the damping matrix is nearly singular along the bonds, so this term (which
+        a plain W-method would drop) is what keeps the steps large during fast snapping.
+        """
+        b, G, n, H = self._geom
+        xd = xdot.reshape(n, 2)
+        bdot = xd[1:] - xd[:-1]
+        r = np.einsum('jab,jb->ja', H, bdot)           # d(phi_dot_j)/d b_j
+        nb = n - 1
+        Psi = np.zeros((nb, n, 2))
+        j = np.arange(nb)
+        Psi[j, j] = -r
+        Psi[j, j + 1] = r
+        Psi = Psi.reshape(nb, 2 * n)
+        R = Psi[1:] - Psi[:-1]                          # d theta_dot / d x
+        thdot = G @ xdot
+        W = np.zeros(n)
+        W[1:-1] = self.Gam * thdot
+        V = W[:-1] - W[1:]
+        return (G.T * self.Gam) @ R + self._assemble_blocks(V[:, None, None] * H, n)
 
     def _rhs(self, y: np.ndarray, want_jac: bool):
         """F(y) of the reduced first-order system, and (optionally) its approximate Jacobian A."""
@@ -355,7 +391,7 @@ class ChainEngine:
             F = np.concatenate((u, minv * rhs_u))
             if not want_jac:
                 return F, None
-            Kq = P.T @ K @ P
+            Kq = P.T @ (K + self._damping_jacobian(v)) @ P
             Dq = P.T @ ((D + np.diag(fdv)) @ P)
             nq = self.nq
             A = np.zeros((2 * nq, 2 * nq))
@@ -371,7 +407,8 @@ class ChainEngine:
             if want_jac:
                 lu = lu_factor(Mq, check_finite=False)
                 F = lu_solve(lu, rhs, check_finite=False)
-                A = -lu_solve(lu, P.T @ K @ P, check_finite=False)
+                Cv = self._damping_jacobian(P @ F)
+                A = -lu_solve(lu, P.T @ (K + Cv) @ P, check_finite=False)
             else:
                 F = np.linalg.solve(Mq, rhs)
                 A = None
@@ -404,10 +441,10 @@ class ChainEngine:
     # ---------------------------------------------------------------- integration
     def advance(self, duration: float) -> None:
         """Integrate for ``duration`` seconds with the current motor torques (or law) held."""
-        if self.nq == 0 or duration <= 0:
-            self.t += max(duration, 0.0)
-            return
         t_end = self.t + duration
+        if self.nq == 0 or duration <= 0:
+            self.t = max(t_end, self.t)
+            return
         y = self._y()
         x_start = self.x_flat()
         t_start = self.t
@@ -446,6 +483,7 @@ class ChainEngine:
                     raise SimulationDiverged(self.t, self._worst_vertex(y_new), 'step size collapsed '
                                              '(state became non-finite or the dynamics are too stiff)')
         self._h = min(self._h, self.p.control_period)
+        self.t = t_end
         self._set_y(y)
         x_end = self.x_flat()
         if not self.inertial:
@@ -466,7 +504,9 @@ class ChainEngine:
         if torques is not None:
             t = np.asarray(torques, float)
             self.motor = np.where(self.has_hinge, t, 0.0)
-        self.advance(self.p.control_period if duration is None else duration)
+        if duration is None:     # exact tick times, no accumulated rounding
+            duration = (self.tick + 1) * self.p.control_period - self.t
+        self.advance(duration)
         self.tick += 1
 
     # ---------------------------------------------------------------- perturbations and schedule

@@ -1,0 +1,2 @@
+def main(args):
+    raise SystemExit("bench: todo")

@@ -1,0 +1,153 @@
+"""In-process run of a scenario (``--transport local``): the engine and the vertex torque law called
+directly, tick by tick, with the same encoder quantisation and zero-order hold as the DDS bridge.
+
+The DDS lockstep run (bridge + one process per vertex) must reproduce this run exactly; both use
+:class:`TickLoop` for the world's side of a tick, so the only thing that differs is how the torques
+travel (function call here, DDS messages there).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from sim_bridge.encoder import angle_to_counts, counts_to_angle
+from sim_bridge.physics import ChainEngine, SimulationDiverged
+from sim_bridge.torque_law import chain_torques
+
+from .analysis import Trajectory, generic_observables, truss_observables
+from .scenario import Scenario
+
+
+@dataclass
+class Recording:
+    """What a run recorded, tick by tick (kept even when the run stops early)."""
+    t: list = field(default_factory=list)
+    positions: list = field(default_factory=list)
+    dtheta: list = field(default_factory=list)
+    torques: list = field(default_factory=list)
+
+    def add(self, t: float, pos: np.ndarray, dth: np.ndarray, tq: np.ndarray) -> None:
+        self.t.append(t)
+        self.positions.append(pos.copy())
+        self.dtheta.append(dth.copy())
+        self.torques.append(np.array(tq, float))
+
+    def trajectory(self, direction) -> Trajectory:
+        n = len(self.t)
+        return Trajectory(np.array(self.t), np.array(self.positions).reshape(n, -1, 2),
+                          np.array(self.dtheta).reshape(n, -1), np.array(self.torques).reshape(n, -1),
+                          np.asarray(direction, float) / np.linalg.norm(direction))
+
+
+class TickLoop:
+    """The world's side of the control loop: schedule, encoder readings, ZOH torques, recording."""
+
+    def __init__(self, scn: Scenario):
+        self.scn = scn
+        self.engine = ChainEngine(scn.chain)
+        self.params = scn.chain
+        self.cpr = int(scn.run['encoder_counts'])
+        self.n_ticks = int(round(scn.duration / scn.chain.control_period))
+        self.rec = Recording()
+        self._events = list(scn.schedule)
+        self.kicks_applied = 0
+        eng = self.engine
+        if scn.run['initial_kick']:
+            mid = self._middle_free_vertex()
+            if mid is not None:
+                nrm = eng._nrm
+                eng.kick(mid, 'displacement', scn.run['initial_kick'] * nrm[0], scn.run['initial_kick'] * nrm[1])
+        self.enabled = [bool(h) and i not in scn.run['disabled_vertices'] for i, h in enumerate(eng.has_hinge)]
+        self.ko = scn.chain.ko
+        self.tau_max = scn.chain.tau_max
+        self.digital_stiffness = scn.chain.digital_stiffness
+
+    def _middle_free_vertex(self) -> Optional[int]:
+        eng = self.engine
+        free = [i for i in range(self.params.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
+        return free[len(free) // 2] if free else None
+
+    def apply_schedule(self, on_set: Callable[[dict], None] | None = None) -> None:
+        """Apply every scheduled event due at the current tick's start time."""
+        t = self.engine.tick * self.params.control_period
+        while self._events and self._events[0].t <= t + 1e-12:
+            ev = self._events.pop(0)
+            if ev.kind == 'kick':
+                self.engine.kick(**ev.args)
+                self.kicks_applied += 1
+            else:
+                if 'strain' in ev.args:
+                    self.engine.set_strain(ev.args['strain'])
+                for k in ('ko', 'tau_max', 'digital_stiffness'):
+                    if k in ev.args:
+                        setattr(self, k, ev.args[k])
+                if on_set:
+                    on_set(ev.args)
+
+    def encoder_counts(self) -> list[int]:
+        theta = self.engine.angles()
+        return [angle_to_counts(float(a), self.cpr) for a in theta]
+
+    def quantised_dtheta(self, counts: list[int]) -> list[float]:
+        th0 = self.params.theta0
+        return [counts_to_angle(c, self.cpr) - th0 if h else 0.0 for c, h in zip(counts, self.engine.has_hinge)]
+
+    def advance(self, torques) -> None:
+        eng = self.engine
+        tq = np.clip(np.asarray(torques, float), -self.params.tau_max, self.params.tau_max)
+        self.rec.add(eng.t, eng.positions(), eng.dtheta(), tq)
+        eng.step(tq)
+
+
+@dataclass
+class RunResult:
+    summary: dict
+    recording: Recording
+    error: Optional[str] = None
+
+
+def observables(scn: Scenario, rec: Recording) -> dict:
+    if not rec.t:
+        return {}
+    tr = rec.trajectory(scn.chain.chain_direction)
+    if scn.analysis == 'truss':
+        return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
+                                 scn.chain.ko)
+    return generic_observables(tr)
+
+
+def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None) -> RunResult:
+    loop = TickLoop(scn)
+    t0 = time.perf_counter()
+    error = None
+    try:
+        for n in range(loop.n_ticks):
+            loop.apply_schedule()
+            dth = loop.quantised_dtheta(loop.encoder_counts())
+            torques, _ = chain_torques(dth, loop.engine.has_hinge, loop.ko, loop.tau_max,
+                                       loop.digital_stiffness, loop.enabled)
+            loop.advance(torques)
+            if progress and (n % 100 == 0 or n == loop.n_ticks - 1):
+                progress(n + 1, loop.n_ticks)
+    except SimulationDiverged as exc:
+        error = str(exc)
+    wall = time.perf_counter() - t0
+    summary = {'scenario': scn.name, 'transport': 'local', 'clock': 'lockstep',
+               'sim_time_s': loop.engine.t, 'wall_time_s': wall, 'ticks': loop.engine.tick,
+               'n_vertices': scn.chain.n_vertices, 'kicks': loop.kicks_applied,
+               'integrator_steps': loop.engine.stats.steps}
+    summary.update(observables(scn, loop.rec))
+    if error:
+        summary['error'] = error
+    return RunResult(summary, loop.rec, error)
+
+
+def final_angles(rec: Recording) -> list[float]:
+    return [float(a) for a in rec.dtheta[-1]] if rec.dtheta else []
+
+
+__all__ = ['TickLoop', 'Recording', 'RunResult', 'run_local', 'observables', 'final_angles', 'math']

@@ -1,0 +1,245 @@
+"""Scenarios: a YAML file per experiment, every parameter in SI units, validated before a run.
+
+A scenario file looks like::
+
+    name: truss
+    description: odd von Mises truss, Fig. 3
+    parameters:            # any ChainParams field, plus the run fields below
+      n_vertices: 4
+      material: silicone   # preset: sets hinge_stiffness and hinge_damping unless given
+      strain: 0.04
+      ko: 6.0e-3
+      duration: 20.0       # [s] simulated time
+    schedule:              # optional: timed kicks and parameter changes (paper protocol)
+      - {t: 1.0, kick: {vertex: 1, mode: displacement, dx: 0.0, dy: 1.0e-4}}
+      - {t: 10.0, set: {ko: 8.0e-3}}
+    analysis: truss        # which observables the run reports
+
+``--set key=value`` overrides any parameter (SI units). An unknown key, a value of the wrong type
+or one out of range is refused with the field, the value and the reason.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sim_bridge.physics.params import ChainParams, ParameterError, material
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / 'scenarios'
+
+#: Run-level parameters (not part of the physics).
+RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
+    'duration': (float, 10.0, 'simulated time [s], > 0'),
+    'material': (str, '', 'hinge material preset'),
+    'disabled_vertices': (list, [], 'vertex indices whose motors are off'),
+    'initial_kick': (float, 0.0, 'transverse displacement [m] of the middle vertex at t = 0 (breaks symmetry)'),
+    'encoder_counts': (int, 4096, 'encoder counts per revolution (12-bit absolute encoder = 4096)'),
+    'watchdog_timeout': (float, 0.05, 'motor command age [s] after which the bridge zeroes a torque'),
+    'tick_timeout': (float, 2.0, 'lockstep: how long [s] the bridge waits for the torques of a tick'),
+    'respawn': (bool, False, 'the launcher respawns a vertex process that dies'),
+    'seed': (int, 0, 'random seed (noise, perturbations)'),
+    'analysis': (str, 'generic', 'which observables the run reports'),
+}
+
+_CHAIN_FIELDS = {f.name: f for f in dataclasses.fields(ChainParams)}
+SCHEDULE_ACTIONS = ('kick', 'set')
+SCHEDULE_SET_KEYS = ('ko', 'strain', 'digital_stiffness', 'tau_max')
+
+
+@dataclass
+class ScheduleEvent:
+    t: float
+    kind: str                  # 'kick' | 'set'
+    args: dict[str, Any]
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    chain: ChainParams
+    run: dict[str, Any]
+    schedule: list[ScheduleEvent] = field(default_factory=list)
+    source: str = ''
+
+    @property
+    def duration(self) -> float:
+        return float(self.run['duration'])
+
+    @property
+    def analysis(self) -> str:
+        return str(self.run['analysis'])
+
+    def all_parameters(self) -> dict[str, Any]:
+        """Every parameter of the run, for metadata and JSON output."""
+        out = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self.chain).items()}
+        out.update(self.run)
+        return out
+
+
+def _coerce(key: str, value: Any, kind: type) -> Any:
+    """Convert a YAML or --set value to the field's type, or say why not."""
+    if isinstance(value, str) and kind is not str:
+        try:
+            value = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ParameterError(f'{key} = {value!r} is not allowed: cannot be parsed')
+    try:
+        if kind is bool:
+            if isinstance(value, bool):
+                return value
+            raise TypeError
+        if kind is int:
+            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
+                raise TypeError
+            return int(value)
+        if kind is float:
+            if isinstance(value, bool):
+                raise TypeError
+            v = float(value)
+            return v
+        if kind in (list, tuple):
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                raise TypeError
+            return list(value) if kind is list else tuple(float(x) for x in value)
+        if kind is str:
+            return str(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{key} = {value!r} is not allowed: expected {kind.__name__}')
+    return value
+
+
+def _field_kind(name: str) -> type:
+    f = _CHAIN_FIELDS[name]
+    ann = str(f.type)
+    if ann.startswith('int'):
+        return int
+    if ann.startswith('bool'):
+        return bool
+    if ann.startswith('str'):
+        return str
+    if ann.startswith('tuple'):
+        return tuple
+    if ann.startswith('list'):
+        return list
+    if 'Sequence' in ann:        # float | Sequence[float]: per-hinge values allowed
+        return object
+    return float
+
+
+def allowed_keys() -> list[str]:
+    return sorted(list(_CHAIN_FIELDS) + list(RUN_FIELDS))
+
+
+def build(name: str, description: str, parameters: dict[str, Any], schedule: list | None = None,
+          source: str = '') -> Scenario:
+    params = dict(parameters or {})
+    unknown = [k for k in params if k not in _CHAIN_FIELDS and k not in RUN_FIELDS]
+    if unknown:
+        raise ParameterError(f'{unknown[0]} = {params[unknown[0]]!r} is not allowed: unknown parameter '
+                             f'(known: {", ".join(allowed_keys())})')
+    run = {k: d for k, (_, d, _) in RUN_FIELDS.items()}
+    for k in RUN_FIELDS:
+        if k in params:
+            run[k] = _coerce(k, params.pop(k), RUN_FIELDS[k][0])
+    chain_kw: dict[str, Any] = {}
+    if run['material']:
+        chain_kw.update(material(run['material']))
+    for k, v in params.items():
+        kind = _field_kind(k)
+        if kind is object:
+            if isinstance(v, str):
+                v = yaml.safe_load(v)
+            chain_kw[k] = [float(x) for x in v] if isinstance(v, (list, tuple)) else _coerce(k, v, float)
+        else:
+            chain_kw[k] = _coerce(k, v, kind)
+    chain = ChainParams(**chain_kw).validate()
+    d = run['duration']
+    if not (isinstance(d, float) and math.isfinite(d) and d > 0):
+        raise ParameterError(f'duration = {d!r} is not allowed: {RUN_FIELDS["duration"][2]}')
+    for i in run['disabled_vertices']:
+        if not (isinstance(i, int) and 0 <= i < chain.n_vertices):
+            raise ParameterError(f'disabled_vertices = {run["disabled_vertices"]!r} is not allowed: '
+                                 f'indices in [0, {chain.n_vertices - 1}]')
+    for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9)):
+        if not run[key] >= lo or not math.isfinite(run[key]):
+            raise ParameterError(f'{key} = {run[key]!r} is not allowed: must be >= {lo}')
+    events = [_event(i, e, chain, d) for i, e in enumerate(schedule or [])]
+    events.sort(key=lambda e: e.t)
+    return Scenario(name, description, chain, run, events, source)
+
+
+def _event(i: int, raw: Any, chain: ChainParams, duration: float) -> ScheduleEvent:
+    where = f'schedule[{i}]'
+    if not isinstance(raw, dict) or 't' not in raw:
+        raise ParameterError(f'{where} = {raw!r} is not allowed: a mapping with t and one of {SCHEDULE_ACTIONS}')
+    t = _coerce(f'{where}.t', raw['t'], float)
+    if not (math.isfinite(t) and 0 <= t <= duration):
+        raise ParameterError(f'{where}.t = {t!r} is not allowed: must be in [0, duration = {duration}] s')
+    kinds = [k for k in raw if k in SCHEDULE_ACTIONS]
+    if len(kinds) != 1 or set(raw) - {'t', *SCHEDULE_ACTIONS}:
+        raise ParameterError(f'{where} = {raw!r} is not allowed: exactly one of {SCHEDULE_ACTIONS} besides t')
+    kind = kinds[0]
+    args = dict(raw[kind] or {})
+    if kind == 'kick':
+        v = args.get('vertex')
+        if not (isinstance(v, int) and 0 <= v < chain.n_vertices):
+            raise ParameterError(f'{where}.kick.vertex = {v!r} is not allowed: in [0, {chain.n_vertices - 1}]')
+        mode = args.get('mode', 'displacement')
+        if mode not in ('impulse', 'displacement'):
+            raise ParameterError(f"{where}.kick.mode = {mode!r} is not allowed: 'impulse' or 'displacement'")
+        args = {'vertex': v, 'mode': mode, 'dx': _coerce(f'{where}.kick.dx', args.get('dx', 0.0), float),
+                'dy': _coerce(f'{where}.kick.dy', args.get('dy', 0.0), float)}
+    else:
+        for k in args:
+            if k not in SCHEDULE_SET_KEYS:
+                raise ParameterError(f'{where}.set.{k} = {args[k]!r} is not allowed: settable keys are '
+                                     f'{SCHEDULE_SET_KEYS}')
+            args[k] = _coerce(f'{where}.set.{k}', args[k], float)
+        chain.replace(**args).validate()
+    return ScheduleEvent(t, kind, args)
+
+
+def list_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml'))
+
+
+def load(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a scenario by name (shipped) or path (user file) and apply ``--set`` overrides."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = SCENARIO_DIR / f'{name_or_path}.yaml'
+    if not path.is_file():
+        raise ParameterError(f'scenario = {name_or_path!r} is not allowed: no such scenario file '
+                             f'(shipped: {", ".join(list_scenarios())})')
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'scenario file {path} is not valid YAML: {exc}'.splitlines()[0])
+    if not isinstance(raw, dict):
+        raise ParameterError(f'scenario file {path} is not allowed: must be a mapping')
+    extra = set(raw) - {'name', 'description', 'parameters', 'schedule', 'paper'}
+    if extra:
+        key = sorted(extra)[0]
+        raise ParameterError(f'{key} = {raw[key]!r} is not allowed: unknown top-level key '
+                             '(name, description, paper, parameters, schedule)')
+    params = dict(raw.get('parameters') or {})
+    params.update(overrides or {})
+    return build(str(raw.get('name', path.stem)), str(raw.get('description', '')), params,
+                 raw.get('schedule') or [], str(path))
+
+
+def parse_set(items: list[str]) -> dict[str, str]:
+    """Parse ``--set key=value`` items."""
+    out: dict[str, str] = {}
+    for item in items:
+        if '=' not in item:
+            raise ParameterError(f'--set {item!r} is not allowed: expected key=value')
+        k, v = item.split('=', 1)
+        out[k.strip()] = v.strip()
+    return out

@@ -1,0 +1,198 @@
+"""Our own launcher (there is no launch_ros wheel): one OS process per node, supervised.
+
+* Each node is started with ``subprocess.Popen`` in its own session, with one log file per node
+  (``LOG_DIR/<name>.log``), and ``PR_SET_PDEATHSIG`` so that it dies with the launcher even if the
+  launcher itself is killed with SIGKILL: no process outlives the launcher.
+* ``ready`` means the DDS graph shows every node (queried through a private rclpy context).
+* SIGINT/SIGTERM received by the launcher are forwarded to every node; after a grace period the
+  rest get SIGTERM, then SIGKILL.
+* A node that exits while it should be running either is respawned (``respawn=True``) or stops
+  the whole group; the launcher then returns a non-zero exit code and names the node.
+* A node marked ``main`` ends the run when it exits with code 0 (the bridge, when its scenario is
+  done): the others are stopped and the launch succeeds.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:          # runs in the child between fork and exec
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except OSError:
+        pass
+
+
+@dataclass
+class NodeSpec:
+    name: str                      # fully qualified ROS node name, e.g. /chain/v03
+    cmd: list[str]
+    respawn: bool = False
+    main: bool = False             # its clean exit ends the launch successfully
+    env: dict[str, str] = field(default_factory=dict)
+
+
+class LaunchError(RuntimeError):
+    def __init__(self, message: str, node: str = '', code: int = 1):
+        super().__init__(message)
+        self.node = node
+        self.code = code
+
+
+@dataclass
+class _Proc:
+    spec: NodeSpec
+    popen: subprocess.Popen
+    log: Path
+    respawns: int = 0
+
+
+class Launcher:
+    def __init__(self, specs: list[NodeSpec], log_dir: Path, graph_timeout: float = 60.0,
+                 poll: float = 0.02, say: Callable[[str], None] | None = None):
+        self.specs = specs
+        self.log_dir = Path(log_dir)
+        self.graph_timeout = graph_timeout
+        self.poll = poll
+        self.say = say or (lambda s: print(s, file=sys.stderr, flush=True))
+        self.procs: dict[str, _Proc] = {}
+        self._signal: Optional[int] = None
+        self.events: list[str] = []
+        self.ready_time: Optional[float] = None
+
+    # ------------------------------------------------------------ processes
+    def _start(self, spec: NodeSpec, respawns: int = 0) -> _Proc:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log = self.log_dir / (spec.name.strip('/').replace('/', '_') + '.log')
+        fh = open(log, 'a')
+        env = dict(os.environ)
+        env.update(spec.env)
+        p = subprocess.Popen(spec.cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                             start_new_session=True, preexec_fn=_die_with_parent)
+        fh.close()
+        proc = _Proc(spec, p, log, respawns)
+        self.procs[spec.name] = proc
+        return proc
+
+    def pids(self) -> dict[str, int]:
+        return {name: pr.popen.pid for name, pr in self.procs.items()}
+
+    def _signal_all(self, sig: int) -> None:
+        for pr in self.procs.values():
+            if pr.popen.poll() is None:
+                try:
+                    os.killpg(pr.popen.pid, sig)
+                except ProcessLookupError:
+                    pass
+
+    def stop(self, grace: float = 1.0) -> None:
+        """SIGINT everyone, then SIGTERM, then SIGKILL; reap every process."""
+        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 1.0), (signal.SIGKILL, 1.0)):
+            self._signal_all(sig)
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and any(pr.popen.poll() is None for pr in self.procs.values()):
+                time.sleep(0.02)
+        for pr in self.procs.values():
+            try:
+                pr.popen.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                pass
+
+    # ------------------------------------------------------------ graph
+    def wait_for_graph(self) -> None:
+        """Block until every node is on the DDS graph (or a node dies, or the timeout passes)."""
+        import rclpy
+        from rclpy.context import Context
+        ctx = Context()
+        rclpy.init(context=ctx, args=['--ros-args', '--disable-rosout-logs', '--log-level', 'error'])
+        try:
+            node = rclpy.create_node('oddchain_launcher', context=ctx, enable_rosout=False,
+                                     start_parameter_services=False)
+            want = {s.name for s in self.specs}
+            deadline = time.monotonic() + self.graph_timeout
+            while True:
+                self._check_children(during_start=True)
+                names = {(ns.rstrip('/') + '/' + n) if ns != '/' else '/' + n
+                         for n, ns in node.get_node_names_and_namespaces()}
+                missing = want - names
+                if not missing:
+                    break
+                if time.monotonic() > deadline:
+                    raise LaunchError(f'not on the DDS graph after {self.graph_timeout:.0f} s: '
+                                      f'{", ".join(sorted(missing))}', node=sorted(missing)[0])
+                time.sleep(0.05)
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+
+    # ------------------------------------------------------------ supervision
+    def _check_children(self, during_start: bool = False) -> Optional[str]:
+        """Respawn or fail on an unexpected exit; return the main node's name when it finished cleanly."""
+        for name, pr in list(self.procs.items()):
+            rc = pr.popen.poll()
+            if rc is None:
+                continue
+            if pr.spec.main and rc == 0 and not during_start:
+                return name
+            if pr.spec.respawn and self._signal is None:
+                self.events.append(f'respawned {name} (exit {rc})')
+                self.say(f'[launcher] {name} exited with {_describe(rc)}; respawning')
+                self._start(pr.spec, pr.respawns + 1)
+                continue
+            raise LaunchError(f'node {name} (pid {pr.popen.pid}) died with {_describe(rc)}; '
+                              f'log: {pr.log}', node=name, code=3)
+        return None
+
+    def _on_signal(self, signum, _frame) -> None:
+        self._signal = signum
+
+    def run(self, on_ready: Callable[['Launcher'], None] | None = None,
+            timeout: Optional[float] = None) -> int:
+        """Start, wait for the graph, supervise. Returns 0 when the main node finished cleanly."""
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for spec in self.specs:
+                self._start(spec)
+            self.wait_for_graph()
+            self.ready_time = time.monotonic()
+            self.say(f'[launcher] ready: {len(self.specs)} nodes on the DDS graph')
+            if on_ready:
+                on_ready(self)
+            t_end = None if timeout is None else time.monotonic() + timeout
+            while True:
+                if self._signal is not None:
+                    name = signal.Signals(self._signal).name
+                    self.say(f'[launcher] {name} received: stopping {len(self.procs)} nodes')
+                    return 128 + self._signal
+                if self._check_children() is not None:
+                    return 0
+                if t_end is not None and time.monotonic() > t_end:
+                    raise LaunchError(f'launch timed out after {timeout:.0f} s', code=4)
+                time.sleep(self.poll)
+        except LaunchError as exc:
+            self.say(f'[launcher] error: {exc}')
+            self.failed_node = exc.node
+            return exc.code
+        finally:
+            self.stop()
+            for s, h in old.items():
+                signal.signal(s, h)
+
+
+def _describe(rc: int) -> str:
+    if rc < 0:
+        try:
+            return f'signal {signal.Signals(-rc).name}'
+        except ValueError:
+            return f'signal {-rc}'
+    return f'exit code {rc}'

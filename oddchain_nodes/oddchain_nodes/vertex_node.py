@@ -1,0 +1,186 @@
+"""One motorised vertex of the chain, as its ESP32 runs it: one process, one node.
+
+Data flow per control tick (DESIGN.md):
+  /chain/vNN/encoder (from the bridge) -> publish /chain/vNN/angle (to both neighbours)
+  neighbours' /chain/v(NN+-1)/angle    -> torque law (sim_bridge.torque_law.odd_torque)
+                                        -> /chain/vNN/torque (to the bridge's motor model)
+
+The vertex is driven by the arrival of its encoder reading (the ESP32 sampling loop), not by an
+rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to one period of delay.
+* lockstep: the torque for tick n is computed once the vertex has its own reading for tick n and
+  both neighbours' angles for tick n. A neighbour silent for longer than ``neighbor_timeout``
+  (checked when the next reading arrives, or by a slow 10 Hz watchdog timer) counts as missing,
+  dtheta = 0, the paper's rule for a missing neighbour.
+* realtime: the torque is computed at once from the newest neighbour angles received.
+
+Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
+tau_max, digital_stiffness, enabled, has_hinge, control_rate, theta0, clock, neighbor_timeout.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rcl_interfaces.msg import SetParametersResult
+
+from oddchain_msgs.msg import EncoderReading, TorqueCommand, VertexAngle
+from sim_bridge.torque_law import odd_torque
+from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
+
+
+class VertexNode(Node):
+    def __init__(self) -> None:
+        super().__init__('vertex')
+        self.index = self.declare_parameter('index', 0).value
+        self.n_vertices = self.declare_parameter('n_vertices', 2).value
+        self.ko = self.declare_parameter('ko', 0.0).value
+        self.tau_max = self.declare_parameter('tau_max', 0.012).value
+        self.digital_stiffness = self.declare_parameter('digital_stiffness', 0.0).value
+        self.enabled = self.declare_parameter('enabled', True).value
+        self.has_hinge = self.declare_parameter('has_hinge', True).value
+        self.control_rate = self.declare_parameter('control_rate', 100.0).value
+        self.theta0 = self.declare_parameter('theta0', math.pi).value
+        self.clock_mode = self.declare_parameter('clock', 'lockstep').value
+        self.neighbor_timeout = self.declare_parameter('neighbor_timeout', 0.5).value
+        # Neighbours that share an angle (those with a hinge); [-1] = both adjacent indices.
+        neighbors = list(self.declare_parameter('neighbors', [-1]).value)
+        self._validate()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        qos = control_qos(self.clock_mode)
+        self._angle_pub = self.create_publisher(VertexAngle, angle_topic(self.index), qos)
+        self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), qos)
+        self.create_subscription(EncoderReading, encoder_topic(self.index), self._on_encoder, qos)
+        if neighbors == [-1]:
+            neighbors = [self.index - 1, self.index + 1]
+        self._neighbors = [j for j in neighbors if 0 <= j < self.n_vertices and abs(j - self.index) == 1]
+        # Latest angle per neighbour: tick -> deviation (lockstep keeps a few ticks), and arrival time.
+        self._nb_angles: dict[int, dict[int, float]] = {j: {} for j in self._neighbors}
+        self._nb_latest: dict[int, tuple[int, float, float]] = {}     # j -> (tick, deviation, wall time)
+        for j in self._neighbors:
+            self.create_subscription(VertexAngle, angle_topic(j), self._on_angle, qos)
+        self._pending = None          # (tick, stamp, own deviation, wall time received) in lockstep
+        self.commands = 0
+        if self.clock_mode == 'lockstep':
+            self.create_timer(0.1, self._on_watchdog)
+
+    # ------------------------------------------------------------ parameters
+    def _validate(self) -> None:
+        if self.clock_mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
+        if not (0 <= self.index < self.n_vertices):
+            raise ValueError(f'index = {self.index} is not allowed: must be in [0, {self.n_vertices - 1}]')
+        for name in ('ko', 'tau_max', 'digital_stiffness', 'control_rate', 'theta0'):
+            v = float(getattr(self, name))
+            if not math.isfinite(v):
+                raise ValueError(f'{name} = {v} is not allowed: must be finite')
+        if self.tau_max <= 0 or self.control_rate <= 0:
+            raise ValueError('tau_max and control_rate must be > 0')
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name in ('ko', 'tau_max', 'digital_stiffness', 'theta0', 'control_rate', 'neighbor_timeout'):
+                v = float(p.value)
+                if not math.isfinite(v) or (p.name in ('tau_max', 'control_rate') and v <= 0):
+                    return SetParametersResult(successful=False, reason=f'{p.name} = {v} is not allowed')
+                setattr(self, p.name, v)
+            elif p.name in ('enabled', 'has_hinge'):
+                setattr(self, p.name, bool(p.value))
+            elif p.name in ('index', 'n_vertices', 'clock'):
+                return SetParametersResult(successful=False, reason=f'{p.name} cannot change at run time')
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------ callbacks
+    def _on_encoder(self, msg: EncoderReading) -> None:
+        dev = msg.angle - self.theta0
+        out = VertexAngle()
+        out.stamp = msg.stamp
+        out.tick = msg.tick
+        out.vertex = self.index
+        out.angle = msg.angle
+        out.deviation = dev
+        self._angle_pub.publish(out)
+        if self.clock_mode == 'realtime':
+            self._command(msg.tick, msg.stamp, dev, {j: v[1] for j, v in self._nb_latest.items()})
+        else:
+            self._pending = (msg.tick, msg.stamp, dev, time.monotonic())
+            self._try_lockstep()
+
+    def _on_angle(self, msg: VertexAngle) -> None:
+        j = int(msg.vertex)
+        if j not in self._nb_angles:
+            return
+        self._nb_latest[j] = (int(msg.tick), float(msg.deviation), time.monotonic())
+        if self.clock_mode == 'lockstep':
+            book = self._nb_angles[j]
+            book[int(msg.tick)] = float(msg.deviation)
+            if len(book) > 64:
+                for t in sorted(book)[:-32]:
+                    del book[t]
+            self._try_lockstep()
+
+    def _on_watchdog(self) -> None:
+        if self._pending is not None:
+            self._try_lockstep()
+
+    def _try_lockstep(self) -> None:
+        if self._pending is None:
+            return
+        tick, stamp, dev, t_recv = self._pending
+        now = time.monotonic()
+        values = {}
+        for j in self._neighbors:
+            book = self._nb_angles[j]
+            if tick in book:
+                values[j] = book[tick]
+                continue
+            last = self._nb_latest.get(j)
+            silent_since = last[2] if last is not None else t_recv
+            if now - max(silent_since, t_recv) < self.neighbor_timeout:
+                return                 # wait for this neighbour
+            values[j] = 0.0            # missing neighbour: dtheta = 0 (paper's end rule)
+        self._pending = None
+        self._command(tick, stamp, dev, values)
+        for j in self._neighbors:
+            book = self._nb_angles[j]
+            for t in [t for t in book if t <= tick]:
+                del book[t]
+
+    def _command(self, tick: int, stamp, dev: float, nb: dict[int, float]) -> None:
+        if not self.enabled or not self.has_hinge:
+            return
+        prev = nb.get(self.index - 1, 0.0)
+        nxt = nb.get(self.index + 1, 0.0)
+        torque, saturated = odd_torque(prev, dev, nxt, self.ko, self.tau_max, self.digital_stiffness, True)
+        msg = TorqueCommand()
+        msg.stamp = stamp
+        msg.tick = tick
+        msg.vertex = self.index
+        msg.torque = torque
+        msg.saturated = saturated
+        self._torque_pub.publish(msg)
+        self.commands += 1
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = VertexNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,306 @@
+"""The bridge: the real world of the emulated chain, a thin ROS shell around the physics engine.
+
+Per control tick it publishes every hinged vertex's encoder reading (quantised like a real absolute
+encoder), collects the motor torques, integrates the chain with zero-order hold and publishes the
+ground-truth state and /clock. The world's side of a tick (schedule, quantisation, clamping,
+recording) is the same :class:`oddchain_nodes.core.local_run.TickLoop` that the local transport uses,
+so a lockstep DDS run reproduces the local run exactly.
+
+* lockstep: tick n -> n+1 only once every enabled vertex has answered for tick n; a vertex that does
+  not answer within ``tick_timeout`` is counted (tick_timeouts), its motor torque is zeroed (a
+  watchdog event) and it is not waited for again until it answers (a respawned vertex rejoins).
+* realtime: wall-clock ticks at 1/control_period; a vertex whose last command is older than
+  ``watchdog_timeout`` gets torque 0 (watchdog event). Latency = receipt time of a torque - stamp of
+  the encoder reading it was computed from; torques take effect at the next physics tick.
+* Incoming torques are clamped to +-tau_max, non-finite ones and ones naming another vertex are
+  dropped; each kind is counted and logged once.
+
+Parameters: scenario (name or path), overrides_file (JSON of --set values), clock, result_path,
+start_timeout. At the end the bridge writes ``result_path`` (JSON) and ``result_path``.npz (the
+recorded trajectory), then exits 0.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand
+from oddchain_msgs.srv import Kick
+from sim_bridge.encoder import counts_to_angle
+from sim_bridge.physics import SimulationDiverged
+from sim_bridge.topics import (KICK_SERVICE, STATE_TOPIC, angle_topic, control_qos, encoder_topic,
+                               state_qos, torque_topic)
+
+
+def _time_msg(seconds: float) -> Time:
+    sec = math.floor(seconds)
+    return Time(sec=int(sec), nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+
+
+def _seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class BridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__('bridge', namespace='/chain')
+        # Imported here: the scenario core lives in oddchain_nodes (pure, no ROS).
+        from oddchain_nodes.core.local_run import TickLoop
+        from oddchain_nodes.core.scenario import load
+
+        scenario = self.declare_parameter('scenario', 'truss').value
+        ov_file = self.declare_parameter('overrides_file', '').value
+        overrides = json.loads(Path(ov_file).read_text()) if ov_file else {}
+        self.clock_mode = self.declare_parameter('clock', 'lockstep').value
+        self.result_path = self.declare_parameter('result_path', '').value
+        self.start_timeout = self.declare_parameter('start_timeout', 60.0).value
+        if self.clock_mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
+        self.scn = load(scenario, overrides)
+        self.loop = TickLoop(self.scn)
+        p = self.scn.chain
+        self.n = p.n_vertices
+        self.tau_max = p.tau_max
+        self.hinged = [i for i in range(self.n) if self.loop.engine.has_hinge[i]]
+        self.enabled = [i for i in range(self.n) if self.loop.enabled[i]]
+        qos = control_qos(self.clock_mode)
+        self._enc_pub = {i: self.create_publisher(EncoderReading, encoder_topic(i), qos) for i in self.hinged}
+        for i in range(self.n):
+            self.create_subscription(TorqueCommand, torque_topic(i), lambda m, i=i: self._on_torque(i, m), qos)
+        self._state_pub = self.create_publisher(ChainState, STATE_TOPIC, state_qos())
+        self._clock_pub = self.create_publisher(Clock, '/clock', state_qos())
+        self.create_service(Kick, KICK_SERVICE, self._on_kick)
+        self.torque = np.zeros(self.n)
+        self.last_cmd = {i: None for i in self.enabled}      # wall time of the last valid command
+        self._tick_torques: dict[int, float] = {}
+        self.current_tick = 0
+        self.absent: set[int] = set()
+        self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
+                       'watchdog_events': 0, 'kicks': 0}
+        self._logged: set[str] = set()
+        self.latencies: list[float] = []
+        self._watchdog_zeroed: set[int] = set()
+
+    # ------------------------------------------------------------ incoming
+    def _once(self, kind: str, text: str) -> None:
+        if kind not in self._logged:
+            self._logged.add(kind)
+            self.get_logger().warning(text + ' (logged once; counted)')
+
+    def _on_torque(self, topic_vertex: int, msg: TorqueCommand) -> None:
+        v = int(msg.vertex)
+        if v != topic_vertex or v not in self.last_cmd:
+            self.counts['unknown_vertex'] += 1
+            self._once('unknown', f'dropped a torque from unknown vertex {v} on {torque_topic(topic_vertex)}')
+            return
+        tau = float(msg.torque)
+        if not math.isfinite(tau):
+            self.counts['non_finite'] += 1
+            self._once('nan', f'dropped a non-finite torque from vertex {v}')
+            return
+        if abs(tau) > self.tau_max:
+            self.counts['clamped'] += 1
+            self._once('clamp', f'clamped torque {tau:.4g} N m from vertex {v} to +-{self.tau_max} N m')
+            tau = math.copysign(self.tau_max, tau)
+        now = time.time()
+        self.last_cmd[v] = now
+        if v in self.absent:
+            self.absent.discard(v)
+            self.get_logger().info(f'vertex {v} answers again: rejoined')
+        if self.clock_mode == 'lockstep':
+            if int(msg.tick) == self.current_tick:
+                self._tick_torques[v] = tau
+            else:
+                self.counts['stale'] += 1
+        else:
+            self.latencies.append(now - _seconds(msg.stamp))
+            self.torque[v] = tau
+            self._watchdog_zeroed.discard(v)
+
+    def _on_kick(self, req: Kick.Request, resp: Kick.Response) -> Kick.Response:
+        mode = {Kick.Request.IMPULSE: 'impulse', Kick.Request.DISPLACEMENT: 'displacement'}.get(req.mode)
+        try:
+            if mode is None:
+                raise ValueError(f'mode = {req.mode} is not allowed: IMPULSE (0) or DISPLACEMENT (1)')
+            self.loop.engine.kick(int(req.vertex), mode, float(req.dx), float(req.dy))
+            self.counts['kicks'] += 1
+            resp.accepted = True
+        except ValueError as exc:
+            resp.accepted, resp.message = False, str(exc)
+        return resp
+
+    # ------------------------------------------------------------ outgoing
+    def _publish_encoders(self, tick: int, stamp: Time) -> None:
+        counts = self.loop.encoder_counts()
+        for i in self.hinged:
+            m = EncoderReading()
+            m.stamp = stamp
+            m.tick = tick
+            m.vertex = i
+            m.raw_counts = counts[i]
+            m.angle = counts_to_angle(counts[i], self.loop.cpr)
+            self._enc_pub[i].publish(m)
+
+    def _publish_state(self, stamp: Time) -> None:
+        eng = self.loop.engine
+        pos = eng.positions()
+        vel = eng.velocities()
+        m = ChainState()
+        m.stamp = stamp
+        m.sim_time = eng.t
+        m.tick = eng.tick
+        m.x, m.y = pos[:, 0].tolist(), pos[:, 1].tolist()
+        m.vx, m.vy = vel[:, 0].tolist(), vel[:, 1].tolist()
+        m.angles = eng.angles().tolist()
+        m.torques = self.loop.rec.torques[-1].tolist() if self.loop.rec.torques else [0.0] * self.n
+        self._state_pub.publish(m)
+        self._clock_pub.publish(Clock(clock=_time_msg(eng.t)))
+
+    # ------------------------------------------------------------ run
+    def wait_for_graph(self, executor) -> bool:
+        """Wait until every vertex's topics are matched, so no tick-0 message is lost."""
+        deadline = time.monotonic() + self.start_timeout
+        hinged = set(self.hinged)
+        while time.monotonic() < deadline:
+            ok = all(self.count_subscribers(encoder_topic(i)) >= 1 for i in self.hinged)
+            ok = ok and all(self.count_publishers(torque_topic(i)) >= 1 for i in self.enabled)
+            for i in self.hinged:
+                need = sum(1 for j in (i - 1, i + 1) if j in hinged)
+                ok = ok and self.count_publishers(angle_topic(i)) >= 1 and self.count_subscribers(angle_topic(i)) >= need
+            if ok:
+                t_end = time.monotonic() + 0.3        # let the matched endpoints finish their handshake
+                while time.monotonic() < t_end:
+                    executor.spin_once(timeout_sec=0.05)
+                return True
+            executor.spin_once(timeout_sec=0.05)
+        return False
+
+    def run(self, executor) -> dict:
+        if not self.wait_for_graph(executor):
+            raise RuntimeError(f'vertices did not appear on the DDS graph within {self.start_timeout} s')
+        t0 = time.perf_counter()
+        error = None
+        try:
+            if self.clock_mode == 'lockstep':
+                self._run_lockstep(executor)
+            else:
+                self._run_realtime(executor)
+        except SimulationDiverged as exc:
+            error = str(exc)
+            self.get_logger().error(error)
+        wall = time.perf_counter() - t0
+        return self._summary(wall, error)
+
+    def _run_lockstep(self, executor) -> None:
+        p = self.scn.chain
+        timeout = float(self.scn.run['tick_timeout'])
+        for n in range(self.loop.n_ticks):
+            self.loop.apply_schedule()
+            self.current_tick = n
+            self._tick_torques = {}
+            self._publish_encoders(n, _time_msg(n * p.control_period))
+            waiting = set(self.enabled) - self.absent
+            deadline = time.monotonic() + timeout
+            while not waiting.issubset(self._tick_torques):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    late = sorted(waiting - set(self._tick_torques))
+                    self.counts['tick_timeouts'] += 1
+                    for v in late:
+                        self.absent.add(v)
+                        self.counts['watchdog_events'] += 1
+                        self.get_logger().warning(f'tick {n}: no torque from vertex {v} within {timeout} s; '
+                                                  'its motor torque is zeroed until it answers')
+                    break
+                executor.spin_once(timeout_sec=min(remaining, 0.5))
+                waiting = set(self.enabled) - self.absent
+            torques = np.zeros(self.n)
+            for v, tau in self._tick_torques.items():
+                torques[v] = tau
+            self.loop.advance(torques)
+            self._publish_state(_time_msg(self.loop.engine.t))
+
+    def _run_realtime(self, executor) -> None:
+        p = self.scn.chain
+        period = p.control_period
+        wd = float(self.scn.run['watchdog_timeout'])
+        start = time.monotonic()
+        for n in range(self.loop.n_ticks):
+            self.loop.apply_schedule()
+            self._publish_encoders(n, _time_msg(time.time()))
+            deadline = start + (n + 1) * period
+            while True:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                executor.spin_once(timeout_sec=remaining)
+            now = time.time()
+            for v, last in self.last_cmd.items():
+                if (last is None or now - last > wd) and v not in self._watchdog_zeroed and n > 0:
+                    self._watchdog_zeroed.add(v)
+                    self.counts['watchdog_events'] += 1
+                    self.torque[v] = 0.0
+                    self.get_logger().warning(f'watchdog: vertex {v} silent for > {wd * 1e3:.0f} ms; torque zeroed')
+            self.loop.advance(self.torque.copy())
+            self._publish_state(_time_msg(now))
+
+    def _summary(self, wall: float, error) -> dict:
+        from oddchain_nodes.core.local_run import observables
+        eng = self.loop.engine
+        out = {'scenario': self.scn.name, 'transport': 'dds', 'clock': self.clock_mode, 'sim_time_s': eng.t,
+               'wall_time_s': wall, 'ticks': eng.tick, 'n_vertices': self.n,
+               'tick_timeouts': self.counts['tick_timeouts'], 'watchdog_events': self.counts['watchdog_events'],
+               'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale')},
+               'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps}
+        if self.clock_mode == 'realtime' and self.latencies:
+            lat = np.array(self.latencies) * 1e3
+            out['latency_ms'] = {'median': float(np.median(lat)), 'p99': float(np.percentile(lat, 99)),
+                                 'max': float(lat.max()), 'count': int(len(lat))}
+            expected = eng.tick * len(self.enabled)
+            out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
+        out.update(observables(self.scn, self.loop.rec))
+        if error:
+            out['error'] = error
+        return out
+
+    def write_result(self, summary: dict) -> None:
+        if not self.result_path:
+            return
+        path = Path(self.result_path)
+        rec = self.loop.rec
+        np.savez(str(path) + '.npz', t=np.array(rec.t), positions=np.array(rec.positions),
+                 dtheta=np.array(rec.dtheta), torques=np.array(rec.torques))
+        tmp = path.with_suffix('.tmp')
+        tmp.write_text(json.dumps(summary, indent=1))
+        tmp.replace(path)
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = BridgeNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        summary = node.run(executor)
+        node.write_result(summary)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

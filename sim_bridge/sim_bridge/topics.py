@@ -1,0 +1,47 @@
+"""QoS profiles and topic names of the emulated chain, in one place.
+
+Control loop QoS (why):
+* lockstep: RELIABLE, KEEP_LAST 50, VOLATILE. A lost encoder reading or torque would stall a tick
+  until its timeout, so delivery must be guaranteed; depth covers bursts when a process is slow.
+* realtime: BEST_EFFORT, KEEP_LAST 1, VOLATILE. A control loop wants the newest sample, never a
+  retransmitted stale one: a late angle is worth less than none (the vertex then uses the last one).
+* state and clock: RELIABLE, KEEP_LAST 10, for recorders and analysis tools.
+"""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+NAMESPACE = '/chain'
+
+
+def vertex_name(i: int) -> str:
+    return f'v{i:02d}'
+
+
+def encoder_topic(i: int) -> str:
+    return f'{NAMESPACE}/{vertex_name(i)}/encoder'
+
+
+def angle_topic(i: int) -> str:
+    return f'{NAMESPACE}/{vertex_name(i)}/angle'
+
+
+def torque_topic(i: int) -> str:
+    return f'{NAMESPACE}/{vertex_name(i)}/torque'
+
+
+STATE_TOPIC = f'{NAMESPACE}/state'
+KICK_SERVICE = f'{NAMESPACE}/kick'
+
+
+def control_qos(clock: str) -> QoSProfile:
+    if clock == 'realtime':
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def state_qos() -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
