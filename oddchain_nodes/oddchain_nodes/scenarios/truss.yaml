@@ -4,14 +4,14 @@ description: >
   Four motorised vertices (L, LC, RC, R) with silicone hinges, both ends clamped (the end vertices'
   angles are measured against the clamp bar), buckled at strain dl/(3 l0) = 0.04. Static and
   polarised below ko_c, self-snapping above (theory ko_c/B = 1/(2 sqrt 5) = 0.224 at the critical
-  exceptional point). Overdamped (mass 0): the paper's theory neglects inertia; a small substrate
-  friction (beta l0/Gamma = 0.01) lets the stiff bonds relax quasi-statically.
+  exceptional point). Overdamped (mass 0): the paper's theory neglects inertia and substrate
+  friction; the stiff, damped arms relax quasi-statically.
 parameters:
   n_vertices: 4
   material: silicone          # B = 20 mN m/rad, Gamma = 0.4 mN m s/rad
   arm_length: 0.075           # [m]
   mass: 0.0                   # overdamped
-  substrate_friction: 5.333e-5  # [N s/m] = 0.01 Gamma/l0
+  substrate_friction: 0.0     # the paper's truss theory: beta = 0 (the arms are damped springs)
   left_end: clamped
   right_end: clamped
   clamp_anchor: true

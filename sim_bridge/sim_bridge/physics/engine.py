@@ -106,6 +106,7 @@ class ChainEngine:
         self.k = params.k_bond
         self.l0 = l0
         self.beta = params.substrate_friction
+        self.c_bond = params.bond_damping_value
         self.inertial = params.mass > 0
         self.m_node = np.full(n, params.mass)
         self.theta0 = params.theta0
@@ -155,6 +156,7 @@ class ChainEngine:
         self.c[np.repeat(fixed, 2)] = X.reshape(-1)[np.repeat(fixed, 2)]
         self.q = np.zeros(self.nq)
         self.q[:self._n_free_cols] = X[self.free_nodes].reshape(-1)
+        self.project_to_arms()
         self.u = np.zeros(self.nq)
         self.t = 0.0
         self.tick = 0
@@ -278,7 +280,9 @@ class ChainEngine:
         if pr.gravity > 0 and pr.mass > 0:
             gd = np.asarray(pr.gravity_direction, float)
             F += pr.mass * pr.gravity * gd / np.linalg.norm(gd)
-        D = (G.T * self.Gam) @ G
+        bh = b / L[:, None]
+        outer = bh[:, :, None] * bh[:, None, :]
+        D = (G.T * self.Gam) @ G + self._assemble_blocks(self.c_bond * outer, n)
         if self.beta > 0:
             D[np.diag_indices(2 * n)] += self.beta
         kc_diag = np.zeros(2 * n)
@@ -320,8 +324,6 @@ class ChainEngine:
         # plus G^T C G with C = dT/d theta (hinge B and, in continuous mode, the torque law).
         H = self._phi_hessians(b, L2)
         self._geom = (b, G, n, H)
-        bh = b / L[:, None]
-        outer = bh[:, :, None] * bh[:, None, :]
         Q = self.k * (outer + (1 - self.l0 / L)[:, None, None] * (np.eye(2) - outer)) + U[:, None, None] * H
         K = self._assemble_blocks(Q, n)
         C = np.diag(self.B)
@@ -446,6 +448,8 @@ class ChainEngine:
             self.t = max(t_end, self.t)
             return
         y = self._y()
+        if not np.all(np.isfinite(y)):
+            raise SimulationDiverged(self.t, self._worst_vertex(y), 'the state is non-finite')
         x_start = self.x_flat()
         t_start = self.t
         scale = self._scale(y)
@@ -506,12 +510,46 @@ class ChainEngine:
             self.motor = np.where(self.has_hinge, t, 0.0)
         if duration is None:     # exact tick times, no accumulated rounding
             duration = (self.tick + 1) * self.p.control_period - self.t
+            if abs(duration - self.p.control_period) > 1e-9 * self.p.control_period:
+                duration = self.p.control_period     # off the tick grid (explicit durations were used)
         self.advance(duration)
         self.tick += 1
 
+    def project_to_arms(self, iterations: int = 20) -> float:
+        """Move the free coordinates (minimum-norm Gauss-Newton) until every arm has length l0.
+
+        The arms of the robot are rigid; a configuration with stretched bonds would start a stiff
+        transient of no physical meaning. Returns the largest remaining |L - l0| [m].
+        """
+        if self.nq == 0:
+            return 0.0
+        err = np.inf
+        for _ in range(iterations):
+            X = self.node_positions()
+            b, L2 = self._bonds(X)
+            L = np.sqrt(L2)
+            c = L - self.l0
+            err = float(np.max(np.abs(c)))
+            if err < 1e-13 * self.l0:
+                break
+            bh = b / L[:, None]
+            n = self.n_nodes
+            J = np.zeros((n - 1, n, 2))
+            j = np.arange(n - 1)
+            J[j, j] = -bh
+            J[j, j + 1] = bh
+            Jq = J.reshape(n - 1, 2 * n) @ self.P
+            dq = np.linalg.lstsq(Jq, -c, rcond=None)[0]
+            self.q = self.q + dq
+        return err
+
     # ---------------------------------------------------------------- perturbations and schedule
-    def kick(self, vertex: int, mode: str, dx: float, dy: float) -> None:
-        """Apply an impulse [N s] (inertial only) or a displacement [m] to one free vertex."""
+    def kick(self, vertex: int, mode: str, dx: float, dy: float, project: bool = True) -> None:
+        """Apply an impulse [N s] (inertial only) or a displacement [m] to one free vertex.
+
+        A displacement is followed by :meth:`project_to_arms` (the arms are rigid), which spreads it
+        over the neighbours; ``project=False`` keeps it local (linear-response tests).
+        """
         if not 0 <= vertex < self.p.n_vertices:
             raise ValueError(f'vertex = {vertex} is not allowed: must be in [0, {self.p.n_vertices - 1}]')
         node = int(self.vertex_node[vertex])
@@ -526,9 +564,11 @@ class ChainEngine:
                                  'use displacement')
             self.u[col] += dx / self.p.mass
             self.u[col + 1] += dy / self.p.mass
-        elif mode == 'displacement':
+        elif mode == 'displacement':       # the hand moves the vertex; the rigid arms follow
             self.q[col] += dx
             self.q[col + 1] += dy
+            if project:
+                self.project_to_arms()
         else:
             raise ValueError(f"mode = {mode!r} is not allowed: 'impulse' or 'displacement'")
 

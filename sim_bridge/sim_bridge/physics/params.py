@@ -57,6 +57,7 @@ class ChainParams:
     hinge_stiffness: float | Sequence[float] = 20e-3   # B [N m/rad]
     hinge_damping: float | Sequence[float] = 0.4e-3    # Gamma [N m s/rad]
     bond_stiffness: float = 0.0               # k [N/m]; 0 = 1000 B / l0^2 (k l0^2/B = 1000, paper SI)
+    bond_damping: float = 0.0                 # [N s/m] dashpot along each arm; 0 = automatic (see bond_damping_value)
     substrate_friction: float = 0.0           # beta [N s/m], viscous drag on every vertex
     ko: float = 0.0                           # k^o [N m/rad], non-reciprocity of every motor
     digital_stiffness: float = 0.0            # B_d [N m/rad], digital stiffness of the motors
@@ -89,6 +90,20 @@ class ChainParams:
     @property
     def k_bond(self) -> float:
         return self.bond_stiffness if self.bond_stiffness > 0 else 1000.0 * self.mean_b / self.arm_length ** 2
+
+    @property
+    def bond_damping_value(self) -> float:
+        """Damping of the stiff arm springs [N s/m].
+
+        The real arms are rigid; we model them as stiff springs (k). Undamped, those springs ring
+        (inertial) or leave stretching undamped (overdamped, a singular friction matrix when
+        beta = 0). The automatic value damps the arm mode critically (inertial, 2 sqrt(k m)) and
+        at least at Gamma/l0^2, so that arm stretching relaxes on the time scale
+        (Gamma/B) / (k l0^2/B): fast, but without microscopic steps.
+        """
+        if self.bond_damping > 0:
+            return self.bond_damping
+        return max(self.mean_gamma / self.arm_length ** 2, 2.0 * math.sqrt(self.k_bond * self.mass))
 
     @property
     def mean_b(self) -> float:
@@ -127,7 +142,7 @@ class ChainParams:
             v = _finite(name, getattr(self, name))
             _check(name, v, v > 0, 'must be > 0')
         _check('rtol', self.rtol, self.rtol <= 1e-2, 'must be in (0, 1e-2]')
-        for name in ('mass', 'bond_stiffness', 'substrate_friction', 'gravity', 'contact_stiffness',
+        for name in ('mass', 'bond_stiffness', 'bond_damping', 'substrate_friction', 'gravity', 'contact_stiffness',
                      'friction_coefficient'):
             v = _finite(name, getattr(self, name))
             _check(name, v, v >= 0, 'must be >= 0')

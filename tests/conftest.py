@@ -1,0 +1,61 @@
+"""Test harness: DDS isolation per session, helpers to wait on conditions, process-leak checks.
+
+* Every test session gets its own ROS_DOMAIN_ID (from the pid) and discovery stays on this machine
+  (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), set before anything imports rclpy.
+* ``wait_for(cond, timeout)`` polls on a steady clock: no bare sleeps in tests.
+* Integration tests are marked ``integration`` and start real processes through the launcher.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+os.environ['ROS_DOMAIN_ID'] = str(10 + os.getpid() % 150)
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+
+def wait_for(condition, timeout: float, interval: float = 0.02, what: str = 'condition'):
+    """Poll ``condition`` until it returns a truthy value; fail the test after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout} s waiting for {what}')
+        time.sleep(interval)
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:                       # a zombie is dead for our purposes
+        with open(f'/proc/{pid}/stat') as fh:
+            return fh.read().split(')')[-1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def assert_no_leftovers(pids):
+    left = [p for p in pids if pid_alive(p)]
+    assert not left, f'processes left behind: {left}'
+
+
+def oddchain(*args: str, timeout: float = 300, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run the ./oddchain CLI as a user would."""
+    e = dict(os.environ)
+    e.update(env or {})
+    return subprocess.run([str(ROOT / 'oddchain'), *args], capture_output=True, text=True, timeout=timeout, env=e)
+
+
+@pytest.fixture
+def domain_id() -> int:
+    return int(os.environ['ROS_DOMAIN_ID'])

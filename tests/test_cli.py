@@ -1,0 +1,34 @@
+"""The command line as a user meets it: help, usage errors, bad input."""
+from conftest import oddchain
+
+SUBCOMMANDS = ('run', 'analyze', 'replay', 'track', 'sweep', 'bench', 'report')
+
+
+def test_help_lists_every_subcommand():
+    r = oddchain('--help')
+    assert r.returncode == 0
+    for sub in SUBCOMMANDS:
+        assert sub in r.stdout
+
+
+def test_every_subcommand_has_help():
+    for sub in SUBCOMMANDS:
+        r = oddchain(sub, '--help')
+        assert r.returncode == 0, (sub, r.stderr)
+        assert 'usage: oddchain ' + sub in r.stdout
+
+
+def test_unknown_subcommand_and_option_exit_2():
+    r = oddchain('frobnicate')
+    assert r.returncode == 2 and 'invalid choice' in r.stderr
+    r = oddchain('run', 'truss', '--no-such-option')
+    assert r.returncode == 2 and 'unrecognized arguments' in r.stderr
+
+
+def test_bad_parameter_names_field_value_and_range():
+    r = oddchain('run', 'truss', '--transport', 'local', '--set', 'hinge_damping=-1')
+    assert r.returncode == 1
+    line = r.stderr.strip().splitlines()[-1]
+    assert 'hinge_damping' in line and '-1' in line and '>= 0' in line
+    r = oddchain('run', 'truss', '--transport', 'local', '--set', 'no_such_field=3')
+    assert r.returncode == 1 and 'no_such_field' in r.stderr and 'unknown parameter' in r.stderr

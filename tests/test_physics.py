@@ -1,0 +1,239 @@
+"""Validation of the discrete odd chain against the paper's theory (tolerances named, never loosened).
+
+Paper references: Methods Sec. 2 (odd von Mises truss: Jacobian J, CEP at ko_c/B = 1/(2 sqrt 5)),
+main text eq. (3) / SI eq. DispersionSI (one-way waves), SI Sec. 4 (discrete model).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from sim_bridge.physics import ChainEngine, ChainParams, SimulationDiverged, SingularDynamics
+from sim_bridge.torque_law import chain_torques, odd_torque
+
+B, GAMMA, L0 = 20e-3, 0.4e-3, 0.075        # silicone hinge (Fig. 3)
+TOL_ENERGY = 1e-6                          # relative energy balance (issue 3)
+TOL_EULER = 0.05                           # Euler threshold vs the truss Jacobian
+TOL_DISPERSION = 0.03                      # measured lambda(q) vs the discrete dispersion
+TOL_KO_C = 0.05                            # ko_c/B vs 1/(2 sqrt 5)
+EXPONENT, EXPONENT_TOL = 0.5, 0.1          # omega ~ (ko - ko_c)^0.5
+
+
+def truss(**kw) -> ChainParams:
+    base = dict(n_vertices=4, hinge_stiffness=B, hinge_damping=GAMMA, left_end='clamped', right_end='clamped',
+                clamp_anchor=True, strain=0.04, tau_max=10.0, substrate_friction=0.01 * GAMMA / L0, rtol=1e-6)
+    base.update(kw)
+    return ChainParams(**base)
+
+
+def linear_law(ko: float, n: int):
+    """The odd torque law without saturation, with its Jacobian (continuous-torque validation mode)."""
+    jac = np.zeros((n, n))
+    for i in range(n):
+        if i + 1 < n:
+            jac[i, i + 1] = ko
+        if i > 0:
+            jac[i, i - 1] = -ko
+
+    def law(d):
+        t = np.zeros(n)
+        t[:-1] += ko * d[1:]
+        t[1:] -= ko * d[:-1]
+        return t, jac
+    return law
+
+
+# --------------------------------------------------------------------------- torque law
+def test_torque_law_sign_saturation_and_end_rules():
+    assert odd_torque(0.1, 0.0, 0.3, ko=2.0, tau_max=1.0) == (pytest.approx(0.4), False)
+    assert odd_torque(-1.0, 0.0, 1.0, ko=2.0, tau_max=1.0) == (1.0, True)
+    assert odd_torque(0.0, 0.2, 0.0, ko=0.0, tau_max=1.0, digital_stiffness=2.0)[0] == pytest.approx(0.4)
+    assert odd_torque(0.1, 0.0, 0.3, ko=2.0, tau_max=1.0, enabled=False) == (0.0, False)
+    tq, _ = chain_torques([0.5, 0.1, 0.2, 0.5], [False, True, True, False], 1.0, 10.0)
+    # paper Methods "Buckled chain": tau_1 = 0, tau_2 = ko dtheta_3, tau_{N-1} = -ko dtheta_{N-2}, tau_N = 0
+    assert tq == [0.0, pytest.approx(0.2), pytest.approx(-0.1), 0.0]
+
+
+# --------------------------------------------------------------------------- energetics
+def test_energy_balance_passive_chain():
+    """ko = 0: no power input, and E(0) - E(T) equals the integral of Gamma dtheta_dot^2 + beta v^2."""
+    p = truss(strain=0.04, ko=0.0, rtol=1e-9, control_period=0.0005)
+    eng = ChainEngine(p)
+    eng.kick(1, 'displacement', 0.0, 2e-3)
+    eng.step(np.zeros(4), duration=0.01)       # the kick's fast initial transient, not resolved by the samples
+    e0 = eng.energy()
+    n = 400                                  # 0.2 s = 10 Gamma/B, Simpson on n intervals
+    rates = []
+    for i in range(n + 1):
+        diss, power_in = eng.rates()
+        assert power_in == 0.0
+        rates.append(diss)
+        if i < n:
+            eng.step(np.zeros(4))
+    rates = np.array(rates)
+    h = p.control_period
+    integral = h / 3 * (rates[0] + rates[-1] + 4 * rates[1:-1:2].sum() + 2 * rates[2:-1:2].sum())
+    de = e0 - eng.energy()
+    assert de > 0
+    assert abs(de - integral) / de < TOL_ENERGY, (de, integral)
+
+
+def test_motor_does_work_when_odd():
+    eng = ChainEngine(truss(ko=0.3 * B))
+    eng.kick(1, 'displacement', 0.0, 1e-3)
+    tq, _ = chain_torques(list(eng.dtheta()), eng.has_hinge, 0.3 * B, 10.0)
+    eng.motor = np.array(tq)
+    assert eng.rates()[1] != 0.0
+
+
+# --------------------------------------------------------------------------- Euler buckling
+def _growth_rate_of_theta_s(strain: float) -> float:
+    p = truss(strain=0.0, ko=0.0, rtol=1e-8)
+    eng = ChainEngine(p)
+    eng.set_strain(strain)
+    # relax the bonds of the straight compressed chain, then seed a tiny symmetric deflection
+    for _ in range(20):
+        eng.step(np.zeros(4), duration=1e-3)
+    eng.kick(1, 'displacement', 0.0, 1e-7, project=False)
+    eng.kick(2, 'displacement', 0.0, 1e-7, project=False)
+    tau = p.time_unit
+    s = []
+    ts = []
+    for _ in range(40):
+        eng.step(np.zeros(4), duration=0.05 * tau)
+        d = eng.dtheta()
+        s.append(abs(d[0] + d[3]) / 2)
+        ts.append(eng.t)
+    s, ts = np.log(np.array(s[10:])), np.array(ts[10:])
+    return float(np.polyfit(ts, s, 1)[0]) * tau
+
+
+def test_euler_buckling_threshold_of_compressed_chain():
+    """Passive truss: theta_S grows above, decays below strain_c = 18/k (truss Jacobian J_11 = 0)."""
+    k_truss = 1000.0 * 9                   # k l^2 / B with l = 3 l0
+    expected = 18.0 / k_truss
+    strains = np.array([0.5, 0.8, 1.2, 1.5]) * expected
+    rates = np.array([_growth_rate_of_theta_s(s) for s in strains])
+    assert rates[0] < 0 < rates[-1]
+    # J_11 = strain k / 18 - 1 is linear in strain: the zero of the measured rates is the threshold
+    slope, intercept = np.polyfit(strains, rates, 1)
+    measured = -intercept / slope
+    assert abs(measured - expected) / expected < TOL_EULER, (measured, expected)
+
+
+# --------------------------------------------------------------------------- dispersion, eq. (3)
+def _packet_lambda(ko: float, qa: float) -> complex:
+    n = 64
+    beta = GAMMA_A / L0
+    p = ChainParams(n_vertices=n, hinge_stiffness=B_A, hinge_damping=GAMMA_A, substrate_friction=beta,
+                    tau_max=10.0, rtol=1e-7, control_period=0.01)
+    eng = ChainEngine(p, motor_law=linear_law(ko, n))
+    j = np.arange(n)
+    sigma, j0, amp = 8.0, n / 2, 1e-6
+    y0 = amp * np.exp(-(j - j0) ** 2 / (2 * sigma ** 2)) * np.cos(qa * j)
+    for i in range(n):
+        eng.kick(i, 'displacement', 0.0, float(y0[i]), project=False)
+    window = np.exp(-(j - j0) ** 2 / (2 * sigma ** 2))
+
+    def amplitude():
+        y = eng.positions()[:, 1]
+        return np.sum(window * y * np.exp(-1j * qa * j))
+    c0 = amplitude()
+    t = 0.3
+    eng.step(None, duration=t)
+    return np.log(amplitude() / c0) / t
+
+
+B_A, GAMMA_A = 8.78e-3, 22.04e-3           # Agilus 6 mm, the wave experiment (Fig. 2)
+
+
+def discrete_dispersion(ko: float, qa: float) -> complex:
+    """lambda(q) of the linearised discrete chain; -> paper eq. (3) with A ~ B l0, zeta ~ ko l0^2."""
+    s = 4 * math.sin(qa / 2) ** 2
+    beta = GAMMA_A / L0
+    return -(s * s / L0 ** 2) * (B_A + 2j * ko * math.sin(qa)) / (beta + GAMMA_A * s * s / L0 ** 2)
+
+
+@pytest.mark.parametrize('ko_over_b', [+3.9, -3.9])     # ko = 34 mN m/rad (paper's wave experiment)
+def test_waves_decay_and_travel_one_way(ko_over_b):
+    qa = 2 * math.pi / 8
+    ko = ko_over_b * B_A
+    measured = _packet_lambda(ko, qa)
+    theory = discrete_dispersion(ko, qa)
+    assert measured.real < 0                                      # decays
+    assert abs(measured - theory) / abs(theory) < TOL_DISPERSION, (measured, theory)
+    # phase moves toward +index for ko > 0, -index for ko < 0 (Im lambda = -omega, y ~ e^{i(qx - omega t)})
+    assert np.sign(-measured.imag) == np.sign(ko)
+
+
+# --------------------------------------------------------------------------- odd von Mises truss
+def _truss_state(ko_over_b: float, periods_time: float = 150.0):
+    p = truss(ko=ko_over_b * B, rtol=1e-5)
+    eng = ChainEngine(p, motor_law=linear_law(ko_over_b * B, 4))
+    eng.kick(1, 'displacement', 0.0, 1e-5)
+    tau = p.time_unit
+    dt = 0.25 * tau
+    n = int(periods_time / 0.25)
+    s = np.empty(n)
+    for i in range(n):
+        eng.step(None, duration=dt)
+        d = eng.dtheta()
+        s[i] = 0.5 * (d[0] + d[3])
+    late = s[n // 3:]
+    crossings = int(np.sum(np.diff(np.sign(late)) != 0))
+    snapping = crossings >= 2
+    omega = 0.0
+    if snapping:
+        idx = np.flatnonzero(np.diff(np.sign(late)) > 0)
+        if len(idx) >= 2:
+            omega = 2 * math.pi / (np.mean(np.diff(idx)) * dt) * tau      # in units of B/Gamma
+    return snapping, omega
+
+
+@pytest.mark.slow
+def test_truss_static_below_and_snapping_above_threshold_near_cep_value():
+    lo, hi = 0.15, 0.35
+    assert not _truss_state(lo)[0]
+    assert _truss_state(hi)[0]
+    while hi - lo > 0.002:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _truss_state(mid)[0] else (mid, hi)
+    ko_c = 0.5 * (lo + hi)
+    theory = 1 / (2 * math.sqrt(5))
+    assert abs(ko_c - theory) / theory < TOL_KO_C, ko_c
+    # snapping frequency ~ (ko - ko_c)^(1/2)
+    deltas = np.array([0.01, 0.02, 0.04, 0.08])
+    omegas = np.array([_truss_state(ko_c + d, periods_time=400.0)[1] for d in deltas])
+    assert np.all(omegas > 0)
+    exponent = np.polyfit(np.log(deltas), np.log(omegas), 1)[0]
+    assert abs(exponent - EXPONENT) < EXPONENT_TOL, (ko_c, exponent, omegas)
+
+
+# --------------------------------------------------------------------------- robustness
+def test_singular_overdamped_free_chain_is_refused():
+    eng = ChainEngine(ChainParams(n_vertices=5, hinge_stiffness=B, hinge_damping=GAMMA))
+    eng.kick(2, 'displacement', 0.0, 1e-3)
+    with pytest.raises(SingularDynamics, match='substrate_friction'):
+        eng.step(np.zeros(5))
+
+
+def test_non_finite_state_stops_with_time_and_vertex():
+    eng = ChainEngine(truss())
+    eng.step(np.zeros(4))
+    eng.q[0] = math.nan
+    with pytest.raises(SimulationDiverged) as err:
+        eng.step(np.zeros(4))
+    assert 'vertex 1' in str(err.value) and 't = 0.01' in str(err.value)
+
+
+def test_stiff_bonds_need_no_microscopic_steps():
+    """k l0^2/B = 1e4, inertial: one 10 ms tick takes a handful of steps, not thousands."""
+    p = ChainParams(n_vertices=12, hinge_stiffness=8.78e-3, hinge_damping=22.04e-3, mass=0.2,
+                    bond_stiffness=1e4 * 8.78e-3 / L0 ** 2, left_end='clamped', right_end='clamped', strain=0.05,
+                    ko=0.5 * 8.78e-3, rtol=1e-5)
+    eng = ChainEngine(p)
+    eng.kick(5, 'displacement', 0.0, 1e-3)
+    for _ in range(100):
+        tq, _ = chain_torques(list(eng.dtheta()), eng.has_hinge, p.ko, p.tau_max)
+        eng.step(tq)
+    assert eng.stats.steps / 100 < 20, eng.stats
