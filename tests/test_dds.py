@@ -1,0 +1,133 @@
+"""Integration tests over real DDS: real processes started by the launcher, real messages."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import assert_no_leftovers, oddchain, pid_alive, wait_for
+from oddchain_nodes.core.local_run import run_local
+from oddchain_nodes.core.scenario import load
+from oddchain_nodes.dds_run import run_dds
+
+pytestmark = pytest.mark.integration
+LOCKSTEP_ANGLE_TOL = 1e-9        # rad, issue 7: lockstep DDS == local after 1000 ticks
+
+
+def test_lockstep_dds_reproduces_local_run_and_state_messages_carry_the_chain():
+    """Bridge + 4 vertex processes exchange oddchain_msgs; the test listens to /chain/state too."""
+    import rclpy
+    from rclpy.context import Context
+    from oddchain_msgs.msg import ChainState
+    from sim_bridge.topics import STATE_TOPIC, state_qos
+
+    overrides = {'duration': '10.0'}           # 1000 ticks at 100 Hz
+    scn = load('truss', overrides)
+    local = run_local(scn)
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('test_listener', context=ctx)
+    got: list = []
+    node.create_subscription(ChainState, STATE_TOPIC, lambda m: got.append(m), state_qos())
+    stop = threading.Event()
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    spinner = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)])
+    spinner.start()
+    try:
+        out = run_dds(scn, overrides, clock='lockstep', say=lambda s: None)
+        wait_for(lambda: len(got) >= 100, 10, what='state messages')
+    finally:
+        stop.set()
+        spinner.join()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert out['launcher_exit_code'] == 0, out
+    assert out['ticks'] == 1000 and out['tick_timeouts'] == 0 and out['processes'] == 5
+    traj = np.load(out['trajectory_npz'])
+    diff = np.max(np.abs(traj['dtheta'] - np.array(local.recording.dtheta)))
+    assert diff < LOCKSTEP_ANGLE_TOL, diff
+    assert out['snapping'] == local.summary['snapping']
+    m = got[-1]
+    assert len(m.x) == len(m.angles) == 4 and all(np.isfinite(m.x))
+    assert 0 < m.tick <= 1000 and m.sim_time == pytest.approx(m.tick * 0.01)
+    assert_no_leftovers(out['pids'].values())
+
+
+def test_killing_a_vertex_stops_the_launch_within_2s_and_names_it():
+    scn = load('truss', {'duration': '600'})
+    killed = {}
+
+    def kill_one(launcher):
+        wait_for(lambda: True, 0.1)
+        pid = launcher.pids()['/chain/v02']
+        killed['t'] = time.monotonic()
+        killed['pid'] = pid
+        os.kill(pid, signal.SIGKILL)
+
+    messages: list[str] = []
+    out = run_dds(scn, {'duration': '600'}, on_ready=kill_one, say=messages.append)
+    elapsed = time.monotonic() - killed['t']
+    assert out['launcher_exit_code'] != 0
+    assert out['failed_node'] == '/chain/v02'
+    assert any('/chain/v02' in m and 'SIGKILL' in m for m in messages), messages
+    assert elapsed < 2.0, elapsed
+    assert_no_leftovers(out['pids'].values())
+
+
+def test_cli_run_over_dds_prints_json_and_leaves_nothing():
+    r = oddchain('run', 'truss', '--duration', '2', '--json', timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in ('snapping', 'snap_frequency_hz', 'omega_gamma_over_b', 'theta_s_peak_to_peak_rad', 'ko_over_b',
+                'sim_time_s', 'wall_time_s', 'processes', 'ticks', 'tick_timeouts', 'watchdog_events'):
+        assert key in out, key
+    assert out['processes'] == 5 and out['ticks'] == 200
+
+
+def _sniff_rtps(stop: threading.Event, found: list) -> None:
+    """Watch every non-loopback interface (AF_PACKET, both directions) for RTPS packets."""
+    ETH_P_ALL = 0x0003
+    s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.ntohs(ETH_P_ALL))
+    s.settimeout(0.1)
+    while not stop.is_set():
+        try:
+            data, addr = s.recvfrom(65535)
+        except socket.timeout:
+            continue
+        ifname = addr[0]
+        if ifname == 'lo' or len(data) < 14 + 20 + 8 + 4:
+            continue
+        if struct.unpack('!H', data[12:14])[0] != 0x0800:     # IPv4 (Fast DDS here: UDPv4 + SHM)
+            continue
+        ihl = (data[14] & 0x0F) * 4
+        if data[23] != 17:                                     # UDP
+            continue
+        payload = data[14 + ihl + 8:]
+        if payload[:4] == b'RTPS':
+            found.append((ifname, data[26:30], data[30:34]))
+    s.close()
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='sniffing needs root (AF_PACKET)')
+def test_no_dds_traffic_leaves_loopback():
+    stop = threading.Event()
+    found: list = []
+    t = threading.Thread(target=_sniff_rtps, args=(stop, found))
+    t.start()
+    try:
+        r = oddchain('run', 'truss', '--duration', '1', '--json', timeout=120)
+        assert r.returncode == 0, r.stderr
+    finally:
+        stop.set()
+        t.join()
+    assert not found, f'RTPS packets on non-loopback interfaces: {found[:5]}'
