@@ -1,2 +1,159 @@
-def main(args):
-    raise SystemExit("bench: todo")
+"""``oddchain bench``: figures printed side by side in one run (ratios, not timed assertions).
+
+physics  -- our engine (ROS2 W-method, analytic Jacobian, zero-order hold per 10 ms tick) against
+            scipy.integrate.solve_ivp(method='Radau') on the same reduced ODE, restarted at every
+            tick as the torque hold requires, with the same analytic Jacobian and tolerance; the max
+            angle difference between the two trajectories says the accuracy is the same.
+dds      -- the distributed emulation: lockstep ticks per wall second (and the ratio to real time,
+            100 Hz), beside the physics-only (local) rate of the same scenario; realtime latency
+            median/p99 and the CPU share of the whole process group at N = 22.
+
+``--json`` prints one JSON object with the same figures (field names in the README).
+"""
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+
+import numpy as np
+
+from .core.scenario import load
+
+BENCH_SCENARIO = 'buckled-chain'
+
+
+def _chain(n: int, duration: float):
+    return load(BENCH_SCENARIO, _overrides(n, duration))
+
+
+def _overrides(n: int, duration: float) -> dict:
+    # Anchored clamps, so that N = 4 still has free vertices (the truss geometry, Agilus hinges).
+    return {'n_vertices': n, 'duration': duration, 'initial_kick': 1e-3, 'clamp_anchor': True}
+
+
+def bench_physics(quick: bool) -> dict:
+    from scipy.integrate import solve_ivp
+    from sim_bridge.physics import ChainEngine
+    from sim_bridge.torque_law import chain_torques
+    rows = []
+    for n in (4, 12, 22, 64):
+        ticks_ref = 20 if quick else 100
+        ticks_ours = ticks_ref if quick else 300
+        scn = _chain(n, ticks_ours * 0.01)
+        p = scn.chain
+
+        def controller(eng):
+            tq, _ = chain_torques(list(eng.dtheta()), eng.has_hinge, p.ko, p.tau_max)
+            return tq
+
+        eng = ChainEngine(p)
+        eng.kick(n // 2, 'displacement', 0.0, 1e-3)
+        y0 = eng._y().copy()
+        t0 = time.perf_counter()
+        ours = []
+        for _ in range(ticks_ours):
+            eng.step(controller(eng))
+            ours.append(eng.angles())
+        wall_ours = time.perf_counter() - t0
+        # reference: same initial state, Radau per tick, same torque law on the same angles
+        ref = ChainEngine(p)
+        ref._set_y(y0)
+        t0 = time.perf_counter()
+        refs = []
+        for _ in range(ticks_ref):
+            ref.motor = np.where(ref.has_hinge, np.asarray(controller(ref)), 0.0)
+            sol = solve_ivp(lambda t, y: ref._rhs(y, False)[0], (0.0, p.control_period), ref._y(), method='Radau',
+                            jac=lambda t, y: ref._rhs(y, True)[1], rtol=p.rtol, atol=p.rtol * p.arm_length)
+            ref._set_y(sol.y[:, -1])
+            ref.t += p.control_period
+            refs.append(ref.angles())
+        wall_ref = time.perf_counter() - t0
+        diff = float(np.max(np.abs(np.array(ours[:ticks_ref]) - np.array(refs))))
+        sim_ours = ticks_ours * p.control_period / wall_ours
+        sim_ref = ticks_ref * p.control_period / wall_ref
+        rows.append({'n_vertices': n, 'sim_s_per_wall_s': sim_ours, 'ticks_per_s': ticks_ours / wall_ours,
+                     'radau_sim_s_per_wall_s': sim_ref, 'speedup_vs_radau': sim_ours / sim_ref,
+                     'max_angle_diff_rad': diff, 'steps_per_tick': eng.stats.steps / ticks_ours,
+                     'rtol': p.rtol})
+    return {'bench': 'physics', 'scenario': BENCH_SCENARIO, 'rows': rows,
+            'targets': {'speedup_vs_radau_at_12': 20.0, 'ticks_per_s_at_22': 1000.0}}
+
+
+def bench_dds(quick: bool) -> dict:
+    from .core.local_run import run_local
+    from .dds_run import run_dds
+    rows = []
+    dur = 1.0 if quick else 5.0
+    for n in (4, 12, 22):
+        scn = _chain(n, dur)
+        local = run_local(scn)
+        out = run_dds(scn, _overrides(n, dur), clock='lockstep',
+                      say=lambda s: None)
+        tps = out.get('ticks', 0) / out['wall_time_s'] if out.get('wall_time_s') else 0.0
+        rows.append({'n_vertices': n, 'lockstep_ticks_per_s': tps, 'ratio_to_realtime': tps / 100.0,
+                     'local_physics_ticks_per_s': local.summary['ticks'] / local.summary['wall_time_s'],
+                     'tick_timeouts': out.get('tick_timeouts'), 'processes': out['processes'],
+                     'error': out.get('error')})
+    n = 22
+    scn = _chain(n, dur)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    out = run_dds(scn, _overrides(n, dur), clock='realtime',
+                  say=lambda s: None)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    realtime = {'n_vertices': n, 'latency_ms': out.get('latency_ms'),
+                'torques_delivered_fraction': out.get('torques_delivered_fraction'),
+                'watchdog_events': out.get('watchdog_events'), 'run_wall_s': out.get('wall_time_s'),
+                'cpu_share_of_2_cores': cpu / (wall * 2), 'note': 'CPU includes start-up of all processes',
+                'error': out.get('error')}
+    return {'bench': 'dds', 'scenario': BENCH_SCENARIO, 'lockstep': rows, 'realtime': realtime,
+            'baseline_naive': {'lockstep_ticks_per_s_4': 203, 'lockstep_ticks_per_s_12': 66,
+                               'realtime_22_latency_median_ms': 41, 'realtime_22_latency_p99_ms': 145},
+            'targets': {'lockstep_ticks_per_s_4': 600, 'lockstep_ticks_per_s_12': 200,
+                        'realtime_22_p99_ms': 5.0}}
+
+
+def _print(res: dict) -> None:
+    if res['bench'] == 'physics':
+        print(f'bench physics ({res["scenario"]}, zero-order hold 10 ms, same rtol)')
+        print(f'{"N":>4} {"sim s/wall s":>13} {"ticks/s":>9} {"Radau sim s/s":>14} {"speedup":>8} '
+              f'{"max dtheta [rad]":>17} {"steps/tick":>10}')
+        for r in res['rows']:
+            print(f'{r["n_vertices"]:>4} {r["sim_s_per_wall_s"]:>13.3f} {r["ticks_per_s"]:>9.0f} '
+                  f'{r["radau_sim_s_per_wall_s"]:>14.4f} {r["speedup_vs_radau"]:>7.1f}x '
+                  f'{r["max_angle_diff_rad"]:>17.2e} {r["steps_per_tick"]:>10.1f}')
+        print('targets: >= 20x Radau at N = 12; >= 1000 ticks/s at N = 22 (local)')
+        return
+    print(f'bench dds ({res["scenario"]}), lockstep:')
+    print(f'{"N":>4} {"DDS ticks/s":>12} {"x realtime":>11} {"local ticks/s":>14} {"timeouts":>9}')
+    for r in res['lockstep']:
+        print(f'{r["n_vertices"]:>4} {r["lockstep_ticks_per_s"]:>12.0f} {r["ratio_to_realtime"]:>10.2f}x '
+              f'{r["local_physics_ticks_per_s"]:>14.0f} {r["tick_timeouts"]!s:>9}')
+    rt = res['realtime']
+    lat = rt['latency_ms'] or {}
+    print(f'realtime N = {rt["n_vertices"]}: latency median {lat.get("median", float("nan")):.2f} ms, '
+          f'p99 {lat.get("p99", float("nan")):.2f} ms, max {lat.get("max", float("nan")):.2f} ms; '
+          f'torques delivered {100 * (rt["torques_delivered_fraction"] or 0):.1f} %; '
+          f'CPU share {100 * rt["cpu_share_of_2_cores"]:.0f} % of 2 cores')
+    print('naive baseline: 203 ticks/s (N=4), 66 ticks/s (N=12); realtime N=22 median 41 ms / p99 145 ms')
+    print('targets: >= 600 ticks/s (N=4), >= 200 ticks/s (N=12), realtime N=22 p99 < 5 ms')
+
+
+def main(args) -> int:
+    if args.which == 'physics':
+        res = bench_physics(args.quick)
+    elif args.which == 'dds':
+        res = bench_dds(args.quick)
+    else:
+        print(f'oddchain bench {args.which}: not built in this revision (issue {4 if args.which == "tracker" else 5})',
+              file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        _print(res)
+    return 0

@@ -85,7 +85,7 @@ class BridgeNode(Node):
         self.current_tick = 0
         self.absent: set[int] = set()
         self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
-                       'watchdog_events': 0, 'kicks': 0}
+                       'watchdog_events': 0, 'kicks': 0, 'overruns': 0}
         self._logged: set[str] = set()
         self.latencies: list[float] = []
         self._watchdog_zeroed: set[int] = set()
@@ -238,11 +238,18 @@ class BridgeNode(Node):
             self.loop.apply_schedule()
             self._publish_encoders(n, _time_msg(time.time()))
             deadline = start + (n + 1) * period
+            # Always drain what has arrived, even when the tick is late (else a late bridge would
+            # never read a torque); a tick that overran its period is counted and the clock re-based.
+            for _ in range(2 * self.n + 4):
+                executor.spin_once(timeout_sec=0.0)
             while True:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
                 executor.spin_once(timeout_sec=remaining)
+            if time.monotonic() - deadline > period:
+                self.counts['overruns'] += 1
+                start = time.monotonic() - (n + 1) * period
             now = time.time()
             for v, last in self.last_cmd.items():
                 if (last is None or now - last > wd) and v not in self._watchdog_zeroed and n > 0:
@@ -267,6 +274,8 @@ class BridgeNode(Node):
                                  'max': float(lat.max()), 'count': int(len(lat))}
             expected = eng.tick * len(self.enabled)
             out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
+        if self.clock_mode == 'realtime':
+            out['overruns'] = self.counts['overruns']
         out.update(observables(self.scn, self.loop.rec))
         if error:
             out['error'] = error
