@@ -109,8 +109,11 @@ class Launcher:
                 pass
 
     # ------------------------------------------------------------ graph
-    def wait_for_graph(self) -> None:
-        """Block until every node is on the DDS graph (or a node dies, or the timeout passes)."""
+    def wait_for_graph(self) -> bool:
+        """Block until every node is on the DDS graph (or a node dies, or the timeout passes).
+
+        Returns False when the main node already finished cleanly (a very short run).
+        """
         import rclpy
         from rclpy.context import Context
         ctx = Context()
@@ -121,7 +124,8 @@ class Launcher:
             want = {s.name for s in self.specs}
             deadline = time.monotonic() + self.graph_timeout
             while True:
-                self._check_children(during_start=True)
+                if self._check_children() is not None:
+                    return False
                 names = {(ns.rstrip('/') + '/' + n) if ns != '/' else '/' + n
                          for n, ns in node.get_node_names_and_namespaces()}
                 missing = want - names
@@ -132,17 +136,18 @@ class Launcher:
                                       f'{", ".join(sorted(missing))}', node=sorted(missing)[0])
                 time.sleep(0.05)
             node.destroy_node()
+            return True
         finally:
             rclpy.try_shutdown(context=ctx)
 
     # ------------------------------------------------------------ supervision
-    def _check_children(self, during_start: bool = False) -> Optional[str]:
+    def _check_children(self) -> Optional[str]:
         """Respawn or fail on an unexpected exit; return the main node's name when it finished cleanly."""
         for name, pr in list(self.procs.items()):
             rc = pr.popen.poll()
             if rc is None:
                 continue
-            if pr.spec.main and rc == 0 and not during_start:
+            if pr.spec.main and rc == 0:      # finished its job (maybe before the graph poll saw everyone)
                 return name
             if pr.spec.respawn and self._signal is None:
                 self.events.append(f'respawned {name} (exit {rc})')
@@ -163,7 +168,8 @@ class Launcher:
         try:
             for spec in self.specs:
                 self._start(spec)
-            self.wait_for_graph()
+            if not self.wait_for_graph():
+                return 0
             self.ready_time = time.monotonic()
             self.say(f'[launcher] ready: {len(self.specs)} nodes on the DDS graph')
             if on_ready:
