@@ -32,3 +32,16 @@ def test_bad_parameter_names_field_value_and_range():
     assert 'hinge_damping' in line and '-1' in line and '>= 0' in line
     r = oddchain('run', 'truss', '--transport', 'local', '--set', 'no_such_field=3')
     assert r.returncode == 1 and 'no_such_field' in r.stderr and 'unknown parameter' in r.stderr
+
+
+def test_second_bootstrap_installs_and_builds_nothing():
+    import subprocess
+    import sys
+    from conftest import ROOT
+    stamp_files = sorted((ROOT / '.stamps').glob('*'))
+    before = {p: p.stat().st_mtime_ns for p in stamp_files}
+    install = (ROOT / 'ros_ws' / 'install' / 'oddchain_msgs').stat().st_mtime_ns
+    r = subprocess.run([sys.executable, str(ROOT / 'tools' / 'bootstrap.py')], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout == '' and r.stderr == '', r.stderr
+    assert {p: p.stat().st_mtime_ns for p in stamp_files} == before
+    assert (ROOT / 'ros_ws' / 'install' / 'oddchain_msgs').stat().st_mtime_ns == install
