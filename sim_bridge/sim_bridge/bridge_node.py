@@ -197,6 +197,9 @@ class BridgeNode(Node):
         except SimulationDiverged as exc:
             error = str(exc)
             self.get_logger().error(error)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            # Stopped by the launcher or the user: keep what was recorded until now.
+            error = f'interrupted after {self.loop.engine.tick} ticks'
         wall = time.perf_counter() - t0
         return self._summary(wall, error)
 

@@ -7,7 +7,6 @@ travel (function call here, DDS messages there).
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -149,5 +148,3 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
 def final_angles(rec: Recording) -> list[float]:
     return [float(a) for a in rec.dtheta[-1]] if rec.dtheta else []
 
-
-__all__ = ['TickLoop', 'Recording', 'RunResult', 'run_local', 'observables', 'final_angles', 'math']
