@@ -79,6 +79,6 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     out['launcher_events'] = launcher.events
     out['log_dir'] = str(log_dir)
     if rc != 0:
-        out['error'] = out.get('error') or f'launch failed (exit {rc}); node: {getattr(launcher, "failed_node", "")}'
-        out['failed_node'] = getattr(launcher, 'failed_node', '')
+        out['error'] = out.get('error') or f'launch failed (exit {rc}); node: {launcher.failed_node}'
+        out['failed_node'] = launcher.failed_node
     return out

@@ -69,6 +69,7 @@ class Launcher:
         self._signal: Optional[int] = None
         self.events: list[str] = []
         self.ready_time: Optional[float] = None
+        self.failed_node = ''           # the node named by a failed launch
 
     # ------------------------------------------------------------ processes
     def _start(self, spec: NodeSpec, respawns: int = 0) -> _Proc:

@@ -164,7 +164,6 @@ class ChainEngine:
         self._h = params.control_period / 4
         self._v_lag = np.zeros(2 * n)            # last velocity, for overdamped ground friction
         self.mass_q = self.P.T @ (np.repeat(self.m_node, 2)[:, None] * self.P) if self.inertial else None
-        self._last_x = self.x_flat()
 
     # ---------------------------------------------------------------- geometry helpers
     def _initial_shape(self, dl: float) -> np.ndarray:
@@ -317,7 +316,6 @@ class ChainEngine:
                 for c in (0, 1):
                     kc_diag[2 * idx + c] += pr.contact_stiffness
         f = F.reshape(-1)
-        self._geom = (b, G, n)
         if not want_jac:
             return f, D, None, None
         # Stiffness: per-bond 2x2 blocks (bond Hessian + tension x Hessian of the bond angle),
