@@ -23,7 +23,7 @@ def _fmt(v: Any) -> str:
 
 
 def _print_human(summary: dict) -> None:
-    skip = {'pids', 'launcher_events', 'trajectory_npz'}
+    skip = {'pids', 'launcher_events', 'trajectory_npz', 'recording'}
     for k, v in summary.items():
         if k in skip:
             continue
@@ -49,9 +49,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None:
         overrides['duration'] = str(args.duration)
     scn = load(args.scenario, overrides)
-    if args.record:
-        raise ParameterError(f'--record = {args.record!r} is not allowed yet: MCAP recording is issue 5 '
-                             '(not built in this revision)')
+    record = _record_path(args.record) if args.record else None
     if args.transport == 'local':
         if args.clock == 'realtime':
             raise ParameterError("--clock = 'realtime' is not allowed with --transport local: "
@@ -59,11 +57,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         res = run_local(scn, progress=None if args.json else _progress)
         summary = res.summary
         summary['processes'] = 1
+        if record:
+            from .dds_run import run_metadata
+            from .local_record import record_local
+            meta = run_metadata(scn, overrides, 'lockstep')
+            summary['recording'] = record_local(record, scn, res, meta)
     else:
         from .dds_run import run_dds
         summary = run_dds(scn, overrides, clock=args.clock,
-                          say=(lambda s: None) if args.json else None)
+                          say=(lambda s: None) if args.json else None, record=record,
+                          record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds})
         summary.pop('pids', None)
+    if record and not args.json:
+        r = summary.get('recording', {})
+        lost = r.get('lost', 0) + r.get('missing_vs_ticks', 0)
+        print(f'recorded {r.get("messages", 0)} messages on {len(r.get("topics", {}))} topics to {record} '
+              f'({r.get("bytes", 0) / 1e6:.2f} MB of messages, {r.get("compression", "")}); lost {lost}',
+              file=sys.stderr)
     if scn.analysis == 'truss':
         summary['paper_ko_c_over_b'] = PAPER_KO_C_OVER_B
     if args.json:
@@ -76,6 +86,40 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}; paper: snapping above '
                   f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}')
     return 1 if summary.get('error') else 0
+
+
+def _record_path(value: str):
+    from pathlib import Path
+    p = Path(value)
+    if p.suffix != '.mcap':
+        raise ParameterError(f'--record = {value!r} is not allowed: the path must end in .mcap')
+    if p.is_dir():
+        raise ParameterError(f'--record = {value!r} is not allowed: it is a directory')
+    return p.resolve()
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .core.mcap_io import RecordingError, read_recording
+    from .core.recording_analysis import AnalysisError, analyze, public, write_plots
+    try:
+        contents = read_recording(args.recording)
+        if not contents.complete:
+            print(f'oddchain analyze: warning: {contents.recovered_line()}', file=sys.stderr)
+        result = analyze(contents, source=args.source)
+    except (RecordingError, AnalysisError) as exc:
+        print(f'oddchain analyze: {exc}', file=sys.stderr)
+        return 1
+    if args.plots:
+        result['plots'] = [str(p) for p in write_plots(result, args.plots)]
+    out = public(result)
+    if args.json:
+        print(json.dumps(out, indent=1, default=float))
+    else:
+        print(f'{args.recording}: {out["frames"]} frames, {out["duration_s"]:.2f} s, source: {out["source"]}')
+        _print_human({k: v for k, v in out.items() if k not in ('recording', 'source', 'plots')})
+        for p in out.get('plots', []):
+            print(f'  plot: {p}')
+    return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -108,8 +152,24 @@ def build_parser() -> argparse.ArgumentParser:
                      help='override a scenario parameter, SI units (repeatable), e.g. --set ko=6e-3')
     run.add_argument('--duration', type=float, help='simulated time [s] (same as --set duration=...)')
     run.add_argument('--json', action='store_true', help='print one JSON object with the results')
-    run.add_argument('--record', metavar='PATH.mcap', help='record the run to MCAP (issue 5, not built yet)')
+    run.add_argument('--record', metavar='PATH.mcap',
+                     help='record every topic to this MCAP file (ros2msg schemas, CDR messages)')
+    run.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default='zstd',
+                     help='chunk compression of the recording (default zstd)')
+    run.add_argument('--chunk-seconds', type=float, default=1.0,
+                     help='close a chunk every this many seconds: at most this much is lost on SIGKILL (default 1)')
     run.set_defaults(func=cmd_run)
+
+    an = sub.add_parser('analyze', help='analyse a recording (MCAP) like a lab recording',
+                        description='Analyse an MCAP recording: snapping, dominant frequency (FFT of the '
+                        'centre of mass), Fourier modes a_k, theta_S/theta_A, kymographs, locomotion velocity. '
+                        'A truncated file is analysed up to where it breaks, with a warning.')
+    an.add_argument('recording', help='path of the .mcap file')
+    an.add_argument('--json', action='store_true', help='print one JSON object with the figures')
+    an.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
+    an.add_argument('--source', choices=('auto', 'state', 'markers'), default='auto',
+                    help='ground-truth state or tracked markers (auto: state if recorded)')
+    an.set_defaults(func=cmd_analyze)
 
     bench = sub.add_parser('bench', help='benchmarks that print ratios side by side',
                            description='Benchmarks. physics: engine vs scipy solve_ivp (Radau); '
@@ -120,7 +180,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     for name, issue, what, helptext in (
-            ('analyze', 5, 'analysis of MCAP recordings', 'analyse a recording (MCAP) like a lab recording'),
             ('replay', 5, 'MCAP replay over DDS', 'republish a recording over DDS with its original timing'),
             ('track', 4, 'offline marker tracking of video files', 'track markers in a video file (OpenCV)'),
             ('sweep', 6, 'parameter sweeps', 'sweep one scenario parameter (resumable)'),

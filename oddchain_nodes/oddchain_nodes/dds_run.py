@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -20,10 +22,9 @@ PY = sys.executable
 
 
 def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None) -> list[NodeSpec]:
-    from sim_bridge.physics import ChainEngine
-    eng = ChainEngine(scn.chain)
-    hinged = [bool(h) for h in eng.has_hinge]
+    hinged_idx, _ = _vertex_roles(scn)
     p = scn.chain
+    hinged = [i in hinged_idx for i in range(p.n_vertices)]
     specs = []
     for i in range(p.n_vertices):
         nbs = [j for j in (i - 1, i + 1) if 0 <= j < p.n_vertices and hinged[j]] or [-2]
@@ -41,14 +42,74 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None) -> l
     return specs
 
 
-def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path) -> NodeSpec:
+def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
+                wait_for_recorder: bool = False) -> NodeSpec:
     # --set values travel in a file: a JSON string is not a valid --ros-args parameter value.
     ov = result_path.with_name('overrides.json')
     ov.write_text(json.dumps(overrides))
     cmd = [PY, '-m', 'sim_bridge.bridge_node', '--ros-args', '-p', f'scenario:={scn.source or scn.name}',
            '-p', f'overrides_file:={ov}', '-p', f'clock:={clock}',
-           '-p', f'result_path:={result_path}']
+           '-p', f'result_path:={result_path}', '-p', f'wait_for_recorder:={_ros_value(wait_for_recorder)}']
     return NodeSpec('/chain/bridge', cmd, main=True)
+
+
+def recorder_spec(scn: Scenario, overrides: dict[str, Any], clock: str, path: Path, work: Path,
+                  options: dict[str, Any] | None = None) -> NodeSpec:
+    """The recorder node: every chain topic of the scenario from the start, the rest discovered."""
+    from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
+    hinged, enabled = _vertex_roles(scn)
+    topics = {STATE_TOPIC: 'oddchain_msgs/msg/ChainState', '/clock': 'rosgraph_msgs/msg/Clock'}
+    for i in hinged:
+        topics[encoder_topic(i)] = 'oddchain_msgs/msg/EncoderReading'
+        topics[angle_topic(i)] = 'oddchain_msgs/msg/VertexAngle'
+    for i in enabled:
+        topics[torque_topic(i)] = 'oddchain_msgs/msg/TorqueCommand'
+    # Topics with one message per control tick, checked against the bridge's tick count.
+    per_tick = [STATE_TOPIC, '/clock'] + [encoder_topic(i) for i in hinged]
+    if clock == 'lockstep':
+        per_tick += [angle_topic(i) for i in hinged] + [torque_topic(i) for i in enabled]
+    meta = work / 'run_metadata.json'
+    meta.write_text(json.dumps(run_metadata(scn, overrides, clock), default=str))
+    opts = dict(options or {})
+    cmd = [PY, '-m', 'oddchain_nodes.recorder_node', '--ros-args', '-p', f'output:={path}',
+           '-p', 'topics:=[' + ','.join(f'{t}={ty}' for t, ty in topics.items()) + ']',
+           '-p', 'per_tick_topics:=[' + ','.join(per_tick) + ']',
+           '-p', f'metadata_file:={meta}', '-p', f'stats_path:={work / "recording.json"}',
+           '-p', f'reliable:={"true" if clock == "lockstep" else "false"}']
+    for k in ('compression', 'chunk_seconds'):
+        if k in opts:
+            cmd += ['-p', f'{k}:={opts[k]}']
+    return NodeSpec('/chain/recorder', cmd)
+
+
+def run_metadata(scn: Scenario, overrides: dict[str, Any], clock: str) -> dict[str, Any]:
+    """What a recording says about its run: scenario, every parameter, git revision, seed."""
+    return {'scenario': scn.name, 'scenario_source': scn.source or scn.name, 'description': scn.description,
+            'parameters': scn.all_parameters(), 'overrides': overrides,
+            'schedule': [{'t': e.t, e.kind: e.args} for e in scn.schedule], 'transport': 'dds', 'clock': clock,
+            'seed': scn.run['seed'], 'git_revision': git_revision(), 'command': ' '.join(sys.argv),
+            'started_unix_s': time.time()}
+
+
+def git_revision() -> str:
+    """``<sha>`` of the checkout this code runs from, ``+dirty`` when it has local changes."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(['git', '-C', str(root), 'rev-parse', 'HEAD'], capture_output=True, text=True,
+                             timeout=5).stdout.strip()
+        dirty = subprocess.run(['git', '-C', str(root), 'status', '--porcelain', '--untracked-files=no'],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+    return (sha + ('+dirty' if dirty else '')) if sha else 'unknown'
+
+
+def _vertex_roles(scn: Scenario) -> tuple[list[int], list[int]]:
+    """(vertices with a hinge, vertices whose motor is enabled)."""
+    from sim_bridge.physics import ChainEngine
+    has = ChainEngine(scn.chain).has_hinge
+    hinged = [i for i in range(scn.chain.n_vertices) if has[i]]
+    return hinged, [i for i in hinged if i not in scn.run['disabled_vertices']]
 
 
 def _ros_value(v: Any) -> str:
@@ -61,18 +122,30 @@ def _ros_value(v: Any) -> str:
 
 def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', log_dir: Optional[Path] = None,
             extra_specs: list[NodeSpec] | None = None, on_ready: Callable[[Launcher], None] | None = None,
-            timeout: Optional[float] = None, say: Callable[[str], None] | None = None) -> dict:
-    """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts."""
+            timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
+            record: Optional[Path] = None, record_options: dict[str, Any] | None = None) -> dict:
+    """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
+
+    With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
+    before tick 0) and the summary gains ``recording`` (counts and losses per topic).
+    """
     work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
     result = work / 'result.json'
-    specs = [bridge_spec(scn, overrides, clock, result)] + vertex_specs(scn, clock) + list(extra_specs or [])
+    specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None)]
+    specs += vertex_specs(scn, clock) + list(extra_specs or [])
+    if record is not None:
+        specs.append(recorder_spec(scn, overrides, clock, Path(record).resolve(), work, record_options))
     launcher = Launcher(specs, log_dir, say=say)
     rc = launcher.run(on_ready=on_ready, timeout=timeout)
     out: dict[str, Any] = {}
     if result.is_file():
         out = json.loads(result.read_text())
         out['trajectory_npz'] = str(result) + '.npz'
+    rec_stats = work / 'recording.json'
+    if record is not None:
+        out['recording'] = (json.loads(rec_stats.read_text()) if rec_stats.is_file()
+                            else {'path': str(record), 'error': 'the recorder wrote no stats (see its log)'})
     out['processes'] = len(specs)
     out['pids'] = launcher.pids()
     out['launcher_exit_code'] = rc

@@ -37,17 +37,9 @@ from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand
 from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import SimulationDiverged
+from sim_bridge.stamps import seconds, time_msg
 from sim_bridge.topics import (KICK_SERVICE, STATE_TOPIC, angle_topic, control_qos, encoder_topic,
                                state_qos, torque_topic)
-
-
-def _time_msg(seconds: float) -> Time:
-    sec = math.floor(seconds)
-    return Time(sec=int(sec), nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
-
-
-def _seconds(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class BridgeNode(Node):
@@ -63,6 +55,8 @@ class BridgeNode(Node):
         self.clock_mode = self.declare_parameter('clock', 'lockstep').value
         self.result_path = self.declare_parameter('result_path', '').value
         self.start_timeout = self.declare_parameter('start_timeout', 60.0).value
+        # With a recorder, tick 0 waits until it too has subscribed to every topic (nothing unrecorded).
+        self.wait_for_recorder = bool(self.declare_parameter('wait_for_recorder', False).value)
         if self.clock_mode not in ('lockstep', 'realtime'):
             raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
         self.scn = load(scenario, overrides)
@@ -122,7 +116,7 @@ class BridgeNode(Node):
             else:
                 self.counts['stale'] += 1
         else:
-            self.latencies.append(now - _seconds(msg.stamp))
+            self.latencies.append(now - seconds(msg.stamp))
             self.torque[v] = tau
             self._watchdog_zeroed.discard(v)
 
@@ -163,18 +157,21 @@ class BridgeNode(Node):
         m.angles = eng.angles().tolist()
         m.torques = self.loop.rec.torques[-1].tolist() if self.loop.rec.torques else [0.0] * self.n
         self._state_pub.publish(m)
-        self._clock_pub.publish(Clock(clock=_time_msg(eng.t)))
+        self._clock_pub.publish(Clock(clock=time_msg(eng.t)))
 
     # ------------------------------------------------------------ run
     def wait_for_graph(self, executor) -> bool:
         """Wait until every vertex's topics are matched, so no tick-0 message is lost."""
         deadline = time.monotonic() + self.start_timeout
         hinged = set(self.hinged)
+        extra = 1 if self.wait_for_recorder else 0
         while time.monotonic() < deadline:
-            ok = all(self.count_subscribers(encoder_topic(i)) >= 1 for i in self.hinged)
+            ok = all(self.count_subscribers(encoder_topic(i)) >= 1 + extra for i in self.hinged)
             ok = ok and all(self.count_publishers(torque_topic(i)) >= 1 for i in self.enabled)
+            ok = ok and all(self.count_subscribers(torque_topic(i)) >= 1 + extra for i in self.enabled)
+            ok = ok and self.count_subscribers(STATE_TOPIC) >= extra and self.count_subscribers('/clock') >= extra
             for i in self.hinged:
-                need = sum(1 for j in (i - 1, i + 1) if j in hinged)
+                need = sum(1 for j in (i - 1, i + 1) if j in hinged) + extra
                 ok = ok and self.count_publishers(angle_topic(i)) >= 1 and self.count_subscribers(angle_topic(i)) >= need
             if ok:
                 t_end = time.monotonic() + 0.3        # let the matched endpoints finish their handshake
@@ -210,7 +207,7 @@ class BridgeNode(Node):
             self.loop.apply_schedule()
             self.current_tick = n
             self._tick_torques = {}
-            self._publish_encoders(n, _time_msg(n * p.control_period))
+            self._publish_encoders(n, time_msg(n * p.control_period))
             waiting = set(self.enabled) - self.absent
             deadline = time.monotonic() + timeout
             while not waiting.issubset(self._tick_torques):
@@ -230,7 +227,7 @@ class BridgeNode(Node):
             for v, tau in self._tick_torques.items():
                 torques[v] = tau
             self.loop.advance(torques)
-            self._publish_state(_time_msg(self.loop.engine.t))
+            self._publish_state(time_msg(self.loop.engine.t))
 
     def _run_realtime(self, executor) -> None:
         p = self.scn.chain
@@ -239,7 +236,7 @@ class BridgeNode(Node):
         start = time.monotonic()
         for n in range(self.loop.n_ticks):
             self.loop.apply_schedule()
-            self._publish_encoders(n, _time_msg(time.time()))
+            self._publish_encoders(n, time_msg(time.time()))
             deadline = start + (n + 1) * period
             # Always drain what has arrived, even when the tick is late (else a late bridge would
             # never read a torque); a tick that overran its period is counted and the clock re-based.
@@ -261,7 +258,7 @@ class BridgeNode(Node):
                     self.torque[v] = 0.0
                     self.get_logger().warning(f'watchdog: vertex {v} silent for > {wd * 1e3:.0f} ms; torque zeroed')
             self.loop.advance(self.torque.copy())
-            self._publish_state(_time_msg(now))
+            self._publish_state(time_msg(now))
 
     def _summary(self, wall: float, error) -> dict:
         from oddchain_nodes.core.local_run import observables

@@ -107,6 +107,7 @@ class RunResult:
     summary: dict
     recording: Recording
     error: Optional[str] = None
+    has_hinge: tuple = ()
 
 
 def observables(scn: Scenario, rec: Recording) -> dict:
@@ -142,7 +143,7 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
     summary.update(observables(scn, loop.rec))
     if error:
         summary['error'] = error
-    return RunResult(summary, loop.rec, error)
+    return RunResult(summary, loop.rec, error, tuple(bool(h) for h in loop.engine.has_hinge))
 
 
 def final_angles(rec: Recording) -> list[float]:

@@ -1,0 +1,308 @@
+"""Analysis of a recording, as the paper analyses its lab videos (pure: numpy, matplotlib; no ROS).
+
+Input is what :func:`core.mcap_io.read_recording` returns. Two sources of vertex positions:
+
+* ``state``: the bridge's ground truth (``/chain/state``: positions, angles, torques per tick);
+* ``markers``: positions recovered by the tracker from camera images (``/chain/markers``); hinge
+  angles are then computed from the positions (theta = pi + the turning angle between bonds; a
+  clamped end with a clamp anchor is measured against the clamp direction), torques are unknown.
+
+``auto`` uses the ground truth when it is there, else the markers; the result says which it used.
+
+Observables (paper Methods Sec. 2 and the captions of Figs. 2-4):
+
+* snapping or not: the truss criterion (theta_S changes sign with a large swing) for truss runs;
+  otherwise the sign changes of the first shape mode a_1;
+* dominant frequency: FFT of the centre-of-mass displacement across the chain (Hann window);
+* normalized Fourier modes a_k(t): the transverse displacement u_i of vertex i (across the rest
+  chain direction) projected on sin(k pi s_i / L), s_i the rest arc length, divided by the norm of
+  (a_1..a_K) at each instant, so that sum_k a_k^2 = 1 (the paper's Fig. 2c);
+* theta_S = (dtheta_L + dtheta_R)/2 and theta_A = dtheta_L - dtheta_R of the two outer hinges (phase
+  portrait); kymographs of dtheta and of the motor torques (vertex x time);
+* locomotion: centre-of-mass velocity along the rest chain direction, least-squares over the
+  analysis window, in m/s and body lengths per second (body length = (N - 1) l0).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from .analysis import TRANSIENT_FRACTION, Trajectory, dominant_frequency, truss_observables
+from .mcap_io import RecordingContents
+
+STATE_TOPIC = '/chain/state'
+MARKER_TOPIC = '/chain/markers'
+SOURCES = ('auto', 'state', 'markers')
+
+
+class AnalysisError(ValueError):
+    """A recording that cannot be analysed (no positions on the chosen source)."""
+
+
+def _turning_angles(pos: np.ndarray) -> np.ndarray:
+    """(T, N) theta - pi at interior vertices from positions (T, N, 2); 0 at the two ends."""
+    b = pos[:, 1:] - pos[:, :-1]
+    cross = b[:, :-1, 0] * b[:, 1:, 1] - b[:, :-1, 1] * b[:, 1:, 0]
+    dot = np.einsum('tij,tij->ti', b[:, :-1], b[:, 1:])
+    out = np.zeros(pos.shape[:2])
+    out[:, 1:-1] = np.arctan2(cross, dot)
+    return out
+
+
+def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
+    """The recording's vertex trajectory from the ground-truth state or the tracked markers."""
+    if source not in SOURCES:
+        raise AnalysisError(f'source = {source!r} is not allowed: one of {", ".join(SOURCES)}')
+    have_state = contents.count(STATE_TOPIC) > 0
+    have_markers = contents.count(MARKER_TOPIC) > 0
+    if source == 'auto':
+        source = 'state' if have_state else 'markers' if have_markers else ''
+    if source == '' or (source == 'state' and not have_state) or (source == 'markers' and not have_markers):
+        what = {'': f'neither {STATE_TOPIC} nor {MARKER_TOPIC}', 'state': STATE_TOPIC, 'markers': MARKER_TOPIC}
+        raise AnalysisError(f'{contents.path}: no messages on {what[source]}; nothing to analyse')
+    params = contents.run_metadata().get('parameters', {})
+    theta0 = float(params.get('theta0', math.pi))
+    direction = np.asarray(params.get('chain_direction', (1.0, 0.0)), float)
+    direction = direction / np.linalg.norm(direction)
+    if source == 'state':
+        msgs = [m for _r, m in contents.decoded(STATE_TOPIC)]
+        t = np.array([m.sim_time for m in msgs])
+        pos = np.stack([np.column_stack([m.x, m.y]) for m in msgs])
+        angles = np.array([list(m.angles) for m in msgs])
+        hinged = _hinged(params, angles)
+        dtheta = np.where(hinged[None, :], angles - theta0, 0.0)
+        torques = np.array([list(m.torques) for m in msgs])
+        return Trajectory(t, pos, dtheta, torques, direction, source='ground truth (/chain/state)')
+    msgs = [m for _r, m in contents.decoded(MARKER_TOPIC)]
+    t = np.array([m.stamp.sec + m.stamp.nanosec * 1e-9 for m in msgs])
+    n = max(len(m.ids) for m in msgs)
+    pos = np.full((len(msgs), n, 2), np.nan)
+    for k, m in enumerate(msgs):
+        for j, i in enumerate(m.ids):
+            if m.valid[j]:
+                pos[k, i] = (m.x[j], m.y[j])
+    pos = _fill_invalid(pos)
+    ext, n_left = _with_anchors(pos, params, direction)
+    dtheta = (_turning_angles(ext) + (math.pi - theta0))[:, n_left:n_left + n]
+    dtheta = np.where(_hinged(params, None, n)[None, :], dtheta, 0.0)
+    return Trajectory(t - t[0], pos, dtheta, np.zeros((len(t), n)), direction,
+                      source='tracked markers (/chain/markers)')
+
+
+def _hinged(params: dict, angles: Optional[np.ndarray], n: Optional[int] = None) -> np.ndarray:
+    """Which vertices have a hinge: from the run's parameters (the engine's own topology), else all
+    vertices whose recorded angle ever differs from pi (an end without a hinge reads exactly pi)."""
+    n = angles.shape[1] if angles is not None else int(n)
+    try:
+        import dataclasses
+
+        from sim_bridge.physics import ChainEngine, ChainParams
+        names = {f.name for f in dataclasses.fields(ChainParams)}
+        p = ChainParams(**{k: (tuple(v) if isinstance(v, list) and k.endswith('direction') or k == 'origin'
+                               else v) for k, v in params.items() if k in names})
+        h = np.asarray(ChainEngine(p).has_hinge, bool)
+        if len(h) == n:
+            return h
+    except Exception:                      # noqa: BLE001 (no or foreign metadata: fall back)
+        pass
+    if angles is None:
+        h = np.ones(n, bool)
+        h[[0, -1]] = False
+        return h
+    return np.any(angles != math.pi, axis=0)
+
+
+def _with_anchors(pos: np.ndarray, params: dict, direction: np.ndarray) -> tuple[np.ndarray, int]:
+    """Positions with the clamp anchors added where the run had them (so end hinges can be measured),
+    and how many were added before vertex 0."""
+    if not params.get('clamp_anchor', False):
+        return pos, 0
+    l0 = float(params.get('arm_length', np.linalg.norm(pos[0, 1] - pos[0, 0])))
+    parts = [pos]
+    n_left = 0
+    if params.get('left_end') == 'clamped':
+        parts.insert(0, np.repeat((pos[0, 0] - l0 * direction)[None, None, :], len(pos), axis=0))
+        n_left = 1
+    if params.get('right_end') == 'clamped':
+        parts.append(np.repeat((pos[0, -1] + l0 * direction)[None, None, :], len(pos), axis=0))
+    return np.concatenate(parts, axis=1), n_left
+
+
+def _fill_invalid(pos: np.ndarray) -> np.ndarray:
+    """Linear interpolation in time over frames where a marker was not found (reported as such)."""
+    out = pos.copy()
+    t = np.arange(len(pos))
+    for i in range(pos.shape[1]):
+        for c in range(2):
+            v = out[:, i, c]
+            ok = np.isfinite(v)
+            if ok.any() and not ok.all():
+                out[:, i, c] = np.interp(t, t[ok], v[ok])
+    return out
+
+
+def shape_modes(tr: Trajectory, n_modes: int = 4) -> np.ndarray:
+    """(T, K) normalized Fourier modes a_k of the transverse vertex displacements (sum a_k^2 = 1)."""
+    n = tr.positions.shape[1]
+    normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
+    s = (tr.positions[0] - tr.positions[0, 0]) @ tr.chain_direction
+    length = s[-1] - s[0] if n > 1 and s[-1] != s[0] else 1.0
+    ends = tr.positions[:, [0, -1]] @ normal
+    # Transverse displacement relative to the line through the two end vertices.
+    frac = (s - s[0]) / length
+    u = tr.positions @ normal - (ends[:, :1] * (1 - frac) + ends[:, 1:] * frac)
+    k = np.arange(1, n_modes + 1)
+    basis = np.sin(np.pi * np.outer(frac, k))                # (N, K)
+    a = u @ basis
+    norm = np.linalg.norm(a, axis=1, keepdims=True)
+    return np.divide(a, norm, out=np.zeros_like(a), where=norm > 0)
+
+
+def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4) -> dict[str, Any]:
+    tr = trajectory(contents, source)
+    meta = contents.run_metadata()
+    params = meta.get('parameters', {})
+    w = tr.window()
+    dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 0.0
+    n = tr.positions.shape[1]
+    l0 = float(params.get('arm_length', np.linalg.norm(tr.positions[0, 1] - tr.positions[0, 0]) if n > 1 else 0))
+    body = (n - 1) * l0
+    normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
+    com = tr.positions.mean(axis=1)
+    f = dominant_frequency(com[w] @ normal, dt) if dt > 0 else 0.0
+    modes = shape_modes(tr, max(1, min(n_modes, n - 2)))     # no more modes than interior vertices
+    a1 = modes[w, 0]
+    a1_changes = int(np.sum(np.diff(np.sign(a1[np.abs(a1) > 0.2])) != 0))
+    along = com[w] @ tr.chain_direction
+    tw = tr.t[w]
+    v = float(np.polyfit(tw, along, 1)[0]) if len(tw) > 2 else 0.0
+    hinged = [i for i in range(n) if np.any(tr.dtheta[:, i] != 0)]
+    out: dict[str, Any] = {
+        'recording': str(contents.path), 'complete': contents.complete, 'source': tr.source,
+        'scenario': meta.get('scenario', ''), 'frames': int(len(tr.t)),
+        'duration_s': float(tr.t[-1] - tr.t[0]) if len(tr.t) else 0.0,
+        'analysis_window_s': [float(tw[0]), float(tw[-1])] if len(tw) else [0.0, 0.0],
+        'dominant_frequency_hz': f,
+        'frequency_source': 'FFT of the centre-of-mass displacement across the chain (Hann window)',
+        'mode_a1_sign_changes': a1_changes,
+        'mode_rms': [float(np.sqrt(np.mean(modes[w, k] ** 2))) for k in range(modes.shape[1])],
+        'a1_a2_correlation': (float(np.corrcoef(modes[w, 0], modes[w, 1])[0, 1])
+                              if len(tw) > 2 and np.std(modes[w, 0]) > 0 and np.std(modes[w, 1]) > 0 else 0.0),
+        'velocity_m_per_s': v,
+        'velocity_body_lengths_per_s': v / body if body > 0 else 0.0,
+        'body_length_m': body,
+        'dtheta_rms_rad': float(np.sqrt(np.mean(tr.dtheta[w] ** 2))) if len(tw) else 0.0,
+        'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if tr.torques.size else 0.0,
+    }
+    if meta.get('parameters', {}).get('analysis', meta.get('analysis')) == 'truss' or meta.get('scenario') == 'truss':
+        b = float(np.mean(params.get('hinge_stiffness', 1.0))) + float(params.get('digital_stiffness', 0.0))
+        gamma = float(np.mean(params.get('hinge_damping', 0.0)))
+        out.update(truss_observables(tr, b, gamma, float(params.get('ko', 0.0))))
+    else:
+        out['snapping'] = bool(a1_changes >= 2)
+        out['snap_frequency_hz'] = f if out['snapping'] else 0.0
+    if len(hinged) >= 2:
+        left, right = tr.dtheta[:, hinged[0]], tr.dtheta[:, hinged[-1]]
+        out['theta_s_peak_to_peak_rad'] = float(np.ptp(0.5 * (left + right)[w]))
+        out['theta_a_peak_to_peak_rad'] = float(np.ptp((left - right)[w]))
+    out['_trajectory'] = tr
+    out['_modes'] = modes
+    out['_hinged'] = hinged
+    return out
+
+
+def write_plots(result: dict[str, Any], out_dir: Path) -> list[Path]:
+    """PNG figures of an :func:`analyze` result; returns the paths written."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tr: Trajectory = result['_trajectory']
+    modes = result['_modes']
+    hinged = result['_hinged']
+    written = []
+    src = tr.source
+
+    def save(fig, name):
+        p = out_dir / name
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        written.append(p)
+
+    normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
+    com = tr.positions.mean(axis=1)
+    w = tr.window()
+    dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 1.0
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    a.plot(tr.t, (com @ normal) * 1e3)
+    a.set_xlabel('time t [s]')
+    a.set_ylabel('centre of mass across chain [mm]')
+    a.set_title(f'centre of mass ({src})', fontsize=9)
+    x = com[w] @ normal
+    x = x - x.mean()
+    if len(x) > 8:
+        spec = np.abs(np.fft.rfft(x * np.hanning(len(x))))
+        freq = np.fft.rfftfreq(len(x), dt)
+        b.semilogy(freq[1:], spec[1:] + 1e-30)
+        b.axvline(result['dominant_frequency_hz'], color='r', ls='--',
+                  label=f'dominant {result["dominant_frequency_hz"]:.3g} Hz')
+        b.legend(fontsize=8)
+    b.set_xlabel('frequency f [Hz]')
+    b.set_ylabel('|FFT| [a.u.]')
+    b.set_title('spectrum of the centre-of-mass motion (analysis window)', fontsize=9)
+    save(fig, 'com_spectrum.png')
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for k in range(modes.shape[1]):
+        ax.plot(tr.t, modes[:, k], color=None if k < 2 else '0.6', lw=1.2 if k < 2 else 0.8, label=f'a_{k + 1}')
+    ax.set_xlabel('time t [s]')
+    ax.set_ylabel('normalized mode amplitude a_k [1]')
+    ax.set_title('Fourier modes of the transverse vertex displacements', fontsize=9)
+    ax.legend(fontsize=8, ncol=4)
+    save(fig, 'modes.png')
+
+    if len(hinged) >= 2:
+        left, right = tr.dtheta[:, hinged[0]], tr.dtheta[:, hinged[-1]]
+        fig, ax = plt.subplots(figsize=(4.6, 4.2))
+        ax.plot(left - right, 0.5 * (left + right), lw=0.8)
+        ax.set_xlabel('theta_A = dtheta_L - dtheta_R [rad]')
+        ax.set_ylabel('theta_S = (dtheta_L + dtheta_R)/2 [rad]')
+        ax.set_title(f'phase portrait, hinges {hinged[0]} and {hinged[-1]}', fontsize=9)
+        save(fig, 'phase_portrait.png')
+
+    for name, data, label in (('kymograph_angles.png', tr.dtheta, 'angle deviation dtheta [rad]'),
+                              ('kymograph_torques.png', tr.torques * 1e3, 'motor torque [mN m]')):
+        if not np.any(data):
+            continue
+        fig, ax = plt.subplots(figsize=(8, 3.6))
+        lim = float(np.max(np.abs(data))) or 1.0
+        im = ax.imshow(data.T, aspect='auto', origin='lower', cmap='RdBu_r', vmin=-lim, vmax=lim,
+                       extent=(tr.t[0], tr.t[-1], -0.5, data.shape[1] - 0.5), interpolation='nearest')
+        ax.set_xlabel('time t [s]')
+        ax.set_ylabel('vertex index i')
+        fig.colorbar(im, ax=ax, label=label)
+        ax.set_title('kymograph: ' + label.split(' [')[0], fontsize=9)
+        save(fig, name)
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    body = result.get('body_length_m') or 1.0
+    ax.plot(tr.t, ((com - com[0]) @ tr.chain_direction) / body)
+    ax.set_xlabel('time t [s]')
+    ax.set_ylabel('centre of mass along chain [body lengths]')
+    ax.set_title(f'locomotion: {result["velocity_body_lengths_per_s"]:.3g} BL/s', fontsize=9)
+    save(fig, 'locomotion.png')
+    return written
+
+
+def public(result: dict[str, Any]) -> dict[str, Any]:
+    """The JSON-able part of an :func:`analyze` result."""
+    return {k: v for k, v in result.items() if not k.startswith('_')}
+
+
+__all__ = ['AnalysisError', 'SOURCES', 'TRANSIENT_FRACTION', 'analyze', 'public', 'shape_modes', 'trajectory',
+           'write_plots']

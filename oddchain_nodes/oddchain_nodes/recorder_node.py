@@ -1,0 +1,240 @@
+"""The recorder: every chain topic, serialized CDR as it arrives, into MCAP (see ``core/mcap_io``).
+
+A thin shell: rclpy ``raw=True`` subscriptions hand over the serialized bytes and a message info
+(source timestamp, publisher sequence number and GID); :class:`McapRecorder` writes them. It never
+deserializes.
+
+Why no executor: an rclpy executor costs tens of microseconds per callback, which caps a Python
+recorder at a few thousand messages per second. The recorder instead waits on one wait set of all
+its subscriptions and, for each ready one, takes every queued message in a tight loop.
+
+* Topics: ``topics`` (``/topic=pkg/msg/Type``) are subscribed at start, so the bridge can wait for
+  the recorder before tick 0; with ``discover`` every new topic under ``prefixes`` is added as it
+  appears on the graph (e.g. camera images, parameter events).
+* QoS: reliable, keep last ``depth`` (deep, to ride out bursts) where every publisher offers
+  reliable; best effort otherwise (best-effort publishers, as the realtime control loop's).
+* Loss: per topic and publisher, gaps in the publication sequence numbers (``lost``); messages a
+  publisher sent before its first one reached us are counted apart (``before_first``).
+* SIGINT / SIGTERM: stop taking new topics, drain what is queued for ``drain_s``, write the stats
+  (metadata record + ``stats_path`` JSON), the summary and the footer, exit 0. SIGKILL: the file
+  reads up to its last closed chunk (``chunk_seconds``, default 1 s).
+"""
+from __future__ import annotations
+
+import atexit
+import importlib
+import json
+import os
+import signal
+import tempfile
+import time
+from contextlib import ExitStack
+from pathlib import Path
+
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+
+from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
+from sim_bridge.topics import STATE_TOPIC
+
+DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera', '/tracker']
+
+
+def find_msg(pkg: str, name: str) -> Path:
+    from ament_index_python.packages import get_package_share_directory
+    return Path(get_package_share_directory(pkg)) / 'msg' / f'{name}.msg'
+
+
+def msg_class(type_name: str):
+    pkg, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+class RecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__('recorder', namespace='/chain', start_parameter_services=False)
+        out = self.declare_parameter('output', '').value
+        if not out:
+            raise ValueError('output = "" is not allowed: give the path of the .mcap file to write')
+        self.topics_param = list(self.declare_parameter('topics', ['']).value or [])
+        self.discover = bool(self.declare_parameter('discover', True).value)
+        self.prefixes = list(self.declare_parameter('prefixes', DEFAULT_PREFIXES).value)
+        self.reliable = bool(self.declare_parameter('reliable', True).value)
+        self.depth = int(self.declare_parameter('depth', 1000).value)
+        self.drain_s = float(self.declare_parameter('drain_s', 0.3).value)
+        self.batch_s = float(self.declare_parameter('batch_s', 0.002).value)
+        self.stats_path = self.declare_parameter('stats_path', '').value
+        self.per_tick = [t for t in self.declare_parameter('per_tick_topics', ['']).value if t]
+        meta_file = self.declare_parameter('metadata_file', '').value
+        self.rec = McapRecorder(out, compression=self.declare_parameter('compression', 'zstd').value,
+                                chunk_seconds=float(self.declare_parameter('chunk_seconds', 1.0).value))
+        if meta_file:
+            self.rec.add_metadata('oddchain_run', json.loads(Path(meta_file).read_text()))
+        self.subs: dict[str, object] = {}
+        self._defs: dict[str, str] = {}
+        self.stopping = False
+        for item in self.topics_param:
+            if item:
+                topic, _, type_name = item.partition('=')
+                self.add_topic(topic, type_name, reliable=self.reliable)
+        self._last_discover = 0.0
+
+    def add_topic(self, topic: str, type_name: str, reliable: bool) -> None:
+        if topic in self.subs:
+            return
+        if type_name not in self._defs:
+            self._defs[type_name] = message_definition(type_name, find_msg)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
+        self.rec.add_topic(topic, type_name, self._defs[type_name])
+        # The callback is never called (no executor); the subscription is taken from directly.
+        self.subs[topic] = self.create_subscription(msg_class(type_name), topic, lambda _m: None, qos, raw=True)
+
+    def discover_topics(self) -> bool:
+        added = False
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subs or not types or not any(topic.startswith(p) for p in self.prefixes):
+                continue
+            pubs = self.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue
+            reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+            try:
+                self.add_topic(topic, types[0], reliable=reliable and self.reliable)
+                added = True
+            except (FileNotFoundError, ImportError, AttributeError, ValueError) as exc:
+                self.get_logger().warning(f'not recording {topic} ({types[0]}): {exc}')
+                self.subs[topic] = None
+        return added
+
+    # ------------------------------------------------------------ the take loop
+    def _take_ready(self, ready: set, by_pointer: dict) -> int:
+        n = 0
+        write = self.rec.write
+        for ptr in ready:
+            topic, sub = by_pointer[ptr]
+            take, mtype = sub.handle.take_message, sub.msg_type
+            while True:
+                got = take(mtype, True)
+                if got is None:
+                    break
+                data, info = got
+                gid = info.get('publisher_gid')
+                key = bytes(gid['data']) if gid else None
+                write(topic, data, info.get('received_timestamp') or time.time_ns(),
+                      info.get('source_timestamp') or 0, info.get('publication_sequence_number'), key)
+                n += 1
+        return n
+
+    def spin(self) -> None:
+        """Take messages until asked to stop, then drain for ``drain_s`` and close."""
+        drain_until = None
+        while True:
+            live = [(t, s) for t, s in self.subs.items() if s is not None]
+            with ExitStack() as stack:
+                for _t, s in live:
+                    stack.enter_context(s.handle)
+                stack.enter_context(self.context.handle)
+                ws = _rclpy.WaitSet(len(live), 0, 0, 0, 0, 0, self.context.handle)
+                by_pointer = {s.handle.pointer: (t, s) for t, s in live}
+                rebuild = False
+                while not rebuild:
+                    ws.clear_entities()
+                    for _t, s in live:
+                        ws.add_subscription(s.handle)
+                    ws.wait(50_000_000)                        # 50 ms: signals and chunk time checks
+                    ready = set(ws.get_ready_entities('subscription'))
+                    got = self._take_ready(ready, by_pointer) if ready else 0
+                    if got and self.batch_s > 0:
+                        time.sleep(self.batch_s)               # let queues fill: fewer wait-set rounds
+                    self.rec.poll()
+                    now = time.monotonic()
+                    if self.stopping:
+                        if drain_until is None:
+                            drain_until = now + self.drain_s
+                        if now >= drain_until and (got == 0 or now >= drain_until + 1.0):
+                            return
+                        continue
+                    if self.discover and now - self._last_discover > 0.5:
+                        self._last_discover = now
+                        rebuild = self.discover_topics()
+
+    def bridge_ticks(self) -> int | None:
+        """Ticks the bridge completed, from the last recorded ChainState (the only decode we do)."""
+        last = self.rec.last_data.get(STATE_TOPIC)
+        if last is None:
+            return None
+        from oddchain_msgs.msg import ChainState
+        return int(deserialize_message(last, ChainState).tick)
+
+    def tick_check(self) -> dict:
+        """Per-tick topics against the bridge's tick count: messages missing anywhere in the run."""
+        ticks = self.bridge_ticks()
+        if ticks is None or not self.per_tick:
+            return {}
+        missing = {t: ticks - self.rec.stats[t].messages for t in self.per_tick
+                   if t in self.rec.stats and self.rec.stats[t].messages < ticks}
+        return {'bridge_ticks': ticks, 'missing_vs_ticks': sum(missing.values()),
+                'missing_by_topic': missing}
+
+    def close(self) -> dict:
+        stats = self.rec.close(self.tick_check())
+        if self.stats_path:
+            tmp = Path(self.stats_path).with_suffix('.tmp')
+            tmp.write_text(json.dumps(stats, indent=1))
+            tmp.replace(self.stats_path)
+        lost = stats['lost'] + stats.get('missing_vs_ticks', 0)
+        self.get_logger().info(f'recorded {stats["messages"]} messages on {len(stats["topics"])} topics '
+                               f'to {stats["path"]}; lost {lost}')
+        return stats
+
+
+#: Fast DDS profile of the recorder's readers: no data sharing. With data sharing a reader reads
+#: from the *writer's* pool, whose depth is the writer's (1 in the realtime control loop), so a
+#: recorder a moment late loses samples; without it every sample is copied into the reader's own
+#: deep history. Measured (N = 22 load at 10x): 12 387 samples lost with data sharing, 338 without.
+READER_PROFILE = '''<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_reader profile_name="oddchain_recorder_reader" is_default_profile="true">
+    <qos><data_sharing><kind>OFF</kind></data_sharing></qos>
+  </data_reader>
+</profiles>
+'''
+
+
+def _use_reader_profile() -> None:
+    if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
+        return
+    fd, path = tempfile.mkstemp(prefix='oddchain-recorder-', suffix='.xml')
+    with os.fdopen(fd, 'w') as fh:
+        fh.write(READER_PROFILE)
+    os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
+    atexit.register(lambda: os.path.exists(path) and os.unlink(path))
+
+
+def main(args=None) -> None:
+    _use_reader_profile()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = RecorderNode()
+
+        def stop(_sig, _frame):
+            node.stopping = True
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, stop)
+        node.spin()
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
