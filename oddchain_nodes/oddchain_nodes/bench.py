@@ -7,6 +7,9 @@ physics  -- our engine (ROS2 W-method, analytic Jacobian, zero-order hold per 10
 dds      -- the distributed emulation: lockstep ticks per wall second (and the ratio to real time,
             100 Hz), beside the physics-only (local) rate of the same scenario; realtime latency
             median/p99 and the CPU share of the whole process group at N = 22.
+recorder -- the MCAP recorder under the N = 22 realtime message load and multiples of it (a load
+            generator process publishing over DDS), until the first lost message; and the MCAP
+            writer alone on the same messages.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
@@ -117,7 +120,100 @@ def bench_dds(quick: bool) -> dict:
                         'realtime_22_p99_ms': 5.0}}
 
 
+#: The N = 22 realtime message load (encoders, angles, torques, state at 100 Hz, markers at 50 fps).
+RECORDER_SCALES = (1.0, 2.0, 5.0, 7.5, 10.0, 15.0, 20.0)
+
+
+def bench_recorder(quick: bool) -> dict:
+    """The recorder against the N = 22 realtime load and multiples of it, over DDS, until the first loss.
+
+    Each step: a load-generator process (loadgen) and the recorder process, launched together;
+    zero loss = every published message is in the file and no sequence gap was seen. Also the MCAP
+    writer alone (no DDS) on the same message mix, to show where the limit is.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from .core.mcap_io import McapRecorder
+    from .launcher import Launcher, NodeSpec
+    from .loadgen import TICK_RATE, expected, publishes_at, topics
+    n = 22
+    tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-recorder-'))
+    tops = topics(n)
+    # 1. the writer alone
+    from rclpy.serialization import serialize_message
+    mix = [(t, serialize_message(expected(t, k, n))) for k in range(4) for t in tops if publishes_at(t, k)]
+    rec = McapRecorder(tmp / 'writer.mcap', fsync=False)
+    for t, ty in tops.items():
+        rec.add_topic(t, ty, '')
+    count = 20000 if quick else 200000
+    t0 = time.perf_counter()
+    for k in range(count):
+        t, d = mix[k % len(mix)]
+        rec.write(t, d, k, k, k // len(mix) + 1, 1)
+    st = rec.close()
+    wall = time.perf_counter() - t0
+    writer = {'messages_per_s': count / wall, 'mb_per_s': st['bytes'] / wall / 1e6,
+              'file_mb': (tmp / 'writer.mcap').stat().st_size / 1e6, 'message_mb': st['bytes'] / 1e6}
+    (tmp / 'writer.mcap').unlink()
+    per_tick = sum(1 for k in range(2) for t in tops if publishes_at(t, k)) / 2
+    load_1x = per_tick * TICK_RATE
+    # 2. over DDS, step by step
+    rows = []
+    dur = 1.0 if quick else 3.0
+    for scale in ((1.0, 10.0) if quick else RECORDER_SCALES):
+        out = tmp / f'x{scale:g}.mcap'
+        lg_res, rec_res = tmp / f'lg{scale:g}.json', tmp / f'rec{scale:g}.json'
+        lg = NodeSpec('/bench/loadgen', [sys.executable, '-m', 'oddchain_nodes.loadgen', '--ros-args',
+                                         '-p', f'n_vertices:={n}', '-p', f'scale:={scale}', '-p', f'duration:={dur}',
+                                         '-p', f'result_path:={lg_res}'], main=True)
+        rc = NodeSpec('/chain/recorder', [sys.executable, '-m', 'oddchain_nodes.recorder_node', '--ros-args',
+                                          '-p', f'output:={out}', '-p', f'stats_path:={rec_res}',
+                                          '-p', 'topics:=[' + ','.join(f'{t}={ty}' for t, ty in tops.items()) + ']'])
+        code = Launcher([lg, rc], tmp / 'logs', say=lambda s: None).run(timeout=dur * 4 + 60)
+        if code != 0 or not lg_res.is_file() or not rec_res.is_file():
+            rows.append({'scale': scale, 'error': f'launch failed (exit {code}); logs in {tmp / "logs"}'})
+            break
+        a, b = json.loads(lg_res.read_text()), json.loads(rec_res.read_text())
+        missing = a['messages'] - b['messages']
+        row = {'scale': scale, 'target_messages_per_s': load_1x * scale, 'published_messages_per_s': a['messages_per_s'],
+               'published': a['messages'], 'recorded': b['messages'], 'lost_sequence_gaps': b['lost'],
+               'missing': missing, 'zero_loss': missing == 0 and b['lost'] == 0,
+               'mb_per_s': b['bytes'] / a['wall_s'] / 1e6, 'file_mb': out.stat().st_size / 1e6,
+               'message_mb': b['bytes'] / 1e6}
+        rows.append(row)
+        out.unlink()
+        if not row['zero_loss']:
+            break
+    ok = [r for r in rows if r.get('zero_loss')]
+    best = max(ok, key=lambda r: r['scale']) if ok else None
+    return {'bench': 'recorder', 'n_vertices': n, 'load_1x_messages_per_s': load_1x, 'duration_s': dur,
+            'writer_only': writer, 'dds': rows,
+            'max_zero_loss_scale': best['scale'] if best else 0.0,
+            'max_zero_loss_messages_per_s': best['published_messages_per_s'] if best else 0.0,
+            'first_loss_scale': next((r['scale'] for r in rows if not r.get('zero_loss')), None),
+            'target_scale': 10.0}
+
+
 def _print(res: dict) -> None:
+    if res['bench'] == 'recorder':
+        w = res['writer_only']
+        print(f'bench recorder: N = {res["n_vertices"]} realtime load = {res["load_1x_messages_per_s"]:.0f} msg/s '
+              f'(encoders, angles, torques, state at 100 Hz; markers at 50 fps), {res["duration_s"]:g} s per step')
+        print(f'MCAP writer alone (zstd, no DDS): {w["messages_per_s"]:.0f} msg/s, {w["mb_per_s"]:.1f} MB/s '
+              f'= {w["messages_per_s"] / res["load_1x_messages_per_s"]:.0f}x the load')
+        print(f'{"load":>6} {"target msg/s":>13} {"sent msg/s":>11} {"recorded":>9} {"gaps":>6} {"missing":>8} '
+              f'{"MB/s":>6} {"file/msg MB":>12}  zero loss')
+        for r in res['dds']:
+            if 'error' in r:
+                print(f'{r["scale"]:>5g}x  {r["error"]}')
+                continue
+            print(f'{r["scale"]:>5g}x {r["target_messages_per_s"]:>13.0f} {r["published_messages_per_s"]:>11.0f} '
+                  f'{r["recorded"]:>9} {r["lost_sequence_gaps"]:>6} {r["missing"]:>8} {r["mb_per_s"]:>6.2f} '
+                  f'{r["file_mb"]:>5.2f}/{r["message_mb"]:<6.2f}  {"yes" if r["zero_loss"] else "NO"}')
+        print(f'max load with zero loss: {res["max_zero_loss_scale"]:g}x ({res["max_zero_loss_messages_per_s"]:.0f} '
+              f'msg/s); first loss at {res["first_loss_scale"]}x; target: zero loss at 10x')
+        return
     if res['bench'] == 'physics':
         print(f'bench physics ({res["scenario"]}, zero-order hold 10 ms, same rtol)')
         print(f'{"N":>4} {"sim s/wall s":>13} {"ticks/s":>9} {"Radau sim s/s":>14} {"speedup":>8} '
@@ -148,9 +244,10 @@ def main(args) -> int:
         res = bench_physics(args.quick)
     elif args.which == 'dds':
         res = bench_dds(args.quick)
+    elif args.which == 'recorder':
+        res = bench_recorder(args.quick)
     else:
-        print(f'oddchain bench {args.which}: not built in this revision (issue {4 if args.which == "tracker" else 5})',
-              file=sys.stderr)
+        print(f'oddchain bench {args.which}: not built in this revision (issue 4)', file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(res, indent=1))

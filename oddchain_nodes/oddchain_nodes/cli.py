@@ -122,6 +122,23 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .core.mcap_io import RecordingError
+    from .replay import replay
+    try:
+        out = replay(args.recording, rate=args.rate, loop=args.loop, topics=args.topics, start=args.start,
+                     clock=args.clock, wait=args.wait)
+    except (RecordingError, ValueError) as exc:
+        print(f'oddchain replay: {exc}', file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print(f'replayed {out["messages_sent"]} messages ({out["recording_span_s"]:.2f} s of recording) '
+              f'in {out["wall_time_s"]:.2f} s')
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
     return bench.main(args)
@@ -171,6 +188,19 @@ def build_parser() -> argparse.ArgumentParser:
                     help='ground-truth state or tracked markers (auto: state if recorded)')
     an.set_defaults(func=cmd_analyze)
 
+    rp = sub.add_parser('replay', help='republish a recording over DDS with its original timing',
+                        description='Replay an MCAP recording over DDS (serialized bytes, original timing '
+                        'or scaled); with --clock it also publishes /clock from the recording\'s time.')
+    rp.add_argument('recording', help='path of the .mcap file')
+    rp.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1 = recorded timing)')
+    rp.add_argument('--loop', action='store_true', help='start again at the end, until Ctrl-C')
+    rp.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics (default: all)')
+    rp.add_argument('--start', type=float, default=0.0, help='skip the first START seconds of the recording')
+    rp.add_argument('--clock', action='store_true', help='publish /clock (100 Hz) with the recording\'s time')
+    rp.add_argument('--wait', type=float, default=1.0, help='seconds to wait for subscribers before starting')
+    rp.add_argument('--json', action='store_true', help='print one JSON object with what was sent')
+    rp.set_defaults(func=cmd_replay)
+
     bench = sub.add_parser('bench', help='benchmarks that print ratios side by side',
                            description='Benchmarks. physics: engine vs scipy solve_ivp (Radau); '
                            'dds: lockstep ticks/s and realtime latency of the distributed emulation.')
@@ -180,7 +210,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     for name, issue, what, helptext in (
-            ('replay', 5, 'MCAP replay over DDS', 'republish a recording over DDS with its original timing'),
             ('track', 4, 'offline marker tracking of video files', 'track markers in a video file (OpenCV)'),
             ('sweep', 6, 'parameter sweeps', 'sweep one scenario parameter (resumable)'),
             ('report', 6, 'the paper-comparison report', 'run the experiments and write the Markdown report')):

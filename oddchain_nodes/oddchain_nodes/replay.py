@@ -1,0 +1,106 @@
+"""``oddchain replay``: republish a recording over DDS with its original timing (or scaled).
+
+Reads the recording with :func:`core.mcap_io.read_recording` (a truncated file replays up to where
+it breaks), creates one publisher per recorded topic with the recorded message type, and publishes
+the serialized bytes unchanged (rclpy ``publish`` of bytes: no decode, no re-encode). Message k is
+sent at wall time start + (log_time_k - log_time_first) / rate.
+
+* ``--topics``: only these topics; ``--start S``: skip the first S seconds of the recording;
+* ``--loop``: start again at the end (until Ctrl-C); ``--rate R``: R times the recorded speed;
+* ``--clock``: publish ``/clock`` at ``clock_hz`` with the recording's time (its log time), so that
+  nodes with ``use_sim_time`` (e.g. the tracker) follow the replay; a recorded ``/clock`` is then
+  not republished.
+
+QoS: reliable, keep last 100, volatile (what the recorder and the analysis tools subscribe with).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+from .core.mcap_io import RecordingContents, read_recording
+
+
+def plan(contents: RecordingContents, topics: Optional[list[str]], start: float, clock: bool):
+    """The messages to send, in order, with their offsets [s] from the first one sent."""
+    unknown = sorted(set(topics or []) - set(contents.topics))
+    if unknown:
+        raise ValueError(f'--topics: {", ".join(unknown)} not in the recording (it has: '
+                         f'{", ".join(sorted(contents.topics))})')
+    keep = set(topics) if topics else set(contents.topics)
+    if clock:
+        keep.discard('/clock')
+    if not contents.messages:
+        return []
+    t_first = contents.messages[0].log_time_ns
+    t_start = t_first + int(start * 1e9)
+    msgs = [m for m in contents.messages if m.topic in keep and m.log_time_ns >= t_start]
+    return [((m.log_time_ns - t_start) * 1e-9, m) for m in msgs]
+
+
+def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[list[str]] = None,
+           start: float = 0.0, clock: bool = False, clock_hz: float = 100.0, wait: float = 1.0,
+           say: Callable[[str], None] | None = None) -> dict:
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    from sim_bridge.stamps import time_msg
+
+    from .recorder_node import msg_class
+    if not rate > 0:
+        raise ValueError(f'--rate = {rate} is not allowed: > 0')
+    if start < 0:
+        raise ValueError(f'--start = {start} is not allowed: >= 0')
+    say = say or (lambda s: print(s, file=sys.stderr, flush=True))
+    contents = read_recording(path, topics=set(topics) if topics else None)
+    if not contents.complete:
+        say(f'oddchain replay: warning: {contents.recovered_line()}')
+    schedule = plan(contents, topics, start, clock)
+    if not schedule:
+        raise ValueError(f'{path}: nothing to replay (no messages after --start {start} s on the chosen topics)')
+    rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
+    sent = 0
+    t_wall0 = time.monotonic()
+    try:
+        node = rclpy.create_node('replay', namespace='/oddchain', start_parameter_services=False)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        used = sorted({m.topic for _o, m in schedule})
+        pubs = {t: node.create_publisher(msg_class(contents.topics[t]), t, qos) for t in used}
+        clock_pub = node.create_publisher(Clock, '/clock', qos) if clock else None
+        t_rec0 = schedule[0][1].log_time_ns * 1e-9 - schedule[0][0]
+        time.sleep(wait)                              # let subscribers discover the publishers
+        span = schedule[-1][0]
+        say(f'oddchain replay: {len(schedule)} messages on {len(used)} topics, {span:.2f} s of recording '
+            f'at {rate:g}x' + (' (looping; Ctrl-C stops)' if loop else ''))
+        while True:
+            t0 = time.monotonic()
+            next_clock = 0.0
+            for offset, m in schedule:
+                due = t0 + offset / rate
+                while True:
+                    now = time.monotonic()
+                    rec_now = (now - t0) * rate
+                    if clock_pub is not None and rec_now >= next_clock:
+                        clock_pub.publish(Clock(clock=time_msg(t_rec0 + next_clock)))
+                        next_clock += 1.0 / clock_hz
+                        continue
+                    if now >= due:
+                        break
+                    wake = due if clock_pub is None else min(due, t0 + next_clock / rate)
+                    time.sleep(max(0.0, wake - now))
+                pubs[m.topic].publish(m.data)
+                sent += 1
+            if not loop:
+                break
+        time.sleep(0.3)                               # reliable delivery of the tail
+    except KeyboardInterrupt:
+        say('oddchain replay: interrupted')
+    finally:
+        rclpy.try_shutdown()
+    wall = time.monotonic() - t_wall0
+    return {'recording': str(path), 'messages_sent': sent, 'topics': len(schedule and used),
+            'recording_span_s': schedule[-1][0], 'rate': rate, 'wall_time_s': wall}

@@ -1,0 +1,117 @@
+"""The MCAP core without DDS: definitions, writing, reading back, truncation, bad files, analysis."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import oddchain
+from oddchain_nodes.core.mcap_io import (SEPARATOR, McapRecorder, RecordingError, TopicStats, message_definition,
+                                         read_recording)
+from oddchain_nodes.recorder_node import find_msg
+
+
+def test_definition_carries_its_dependencies_once():
+    text = message_definition('oddchain_msgs/msg/ChainState', find_msg)
+    assert text.count(SEPARATOR) == 1
+    assert 'MSG: builtin_interfaces/Time' in text and 'float64[] torques' in text
+    img = message_definition('sensor_msgs/msg/Image', find_msg)
+    assert 'MSG: std_msgs/Header' in img and 'MSG: builtin_interfaces/Time' in img
+
+
+def test_sequence_gaps_are_counted_per_publisher():
+    s = TopicStats('x')
+    for seq in (1, 2, 3, 6, 7):         # 4 and 5 lost
+        s.count(10, b'a', seq)
+    for seq in (5, 6, 8):               # a second publisher: 4 before our first, 7 lost
+        s.count(10, b'b', seq)
+    assert (s.messages, s.lost, s.before_first, s.publishers) == (8, 3, 4, 2)
+
+
+def _write(path, n_msgs, chunk_seconds=1e9, flush_every=None):
+    from rclpy.serialization import serialize_message
+    from oddchain_msgs.msg import VertexAngle
+    rec = McapRecorder(path, chunk_seconds=chunk_seconds)
+    rec.add_metadata('oddchain_run', {'scenario': 'unit', 'parameters': {'theta0': math.pi}})
+    rec.add_topic('/chain/v00/angle', 'oddchain_msgs/msg/VertexAngle',
+                  message_definition('oddchain_msgs/msg/VertexAngle', find_msg))
+    sent = []
+    for k in range(n_msgs):
+        m = VertexAngle(tick=k, vertex=0, angle=math.pi + 0.01 * k, deviation=0.01 * k)
+        data = serialize_message(m)
+        sent.append(data)
+        rec.write('/chain/v00/angle', data, 1_000_000_000 + k * 10_000_000, k, k + 1, b'p')
+        if flush_every and (k + 1) % flush_every == 0:
+            rec.flush()
+    return rec, sent
+
+
+def test_round_trip_with_rosbags_and_our_reader(tmp_path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    path = tmp_path / 'a.mcap'
+    rec, sent = _write(path, 250)
+    stats = rec.close()
+    assert stats['messages'] == 250 and stats['lost'] == 0
+    with AnyReader([path], default_typestore=get_typestore(Stores.EMPTY)) as r:
+        got = [(c.topic, r.deserialize(raw, c.msgtype)) for c, _t, raw in r.messages()]
+    assert len(got) == 250
+    assert [m.tick for _t, m in got] == list(range(250))
+    assert all(m.angle == math.pi + 0.01 * m.tick for _t, m in got)
+    ours = read_recording(path)
+    assert ours.complete and [m.data for m in ours.messages] == sent
+    assert ours.run_metadata()['scenario'] == 'unit'
+    assert ours.recording_stats()['messages'] == 250
+
+
+def test_a_cut_file_reads_up_to_its_last_complete_chunk(tmp_path):
+    """SIGKILL leaves the closed chunks and maybe a torn one: all closed chunks must read back."""
+    path = tmp_path / 'cut.mcap'
+    rec, sent = _write(path, 350, flush_every=100)      # 3 closed chunks on disk, 50 messages pending
+    three = path.read_bytes()
+    rec.flush()                                          # a 4th chunk reaches the disk
+    four = path.read_bytes()
+    rec.close()
+    cut = tmp_path / 'killed.mcap'
+    cut.write_bytes(four[:len(three) + (len(four) - len(three)) // 2])     # torn inside chunk 4
+    got = read_recording(cut)
+    assert not got.complete
+    assert [m.data for m in got.messages] == sent[:300]
+    assert 'truncated recording' in got.recovered_line() and '300 messages' in got.recovered_line()
+
+
+@pytest.mark.parametrize('content,expect', [
+    (None, 'no such file'), (b'', 'empty file'), (b'hello, this is not a recording', 'not an MCAP file'),
+    (b'\x89MCAP0\r\n\x01\x02', 'not a readable MCAP recording')])
+def test_bad_files_give_one_clear_line(tmp_path, content, expect):
+    path = tmp_path / 'bad.mcap'
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(RecordingError, match=expect):
+        read_recording(path)
+    r = oddchain('analyze', str(path))
+    assert r.returncode == 1
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and expect in lines[0], r.stderr
+
+
+def test_local_run_recording_analyses_like_the_run(tmp_path):
+    """A local truss run recorded to MCAP, analysed from the file: the run's own observables."""
+    import json
+    path = tmp_path / 'truss.mcap'
+    r = oddchain('run', 'truss', '--transport', 'local', '--duration', '6', '--json', '--record', str(path))
+    assert r.returncode == 0, r.stderr
+    run = json.loads(r.stdout)
+    a = oddchain('analyze', str(path), '--json', '--plots', str(tmp_path / 'plots'))
+    assert a.returncode == 0, a.stderr
+    res = json.loads(a.stdout)
+    assert res['source'].startswith('ground truth') and res['complete']
+    assert res['snapping'] == run['snapping'] is True
+    # The file holds the states after each tick (t = dt..T), the run's summary the states before
+    # (t = 0..T-dt): the same signal, one sample apart.
+    assert res['snap_frequency_hz'] == pytest.approx(run['snap_frequency_hz'], rel=0.02)
+    names = {p.rsplit('/', 1)[1] for p in res['plots']}
+    assert {'com_spectrum.png', 'modes.png', 'phase_portrait.png', 'kymograph_angles.png',
+            'kymograph_torques.png', 'locomotion.png'} <= names
+    assert np.isfinite(res['velocity_body_lengths_per_s'])

@@ -1,0 +1,168 @@
+"""Recording over real DDS: the recorder process, a publisher process, an independent reader."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, wait_for
+from oddchain_nodes.core.mcap_io import read_recording
+from oddchain_nodes.loadgen import expected, publishes_at, topics
+
+pytestmark = pytest.mark.integration
+N = 4
+
+
+def _start(module: str, *params: str, log) -> subprocess.Popen:
+    cmd = [sys.executable, '-m', module, '--ros-args']
+    for p in params:
+        cmd += ['-p', p]
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def _recorder(tmp_path, out, *extra, log):
+    tops = ','.join(f'{t}={ty}' for t, ty in topics(N).items())
+    return _start('oddchain_nodes.recorder_node', f'output:={out}', f'topics:=[{tops}]',
+                  f'stats_path:={tmp_path / "stats.json"}', *extra, log=log)
+
+
+def _msg_fields(m) -> dict:
+    """Field values of a ROS message or a rosbags message, as plain Python values."""
+    names = m.get_fields_and_field_types().keys() if hasattr(m, 'get_fields_and_field_types') else \
+        [n for n in m.__dataclass_fields__ if not n.startswith('__')]
+    out = {}
+    for n in names:
+        v = getattr(m, n)
+        if hasattr(v, 'sec') and hasattr(v, 'nanosec'):
+            v = (v.sec, v.nanosec)
+        elif isinstance(v, np.ndarray):
+            v = v.tolist()
+        elif not isinstance(v, (int, float, str, bool)):
+            v = list(v)
+        out[n] = v
+    return out
+
+
+def test_recorded_run_decodes_with_rosbags_and_equals_what_was_published(tmp_path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    out = tmp_path / 'load.mcap'
+    with open(tmp_path / 'rec.log', 'w') as log:
+        rec = _recorder(tmp_path, out, log=log)
+        gen = _start('oddchain_nodes.loadgen', f'n_vertices:={N}', 'duration:=2.0',
+                     f'result_path:={tmp_path / "lg.json"}', log=log)
+        try:
+            assert gen.wait(timeout=60) == 0
+            rec.send_signal(signal.SIGINT)
+            assert rec.wait(timeout=20) == 0
+        finally:
+            for p in (rec, gen):
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+    published = json.loads((tmp_path / 'lg.json').read_text())['published']
+    stats = json.loads((tmp_path / 'stats.json').read_text())
+    assert stats['lost'] == 0
+    # An independent reader (rosbags, with the definitions from the file itself) decodes everything.
+    got: dict[str, list] = {}
+    with AnyReader([out], default_typestore=get_typestore(Stores.EMPTY)) as r:
+        assert {c.topic for c in r.connections} >= set(topics(N))
+        for conn, _t, raw in r.messages():
+            got.setdefault(conn.topic, []).append(r.deserialize(raw, conn.msgtype))
+    for topic, count in published.items():
+        ticks = [k for k in range(200) if publishes_at(topic, k)]
+        assert len(got.get(topic, [])) == count == len(ticks), topic
+        for k, m in zip(ticks, got[topic]):
+            assert _msg_fields(m) == _msg_fields(expected(topic, k, N)), (topic, k)
+
+
+def test_sigkill_loses_at_most_the_last_chunk(tmp_path):
+    out = tmp_path / 'killed.mcap'
+    chunk = 1.0
+    with open(tmp_path / 'rec.log', 'w') as log:
+        rec = _recorder(tmp_path, out, f'chunk_seconds:={chunk}', log=log)
+        gen = _start('oddchain_nodes.loadgen', f'n_vertices:={N}', 'duration:=6.0', log=log)
+        try:
+            wait_for(lambda: out.exists() and out.stat().st_size > 20_000, 60, what='the recording to grow')
+            time.sleep(1.5)
+            kill_ns = time.time_ns()
+            rec.send_signal(signal.SIGKILL)
+            rec.wait(timeout=10)
+            assert gen.wait(timeout=60) == 0
+        finally:
+            for p in (rec, gen):
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+    assert not pid_alive(rec.pid)
+    got = read_recording(out)
+    assert not got.complete
+    last = max(m.log_time_ns for m in got.messages)
+    # Everything older than one chunk (plus the 50 ms poll of the take loop) before the kill survived.
+    assert last >= kill_ns - (chunk + 0.1) * 1e9, (kill_ns - last) / 1e9
+    # ... as an unbroken prefix of every topic.
+    for topic in topics(N):
+        ticks = [m.tick for _r, m in got.decoded(topic)] if topic != '/chain/markers' else \
+            [2 * m.frame for _r, m in got.decoded(topic)]
+        assert ticks == [k for k in range(len(ticks) * (2 if topic == '/chain/markers' else 1))
+                         if publishes_at(topic, k)], topic
+    r = oddchain('analyze', str(out), '--json')
+    assert r.returncode == 0, r.stderr
+    assert 'warning: ' in r.stderr and 'truncated recording' in r.stderr
+    assert json.loads(r.stdout)['complete'] is False
+
+
+def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
+    """A real truss run over DDS with --record, then the recording replayed into a second recorder."""
+    first = tmp_path / 'truss.mcap'
+    r = oddchain('run', 'truss', '--duration', '2', '--json', '--record', str(first))
+    assert r.returncode == 0, r.stderr
+    run = json.loads(r.stdout)
+    rec = run['recording']
+    assert rec['lost'] == 0 and rec['missing_vs_ticks'] == 0 and rec['bridge_ticks'] == run['ticks'] == 200
+    got = read_recording(first)
+    counts = got.counts()
+    for topic in ['/chain/state', '/clock'] + [f'/chain/v{i:02d}/{k}' for i in range(4)
+                                              for k in ('encoder', 'angle', 'torque')]:
+        assert counts[topic] == 200, topic
+    meta = got.run_metadata()
+    assert meta['scenario'] == 'truss' and meta['parameters']['ko'] == run['ko_over_b'] * 0.02
+    assert len(meta['git_revision']) >= 40 and 'seed' in meta
+    # The states in the file are the bridge's trajectory: state k = positions at the start of tick k.
+    traj = np.load(run['trajectory_npz'])
+    states = [m for _r, m in got.decoded('/chain/state')]
+    assert [s.tick for s in states] == list(range(1, 201))
+    pos = np.array([np.column_stack([s.x, s.y]) for s in states[:-1]])
+    assert np.array_equal(pos, traj['positions'][1:])
+
+    # Replay at 2x into a fresh recorder: the same bytes, in the same order, in half the time.
+    second = tmp_path / 'replayed.mcap'
+    tops = [t for t in counts if counts[t]]
+    with open(tmp_path / 'rec2.log', 'w') as log:
+        rec2 = _start('oddchain_nodes.recorder_node', f'output:={second}', 'discover:=false',
+                      'topics:=[' + ','.join(f'{t}={got.topics[t]}' for t in tops) + ']',
+                      f'stats_path:={tmp_path / "stats2.json"}', log=log)
+        try:
+            time.sleep(1.0)
+            rp = oddchain('replay', str(first), '--rate', '2', '--wait', '1.5', '--json')
+            assert rp.returncode == 0, rp.stderr
+            rec2.send_signal(signal.SIGINT)
+            assert rec2.wait(timeout=20) == 0
+        finally:
+            if rec2.poll() is None:
+                rec2.kill()
+                rec2.wait()
+    again = read_recording(second)
+    for t in tops:
+        a = [m.data for m in got.messages if m.topic == t]
+        b = [m.data for m in again.messages if m.topic == t]
+        assert a == b, t
+    span = lambda c: (c.messages[-1].log_time_ns - c.messages[0].log_time_ns) * 1e-9   # noqa: E731
+    assert span(again) == pytest.approx(span(got) / 2, rel=0.15, abs=0.05)
+    assert_no_leftovers([rec2.pid])
