@@ -7,3 +7,4 @@ float64[] y                     # marker positions y [m]
 float64[] x_px                  # marker centroid, image column [px]
 float64[] y_px                  # marker centroid, image row [px]
 bool[] valid                    # false where the marker was not found in this frame (x, y then meaningless)
+float64[] angles                # hinge angles theta [rad] from the tracked positions (flat = pi); pi at the two ends, NaN where a neighbour is invalid

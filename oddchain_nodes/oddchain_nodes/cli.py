@@ -201,6 +201,17 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument('--json', action='store_true', help='print one JSON object with what was sent')
     rp.set_defaults(func=cmd_replay)
 
+    tk = sub.add_parser('track', help='track markers in a video file (OpenCV), no ROS needed',
+                        description='Track N markers in a video (mp4/avi via OpenCV VideoCapture): subpixel '
+                        'centroids, ids stable across frames, per-frame validity; JSON out.')
+    tk.add_argument('video', help='video file')
+    tk.add_argument('--markers', type=int, required=True, metavar='N', help='number of markers (vertices)')
+    tk.add_argument('--json', metavar='OUT', help='write the JSON here (default: print it)')
+    tk.add_argument('--metres-per-pixel', type=float, default=1e-3, help='scale [m/px] (default 1e-3)')
+    tk.add_argument('--calibration', metavar='FILE', help='calibration JSON published by the camera node')
+    tk.add_argument('--marker-radius-px', type=float, help='marker radius [px] (default: 5 mm at the scale)')
+    tk.set_defaults(func=lambda a: __import__('oddchain_nodes.track_video', fromlist=['main_args']).main_args(a))
+
     bench = sub.add_parser('bench', help='benchmarks that print ratios side by side',
                            description='Benchmarks. physics: engine vs scipy solve_ivp (Radau); '
                            'dds: lockstep ticks/s and realtime latency of the distributed emulation.')
@@ -210,7 +221,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     for name, issue, what, helptext in (
-            ('track', 4, 'offline marker tracking of video files', 'track markers in a video file (OpenCV)'),
             ('sweep', 6, 'parameter sweeps', 'sweep one scenario parameter (resumable)'),
             ('report', 6, 'the paper-comparison report', 'run the experiments and write the Markdown report')):
         p = sub.add_parser(name, help=f'{helptext} [issue {issue}: not built yet]',

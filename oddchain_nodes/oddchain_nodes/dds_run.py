@@ -82,6 +82,17 @@ def recorder_spec(scn: Scenario, overrides: dict[str, Any], clock: str, path: Pa
     return NodeSpec('/chain/recorder', cmd)
 
 
+def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
+    """The camera (renders /chain/state) and the tracker (images -> /chain/markers)."""
+    r = scn.run
+    cam = [PY, '-m', 'oddchain_nodes.camera_node', '--ros-args', '-p', f'fps:={float(r["camera_fps"])!r}',
+           '-p', f'metres_per_pixel:={float(r["camera_metres_per_pixel"])!r}',
+           '-p', f'noise:={float(r["camera_noise"])!r}', '-p', f'seed:={int(r["seed"])}']
+    trk = [PY, '-m', 'oddchain_nodes.tracker_node', '--ros-args', '-p', f'n_markers:={scn.chain.n_vertices}',
+           '-p', f'stats_path:={work / "tracker.json"}']
+    return [NodeSpec('/camera/camera', cam), NodeSpec('/camera/tracker', trk)]
+
+
 def run_metadata(scn: Scenario, overrides: dict[str, Any], clock: str) -> dict[str, Any]:
     """What a recording says about its run: scenario, every parameter, git revision, seed."""
     return {'scenario': scn.name, 'scenario_source': scn.source or scn.name, 'description': scn.description,
@@ -134,6 +145,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     result = work / 'result.json'
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None)]
     specs += vertex_specs(scn, clock) + list(extra_specs or [])
+    if scn.run['camera']:
+        specs += camera_specs(scn, work)
     if record is not None:
         specs.append(recorder_spec(scn, overrides, clock, Path(record).resolve(), work, record_options))
     launcher = Launcher(specs, log_dir, say=say)
@@ -146,6 +159,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     if record is not None:
         out['recording'] = (json.loads(rec_stats.read_text()) if rec_stats.is_file()
                             else {'path': str(record), 'error': 'the recorder wrote no stats (see its log)'})
+    if scn.run['camera']:
+        tf = work / 'tracker.json'
+        out['tracker'] = json.loads(tf.read_text()) if tf.is_file() else {'error': 'the tracker wrote no stats'}
     out['processes'] = len(specs)
     out['pids'] = launcher.pids()
     out['launcher_exit_code'] = rc

@@ -10,7 +10,8 @@ its subscriptions and, for each ready one, takes every queued message in a tight
 
 * Topics: ``topics`` (``/topic=pkg/msg/Type``) are subscribed at start, so the bridge can wait for
   the recorder before tick 0; with ``discover`` every new topic under ``prefixes`` is added as it
-  appears on the graph (e.g. camera images, parameter events).
+  appears on the graph (tracked markers, camera calibration, parameter events; camera images too
+  with ``record_images``).
 * QoS: reliable, keep last ``depth`` (deep, to ride out bursts) where every publisher offers
   reliable; best effort otherwise (best-effort publishers, as the realtime control loop's).
 * Loss: per topic and publisher, gaps in the publication sequence numbers (``lost``); messages a
@@ -41,7 +42,8 @@ from rclpy.signals import SignalHandlerOptions
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from sim_bridge.topics import STATE_TOPIC
 
-DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera', '/tracker']
+DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
+IMAGE_PREFIX = '/camera/image'
 
 
 def find_msg(pkg: str, name: str) -> Path:
@@ -63,6 +65,8 @@ class RecorderNode(Node):
         self.topics_param = list(self.declare_parameter('topics', ['']).value or [])
         self.discover = bool(self.declare_parameter('discover', True).value)
         self.prefixes = list(self.declare_parameter('prefixes', DEFAULT_PREFIXES).value)
+        if self.declare_parameter('record_images', False).value:      # 2 MB a frame: only when asked
+            self.prefixes.append(IMAGE_PREFIX)
         self.reliable = bool(self.declare_parameter('reliable', True).value)
         self.depth = int(self.declare_parameter('depth', 1000).value)
         self.drain_s = float(self.declare_parameter('drain_s', 0.3).value)

@@ -43,6 +43,10 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'tick_timeout': (float, 2.0, 'lockstep: how long [s] the bridge waits for the torques of a tick'),
     'respawn': (bool, False, 'the launcher respawns a vertex process that dies'),
     'seed': (int, 0, 'random seed (noise, perturbations)'),
+    'camera': (bool, False, 'DDS runs: start the camera and the marker tracker nodes'),
+    'camera_fps': (float, 50.0, 'camera frame rate [frames/s], > 0'),
+    'camera_metres_per_pixel': (float, 1.0e-3, 'camera scale [m/px], > 0'),
+    'camera_noise': (float, 2.0, 'camera sensor noise sigma [grey levels], >= 0'),
     'analysis': (str, 'generic', 'which observables the run reports'),
 }
 
@@ -166,7 +170,8 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
         if not (isinstance(i, int) and 0 <= i < chain.n_vertices):
             raise ParameterError(f'disabled_vertices = {run["disabled_vertices"]!r} is not allowed: '
                                  f'indices in [0, {chain.n_vertices - 1}]')
-    for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9)):
+    for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9), ('camera_fps', 1e-9),
+                    ('camera_metres_per_pixel', 1e-12), ('camera_noise', 0.0)):
         if not run[key] >= lo or not math.isfinite(run[key]):
             raise ParameterError(f'{key} = {run[key]!r} is not allowed: must be >= {lo}')
     events = [_event(i, e, chain, d) for i, e in enumerate(schedule or [])]

@@ -1,0 +1,107 @@
+"""The camera: renders what the lab's overhead camera would see, from the bridge's ground truth.
+
+A thin shell around :mod:`core.camera`. Subscribes ``/chain/state``; whenever the state's time
+reaches the next frame time (1/fps apart: 50 fps at the default), renders a mono8 frame and
+publishes it on ``/camera/image_raw`` (``sensor_msgs/Image``, header stamp = the state's stamp).
+The calibration (metres per pixel, the table point at the image centre, size) is published once on
+``/camera/calibration`` (``std_msgs/String``, JSON, transient local so late subscribers get it).
+The image centre is put on the chain's centre in the first state unless ``origin_x``/``origin_y``
+are given.
+
+QoS of images: reliable, keep last ``IMAGE_DEPTH`` (4): a subscriber that falls further behind loses
+the oldest frames instead of queueing them (the tracker counts the frames it missed from the
+sequence numbers and reports how old the images it processed were); reliable because a 2 MB
+frame travels in many fragments, and best effort loses the whole frame with any one of them
+(measured: 105 of 180 frames lost best effort, 72 reliable, before the fast serializer below).
+Parameters: width, height, fps, metres_per_pixel, origin_x, origin_y (NaN = auto), noise, blur_px,
+gradient, marker_radius_m, seed.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_msgs.msg import String
+
+from oddchain_msgs.msg import ChainState
+from sim_bridge.topics import STATE_TOPIC, state_qos
+
+from .core.camera import Calibration, CameraModel, Renderer
+from .image_cdr import serialize_mono8
+
+IMAGE_TOPIC = '/camera/image_raw'
+CALIBRATION_TOPIC = '/camera/calibration'
+IMAGE_DEPTH = 4          # frames a subscriber may fall behind (80 ms at 50 fps) before frames are dropped
+
+
+def image_qos() -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=IMAGE_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def calibration_qos() -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class CameraNode(Node):
+    def __init__(self) -> None:
+        super().__init__('camera', namespace='/camera')
+        d = self.declare_parameter
+        self.width, self.height = int(d('width', 1920).value), int(d('height', 1080).value)
+        self.fps = float(d('fps', 50.0).value)
+        self.mpp = float(d('metres_per_pixel', 1.0e-3).value)
+        self.origin = (float(d('origin_x', math.nan).value), float(d('origin_y', math.nan).value))
+        self.model_kw = dict(fps=self.fps, noise=float(d('noise', 2.0).value), blur_px=float(d('blur_px', 0.8).value),
+                             gradient=float(d('gradient', 0.2).value),
+                             marker_radius_m=float(d('marker_radius_m', 5.0e-3).value), seed=int(d('seed', 0).value))
+        self.renderer = None
+        self.next_t = 0.0
+        self.frames = 0
+        self._img_pub = self.create_publisher(Image, IMAGE_TOPIC, image_qos())
+        self._cal_pub = self.create_publisher(String, CALIBRATION_TOPIC, calibration_qos())
+        self.create_subscription(ChainState, STATE_TOPIC, self._on_state, state_qos())
+
+    def _setup(self, pos: np.ndarray) -> None:
+        ox, oy = self.origin
+        centre = pos.mean(axis=0)
+        cal = Calibration(self.mpp, centre[0] if math.isnan(ox) else ox, centre[1] if math.isnan(oy) else oy,
+                          self.width, self.height)
+        self.renderer = Renderer(CameraModel(calibration=cal, **self.model_kw))
+        self._cal_pub.publish(String(data=cal.to_json()))
+        self.get_logger().info(f'calibration: {cal.to_json()}')
+
+    def _on_state(self, msg: ChainState) -> None:
+        if msg.sim_time + 1e-9 < self.next_t:
+            return
+        pos = np.column_stack([msg.x, msg.y])
+        if self.renderer is None:
+            self._setup(pos)
+        self.next_t = msg.sim_time + 1.0 / self.fps if self.next_t == 0.0 else self.next_t + 1.0 / self.fps
+        frame = self.renderer.render(pos)
+        # Serialized by hand (same bytes as rclpy's serializer, 15x faster for 2 Mpx).
+        self._img_pub.publish(serialize_mono8(msg.stamp.sec, msg.stamp.nanosec, 'camera', frame))
+        self.frames += 1
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = CameraNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,132 @@
+"""The tracker: camera images -> marker positions in metres and hinge angles, knowing no ground truth.
+
+A thin shell around :class:`core.tracker.MarkerTracker`. Subscribes ``/camera/image_raw`` (best
+effort, keep last 1: the queue cannot grow; a frame the tracker was too slow for is replaced by the
+next one and counted as dropped, from the gaps in the camera's publication sequence numbers) and
+``/camera/calibration``; publishes ``/chain/markers`` (``oddchain_msgs/TrackedMarkers``, the image's
+stamp) with the hinge angles computed from the tracked positions.
+
+At exit it writes ``stats_path`` (JSON): frames processed, dropped, processing time and image age
+(now - stamp, meaningful in realtime runs) median / p99 / max, and whether the age grew over the run
+(first vs last quarter) -- the sign of a growing queue.
+Parameters: n_markers, marker_radius_m (5 mm), stats_path.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import String
+
+from oddchain_msgs.msg import TrackedMarkers
+from sim_bridge.stamps import seconds
+
+from .camera_node import CALIBRATION_TOPIC, IMAGE_TOPIC, calibration_qos, image_qos
+from .core.camera import Calibration
+from .core.tracker import MarkerTracker, TrackerError, hinge_angles
+
+MARKER_TOPIC = '/chain/markers'
+
+
+class TrackerNode(Node):
+    def __init__(self) -> None:
+        super().__init__('tracker', namespace='/camera')
+        self.n = int(self.declare_parameter('n_markers', 4).value)
+        self.marker_radius_m = float(self.declare_parameter('marker_radius_m', 5.0e-3).value)
+        self.stats_path = self.declare_parameter('stats_path', '').value
+        self.cal = None
+        self.tracker = None
+        self.processed = 0
+        self.dropped = 0
+        self.errors = 0
+        self._last_seq = None
+        self._first_seq = None
+        self.gaps: list[tuple[int, int]] = []       # (frames processed before, frames missed)
+        self.proc_ms: list[float] = []
+        self.age_ms: list[float] = []
+        self._pub = self.create_publisher(TrackedMarkers, MARKER_TOPIC, 10)
+        self.create_subscription(String, CALIBRATION_TOPIC, self._on_cal, calibration_qos())
+        self.create_subscription(Image, IMAGE_TOPIC, self._on_image, image_qos())
+
+    def _on_cal(self, msg: String) -> None:
+        self.cal = Calibration.from_json(msg.data)
+        self.tracker = MarkerTracker(self.n, self.marker_radius_m / self.cal.metres_per_pixel)
+
+    def _on_image(self, msg: Image, info) -> None:
+        seq = info.get('publication_sequence_number')
+        steps = 1
+        if seq:
+            if self._last_seq is not None and seq > self._last_seq + 1:
+                self.dropped += seq - self._last_seq - 1
+                steps = seq - self._last_seq
+                self.gaps.append((self.processed, int(steps - 1)))
+            self._last_seq = seq
+            if self._first_seq is None:
+                self._first_seq = seq
+        if self.tracker is None:
+            self.dropped += 1                       # no calibration yet: cannot map pixels to metres
+            return
+        t0 = time.perf_counter()
+        frame = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)[:, :msg.width]
+        try:
+            res = self.tracker.update(frame, steps)
+        except TrackerError as exc:
+            self.errors += 1
+            if self.errors == 1:
+                self.get_logger().warning(f'{exc} (retrying on the next frames)')
+            self.tracker.frames = 0
+            return
+        xy = self.cal.to_metres(res.px)
+        out = TrackedMarkers(stamp=msg.header.stamp, frame=self.processed)
+        out.ids = res.ids.tolist()
+        out.x, out.y = xy[:, 0].tolist(), xy[:, 1].tolist()
+        out.x_px, out.y_px = res.px[:, 0].tolist(), res.px[:, 1].tolist()
+        out.valid = res.valid.tolist()
+        out.angles = hinge_angles(xy, res.valid).tolist()
+        self._pub.publish(out)
+        self.processed += 1
+        self.proc_ms.append((time.perf_counter() - t0) * 1e3)
+        self.age_ms.append((time.time() - seconds(msg.header.stamp)) * 1e3)
+
+    def stats(self) -> dict:
+        def summary(v):
+            a = np.array(v) if v else np.zeros(1)
+            return {'median': float(np.median(a)), 'p99': float(np.percentile(a, 99)), 'max': float(a.max())}
+        q = max(1, len(self.age_ms) // 4)
+        grew = (float(np.median(self.age_ms[-q:]) - np.median(self.age_ms[:q])) if len(self.age_ms) >= 8 else 0.0)
+        return {'frames_processed': self.processed, 'frames_dropped': self.dropped, 'tracker_errors': self.errors,
+                'processing_ms': summary(self.proc_ms), 'image_age_ms': summary(self.age_ms),
+                'image_age_growth_ms': grew, 'n_markers': self.n, 'first_frame_seq': self._first_seq,
+                'gaps': self.gaps[:50]}
+
+    def write_stats(self) -> None:
+        if self.stats_path:
+            tmp = Path(self.stats_path).with_suffix('.tmp')
+            tmp.write_text(json.dumps(self.stats(), indent=1))
+            tmp.replace(self.stats_path)
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = TrackerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.write_stats()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
