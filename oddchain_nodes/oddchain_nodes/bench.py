@@ -7,6 +7,8 @@ physics  -- our engine (ROS2 W-method, analytic Jacobian, zero-order hold per 10
 dds      -- the distributed emulation: lockstep ticks per wall second (and the ratio to real time,
             100 Hz), beside the physics-only (local) rate of the same scenario; realtime latency
             median/p99 and the CPU share of the whole process group at N = 22.
+tracker  -- our marker tracker against a cv2.HoughCircles ROI tracker on the same rendered
+            1920 x 1080 frames (12 and 22 markers): frames per second on one thread, accuracy.
 recorder -- the MCAP recorder under the N = 22 realtime message load and multiples of it (a load
             generator process publishing over DDS), until the first lost message; and the MCAP
             writer alone on the same messages.
@@ -195,7 +197,80 @@ def bench_recorder(quick: bool) -> dict:
             'target_scale': 10.0}
 
 
+#: The HoughCircles baseline's parameters: the most accurate of the settings we tried on these
+#: frames (param1 60/100, param2 5/8/10, ROI 20/30 px, dp 0.5/1; 2026-12-12).
+HOUGH = {'param1': 60, 'param2': 8, 'roi_px': 20}
+
+
+def tracker_frames(n: int, count: int, seed: int = 1):
+    """Rendered 1920 x 1080 frames (noise, blur, illumination gradient) of an n-vertex chain snapping
+    through a buckled shape, with the true marker centres [px]."""
+    from .core.camera import CameraModel, Renderer
+    model = CameraModel(seed=seed)
+    ren = Renderer(model)
+    s = np.arange(n) * 0.075
+    frames, truth = [], []
+    for k in range(count):
+        t = k / model.fps
+        y = 0.08 * np.sin(np.pi * s / s[-1]) * np.cos(2 * np.pi * 0.7 * t) + 0.003 * np.sin(7 * t + s)
+        p = np.column_stack([s - s.mean(), y])
+        frames.append(ren.render(p))
+        truth.append(model.calibration.to_pixels(p))
+    return model, frames, truth
+
+
+def bench_tracker(quick: bool) -> dict:
+    import cv2
+    from .core.tracker import HoughTracker, MarkerTracker
+    cv2.setNumThreads(1)                         # one core, as the target says
+    rows = []
+    count = 40 if quick else 200
+    for n in (12, 22):
+        model, frames, truth = tracker_frames(n, count)
+        r = model.marker_radius_px
+        out = {}
+        for name in ('ours', 'hough'):
+            if name == 'ours':
+                tr = MarkerTracker(n, r)
+                first = tr.initialise(frames[0])
+            else:
+                tr = HoughTracker(n, r, roi_px=HOUGH['roi_px'])
+                tr.param1, tr.param2 = HOUGH['param1'], HOUGH['param2']
+                first = tr.initialise(frames[0], truth[0])     # the baseline is given the true start
+            res = [first]
+            t0 = time.perf_counter()
+            for f in frames[1:]:
+                res.append(tr.update(f))
+            wall = time.perf_counter() - t0
+            err = np.concatenate([np.linalg.norm(x.px - tp, axis=1) for x, tp in zip(res, truth)])
+            swaps = sum(int(np.any(np.argmin(np.linalg.norm(x.px[:, None] - tp[None], axis=2), axis=1) != x.ids))
+                        for x, tp in zip(res, truth))
+            out[name] = {'fps': (len(frames) - 1) / wall, 'median_error_px': float(np.median(err)),
+                         'p95_error_px': float(np.percentile(err, 95)),
+                         'median_error_mm': float(np.median(err)) * model.calibration.metres_per_pixel * 1e3,
+                         'valid_fraction': float(np.mean([x.valid.mean() for x in res])), 'frames_with_id_swap': swaps}
+        rows.append({'n_markers': n, 'frames': count, 'ours': out['ours'], 'hough': out['hough'],
+                     'speedup_vs_hough': out['ours']['fps'] / out['hough']['fps']})
+    return {'bench': 'tracker', 'resolution': [1920, 1080], 'metres_per_pixel': 1e-3, 'threads': 1,
+            'hough_parameters': HOUGH, 'rows': rows,
+            'targets': {'fps': 200, 'speedup_vs_hough': 3.0, 'median_error_px': 0.1, 'median_error_mm': 0.8}}
+
+
 def _print(res: dict) -> None:
+    if res['bench'] == 'tracker':
+        print('bench tracker: 1920 x 1080 rendered frames (noise 2 grey levels, blur 0.8 px, 20 % light gradient), '
+              'one thread')
+        print(f'{"N":>3} {"ours fps":>9} {"Hough fps":>10} {"speedup":>8} {"ours med px":>12} {"Hough med px":>13} '
+              f'{"ours p95":>9} {"Hough p95":>10} {"ours mm":>8} {"id swaps":>9}')
+        for r in res['rows']:
+            o, h = r['ours'], r['hough']
+            print(f'{r["n_markers"]:>3} {o["fps"]:>9.0f} {h["fps"]:>10.0f} {r["speedup_vs_hough"]:>7.1f}x '
+                  f'{o["median_error_px"]:>12.3f} {h["median_error_px"]:>13.3f} {o["p95_error_px"]:>9.3f} '
+                  f'{h["p95_error_px"]:>10.3f} {o["median_error_mm"]:>8.3f} {o["frames_with_id_swap"]:>4}/{h["frames_with_id_swap"]}')
+        print(f'Hough baseline: cv2.HoughCircles in a +-{res["hough_parameters"]["roi_px"]} px ROI per marker, '
+              f'param1 {res["hough_parameters"]["param1"]}, param2 {res["hough_parameters"]["param2"]}')
+        print('targets: >= 200 fps on one core, >= 3x the Hough baseline, median error < 0.1 px and < 0.8 mm')
+        return
     if res['bench'] == 'recorder':
         w = res['writer_only']
         print(f'bench recorder: N = {res["n_vertices"]} realtime load = {res["load_1x_messages_per_s"]:.0f} msg/s '
@@ -247,8 +322,7 @@ def main(args) -> int:
     elif args.which == 'recorder':
         res = bench_recorder(args.quick)
     else:
-        print(f'oddchain bench {args.which}: not built in this revision (issue 4)', file=sys.stderr)
-        return 1
+        res = bench_tracker(args.quick)
     if args.json:
         print(json.dumps(res, indent=1))
     else:

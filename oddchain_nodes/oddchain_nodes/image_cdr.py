@@ -1,8 +1,9 @@
 """Fast CDR serialization of a mono8 ``sensor_msgs/Image`` (the camera's 2 MB frames).
 
 rclpy's generic path converts a 2 Mpx ``uint8[]`` field element by element (measured: ~35 ms per
-1920 x 1080 frame, which caps the camera below its 50 fps); this writes the same bytes as
-``rclpy.serialization.serialize_message`` (tested) with one copy of the pixels, ready for
+1920 x 1080 frame, which caps the camera below its 50 fps); this writes the same message as
+``rclpy.serialization.serialize_message`` (tested: same length, same fields; alignment padding is
+zero here, unspecified there) with one copy of the pixels, ready for
 ``publisher.publish(bytes)``. Layout (XCDR1, little endian): encapsulation header, header.stamp
 (int32 sec, uint32 nanosec), header.frame_id (string), height, width (uint32), encoding (string),
 is_bigendian (uint8), step (uint32), data (uint32 length + bytes); each field aligned to its size

@@ -7,7 +7,7 @@ frame here is a ``uint8`` grey image (mono8) of ``width`` x ``height`` pixels:
 * arms (dark bars between vertices), vertex bodies (grey disks), one white marker disk per vertex;
   marker edges are anti-aliased by their exact-to-first-order area coverage, clip(r - d + 1/2, 0, 1)
   with d the distance of a pixel centre from the marker centre, so a marker's intensity centroid
-  is its true centre (to < 0.01 px, tested);
+  is its true centre (noise-free: median 0.009 px, max 0.024 px for r = 5 px; tested < 0.03 px);
 * optional Gaussian blur (``blur_px``, sigma) and additive Gaussian sensor noise (``noise``, in grey
   levels; drawn from a bank of pre-drawn frames, shifted at random, so that 50 fps is affordable);
   only the region around the chain is re-rendered each frame (see :meth:`Renderer.render`).

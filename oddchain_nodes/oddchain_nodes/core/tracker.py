@@ -13,9 +13,9 @@ Method (chosen for accuracy and speed; the numbers are in ``oddchain bench track
 2. **Tracking** (every frame): each marker's position is predicted from its last two positions
    (constant velocity) and measured in a window of +-(r + gate) pixels around the prediction, so a
    marker can only be matched to light inside its own gate (gating); there is no global search.
-3. **Centroid**: background-subtracted intensity weights w = max(I - T, 0), T halfway between the
-   window's mean (mostly the vertex body under the marker; a median costs 2x the whole frame) and
-   its maximum; pixels closer to another
+3. **Centroid**: background-subtracted intensity weights w = max(I - T, 0), T at 0.3 of the way from
+   the window's mean (mostly the vertex body under the marker; a median costs 2x the whole frame)
+   to its maximum (see ``THRESHOLD_FRACTION``); pixels closer to another
    marker's prediction than to this one's are masked (a Voronoi split), so two touching markers do
    not pull each other. The centre is the w-weighted mean of pixel coordinates: an unbiased subpixel
    estimate for a symmetric blob under symmetric blur.
@@ -34,6 +34,14 @@ from typing import Optional
 
 import cv2
 import numpy as np
+
+
+#: Centroid weights start at this fraction of the way from the window's mean to its peak. Measured
+#: (12 markers, r = 5 px; median / max error): 0.5 -> 0.049 / 0.083 px noise-free, 0.033 / 0.093 px
+#: with noise 2 and blur 0.8; 0.3 -> 0.009 / 0.024 px and 0.015 / 0.052 px; 0.2 and 0.1 no better
+#: with noise. A lower threshold keeps more of the anti-aliased edge (less sampling bias) but lets
+#: in more of the body's noise.
+THRESHOLD_FRACTION = 0.3
 
 
 class TrackerError(ValueError):
@@ -61,6 +69,7 @@ class MarkerTracker:
         self.gate = float(gate_px)
         self.min_contrast = float(min_contrast)
         self.reacquire_after = int(reacquire_after)
+        self.frac = THRESHOLD_FRACTION
         self.half = hs = int(np.ceil(self.r + self.gate + 1))
         self._off = np.arange(-hs, hs + 1)
         g = self._off.astype(np.float32)
@@ -94,7 +103,7 @@ class MarkerTracker:
                   (cx[ii][:, None, None] + self._off[None, None, :])].reshape(len(ii), -1).astype(np.float32)
         lo = win.mean(axis=1)          # body grey + a little marker light: a cheap, robust floor
         hi = win.max(axis=1)
-        wts = win - (lo + 0.5 * (hi - lo))[:, None]
+        wts = win - (lo + self.frac * (hi - lo))[:, None]
         np.maximum(wts, 0, out=wts)
         # Voronoi split against the nearest other prediction (the one marker that can touch this one).
         if k > 1:
@@ -230,6 +239,7 @@ class HoughTracker:
         self.roi = roi_px or int(np.ceil(4 * marker_radius_px))
         self.pos: Optional[np.ndarray] = None
         self.valid = np.ones(n_markers, bool)
+        self.param1, self.param2 = 60, 8          # Canny high threshold, accumulator threshold
 
     def initialise(self, img: np.ndarray, start: np.ndarray) -> FrameResult:
         self.pos = np.asarray(start, float).copy()
@@ -241,8 +251,8 @@ class HoughTracker:
         for k, (u, v) in enumerate(self.pos):
             x0, y0 = max(0, int(u) - r), max(0, int(v) - r)
             roi = img[y0:min(h, int(v) + r + 1), x0:min(w, int(u) + r + 1)]
-            c = cv2.HoughCircles(roi, cv2.HOUGH_GRADIENT, dp=1, minDist=2 * r, param1=100, param2=5,
-                                 minRadius=max(1, int(self.r * 0.6)), maxRadius=int(np.ceil(self.r * 1.5)))
+            c = cv2.HoughCircles(roi, cv2.HOUGH_GRADIENT, dp=1, minDist=2 * r, param1=self.param1, param2=self.param2,
+                                 minRadius=max(1, int(self.r * 0.6)), maxRadius=int(np.ceil(self.r * 1.6)))
             if c is None:
                 self.valid[k] = False
                 continue

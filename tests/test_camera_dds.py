@@ -1,0 +1,43 @@
+"""The video pipeline over real DDS: bridge -> camera (50 fps images) -> tracker -> /chain/markers."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import oddchain
+from oddchain_nodes.core.mcap_io import read_recording
+
+pytestmark = pytest.mark.integration
+
+
+def test_realtime_run_with_camera_tracker_keeps_up_and_matches_ground_truth(tmp_path):
+    rec = tmp_path / 'video.mcap'
+    r = oddchain('run', 'truss', '--clock', 'realtime', '--duration', '4', '--set', 'camera=true',
+                 '--json', '--record', str(rec))
+    assert r.returncode == 0, r.stderr
+    run = json.loads(r.stdout)
+    trk = run['tracker']
+    seen = trk['frames_processed'] + trk['frames_dropped']
+    assert seen >= 150                                        # 4 s at 50 fps, less start-up
+    assert trk['frames_processed'] >= 0.9 * seen, trk         # keeps up; the drops are counted
+    assert trk['image_age_growth_ms'] < 20.0, trk             # no growing queue
+    got = read_recording(rec)
+    states = {(m.stamp.sec, m.stamp.nanosec): m for _r, m in got.decoded('/chain/state')}
+    errs, valid = [], []
+    for _r, mk in got.decoded('/chain/markers'):
+        st = states[(mk.stamp.sec, mk.stamp.nanosec)]        # a frame carries its state's stamp
+        valid.append(all(mk.valid))
+        errs.append(np.hypot(np.array(mk.x) - st.x, np.array(mk.y) - st.y))
+    assert len(errs) == trk['frames_processed']
+    assert all(valid)
+    assert np.median(np.concatenate(errs)) < 0.8e-3           # the lab's 0.8 mm resolution
+    # The same recording analysed from the markers alone finds the same snapping.
+    a = oddchain('analyze', str(rec), '--json', '--source', 'markers')
+    assert a.returncode == 0, a.stderr
+    res = json.loads(a.stdout)
+    assert res['source'].startswith('tracked markers') and res['snapping'] is True
+    s = json.loads(oddchain('analyze', str(rec), '--json').stdout)
+    # 2 s analysis window: FFT bins 0.5 Hz apart (~30 % of 1.7 Hz), refined by a parabola; 10 %.
+    assert res['snap_frequency_hz'] == pytest.approx(s['snap_frequency_hz'], rel=0.1)
