@@ -70,6 +70,7 @@ def expected(topic: str, tick: int, n: int):
         m.x_px = [100.0 + 80.0 * i for i in range(n)]
         m.y_px = [540.0 + 10 * math.cos(0.03 * tick + i) for i in range(n)]
         m.valid = [(tick + i) % 17 != 0 for i in range(n)]
+        m.angles = [_angle(tick, i) for i in range(n)]
         return m
     i = int(topic.split('/')[2][1:])
     kind = topic.rsplit('/', 1)[1]
