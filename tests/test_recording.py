@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -11,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, wait_for
+from conftest import assert_no_leftovers, oddchain, pid_alive, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
 from oddchain_nodes.loadgen import expected, publishes_at, topics
 

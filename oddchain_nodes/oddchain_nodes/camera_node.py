@@ -21,8 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
@@ -32,6 +30,7 @@ from oddchain_msgs.msg import ChainState
 from sim_bridge.topics import STATE_TOPIC, state_qos
 
 from .core.camera import Calibration, CameraModel, Renderer
+from .node_main import run_node
 from .image_cdr import serialize_mono8
 
 IMAGE_TOPIC = '/camera/image_raw'
@@ -84,23 +83,13 @@ class CameraNode(Node):
             self._setup(pos)
         self.next_t = msg.sim_time + 1.0 / self.fps if self.next_t == 0.0 else self.next_t + 1.0 / self.fps
         frame = self.renderer.render(pos)
-        # Serialized by hand (same bytes as rclpy's serializer, 15x faster for 2 Mpx).
+        # Serialized by hand (the same message as rclpy's serializer writes, 15x faster for 2 Mpx).
         self._img_pub.publish(serialize_mono8(msg.stamp.sec, msg.stamp.nanosec, 'camera', frame))
         self.frames += 1
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = CameraNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(CameraNode, args=args)
 
 
 if __name__ == '__main__':

@@ -17,13 +17,13 @@ import math
 import time
 from pathlib import Path
 
-import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
 from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand, TrackedMarkers, VertexAngle
+from oddchain_nodes.node_main import run_node
 from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
 
 MARKER_TOPIC = '/chain/markers'
@@ -144,17 +144,7 @@ class LoadGen(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = LoadGen()
-        node.run()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(LoadGen, body=lambda n: n.run(), args=args)
 
 
 if __name__ == '__main__':

@@ -14,13 +14,10 @@ Parameters: n_markers, marker_radius_m (5 mm), stats_path.
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
@@ -31,6 +28,7 @@ from sim_bridge.stamps import seconds
 from .camera_node import CALIBRATION_TOPIC, IMAGE_TOPIC, calibration_qos, image_qos
 from .core.camera import Calibration
 from .core.tracker import MarkerTracker, TrackerError, hinge_angles
+from .node_main import run_node
 
 MARKER_TOPIC = '/chain/markers'
 
@@ -114,18 +112,7 @@ class TrackerNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrackerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.write_stats()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(TrackerNode, on_exit=lambda n: n.write_stats(), args=args)
 
 
 if __name__ == '__main__':
