@@ -99,8 +99,10 @@ class MarkerTracker:
         ii = np.nonzero(inside)[0]             # a window at or beyond the frame's edge is not measured
         if not len(ii):
             return out, ok, sums
-        win = img[(cy[ii][:, None, None] + self._off[None, :, None]),
-                  (cx[ii][:, None, None] + self._off[None, None, :])].reshape(len(ii), -1).astype(np.float32)
+        # Windows gathered through a strided view: one copy of K windows, no per-pixel index arrays.
+        views = np.lib.stride_tricks.as_strided(img, shape=(h - 2 * hs, w - 2 * hs, 2 * hs + 1, 2 * hs + 1),
+                                                strides=img.strides * 2, writeable=False)
+        win = views[cy[ii] - hs, cx[ii] - hs].reshape(len(ii), -1).astype(np.float32)
         lo = win.mean(axis=1)          # body grey + a little marker light: a cheap, robust floor
         hi = win.max(axis=1)
         wts = win - (lo + self.frac * (hi - lo))[:, None]
