@@ -38,7 +38,8 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None) -> l
             cmd += ['-p', f'{k}:={_ros_value(v)}']
         cmd += ['-p', 'neighbors:=[' + ','.join(str(j) for j in nbs) + ']']
         specs.append(NodeSpec(f'/chain/v{i:02d}', cmd,
-                              respawn=scn.run['respawn'] if respawn is None else respawn))
+                              respawn=scn.run['respawn'] if respawn is None else respawn,
+                              required=not scn.run['keep_going']))
     return specs
 
 
@@ -133,6 +134,7 @@ def _ros_value(v: Any) -> str:
 
 def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', log_dir: Optional[Path] = None,
             extra_specs: list[NodeSpec] | None = None, on_ready: Callable[[Launcher], None] | None = None,
+            on_start: Callable[[Launcher], None] | None = None,
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
@@ -150,7 +152,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     if record is not None:
         specs.append(recorder_spec(scn, overrides, clock, Path(record).resolve(), work, record_options))
     launcher = Launcher(specs, log_dir, say=say)
-    rc = launcher.run(on_ready=on_ready, timeout=timeout)
+    rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start)
     out: dict[str, Any] = {}
     if result.is_file():
         out = json.loads(result.read_text())

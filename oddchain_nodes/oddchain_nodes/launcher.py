@@ -6,8 +6,12 @@
 * ``ready`` means the DDS graph shows every node (queried through a private rclpy context).
 * SIGINT/SIGTERM received by the launcher are forwarded to every node; after a grace period the
   rest get SIGTERM, then SIGKILL.
-* A node that exits while it should be running either is respawned (``respawn=True``) or stops
-  the whole group; the launcher then returns a non-zero exit code and names the node.
+* A node that exits while it should be running either is respawned (``respawn=True``), is let go
+  (``required=False``: noted in ``events``, the others go on), or stops the whole group; the
+  launcher then returns a non-zero exit code and names the node.
+* ``ready`` can lag: a second launch from the same process has been seen to find its nodes on the
+  graph only ~3 s after they were up (a fresh observer participant each launch). Whoever needs to
+  act at a point of the run should watch the run itself (e.g. the bridge's "tick loop started").
 * A node marked ``main`` ends the run when it exits with code 0 (the bridge, when its scenario is
   done): the others are stopped and the launch succeeds.
 """
@@ -39,6 +43,7 @@ class NodeSpec:
     cmd: list[str]
     respawn: bool = False
     main: bool = False             # its clean exit ends the launch successfully
+    required: bool = True          # False: its exit is recorded (events) and the launch goes on
     env: dict[str, str] = field(default_factory=dict)
 
 
@@ -55,6 +60,7 @@ class _Proc:
     popen: subprocess.Popen
     log: Path
     respawns: int = 0
+    reported: bool = False
 
 
 class Launcher:
@@ -155,6 +161,12 @@ class Launcher:
                 self.say(f'[launcher] {name} exited with {_describe(rc)}; respawning')
                 self._start(pr.spec, pr.respawns + 1)
                 continue
+            if not pr.spec.required:
+                if not pr.reported:
+                    pr.reported = True
+                    self.events.append(f'exited {name} ({_describe(rc)}); not required, the launch goes on')
+                    self.say(f'[launcher] {name} exited with {_describe(rc)}; not required: going on')
+                continue
             raise LaunchError(f'node {name} (pid {pr.popen.pid}) died with {_describe(rc)}; '
                               f'log: {pr.log}', node=name, code=3)
         return None
@@ -163,12 +175,17 @@ class Launcher:
         self._signal = signum
 
     def run(self, on_ready: Callable[['Launcher'], None] | None = None,
-            timeout: Optional[float] = None) -> int:
-        """Start, wait for the graph, supervise. Returns 0 when the main node finished cleanly."""
+            timeout: Optional[float] = None, on_start: Callable[['Launcher'], None] | None = None) -> int:
+        """Start, wait for the graph, supervise. Returns 0 when the main node finished cleanly.
+
+        ``on_start`` is called once every process is started, ``on_ready`` once all are on the graph.
+        """
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             for spec in self.specs:
                 self._start(spec)
+            if on_start:
+                on_start(self)
             if not self.wait_for_graph():
                 return 0
             self.ready_time = time.monotonic()

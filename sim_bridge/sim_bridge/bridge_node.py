@@ -12,6 +12,9 @@ so a lockstep DDS run reproduces the local run exactly.
 * realtime: wall-clock ticks at 1/control_period; a vertex whose last command is older than
   ``watchdog_timeout`` gets torque 0 (watchdog event). Latency = receipt time of a torque - stamp of
   the encoder reading it was computed from; torques take effect at the next physics tick.
+* Scheduled ``set`` events of ko / tau_max / digital_stiffness are pushed to every vertex through
+  its parameter service before the tick starts (lockstep: the tick waits for the answers), as the
+  paper's experiment changes ko live; strain changes act on the engine directly.
 * Incoming torques are clamped to +-tau_max, non-finite ones and ones naming another vertex are
   dropped; each kind is counted and logged once.
 
@@ -31,6 +34,8 @@ import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 
 from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand
@@ -38,8 +43,8 @@ from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import SimulationDiverged
 from sim_bridge.stamps import seconds, time_msg
-from sim_bridge.topics import (KICK_SERVICE, STATE_TOPIC, angle_topic, control_qos, encoder_topic,
-                               state_qos, torque_topic)
+from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, STATE_TOPIC, angle_topic, control_qos, encoder_topic,
+                               state_qos, torque_topic, vertex_name)
 
 
 class BridgeNode(Node):
@@ -73,13 +78,18 @@ class BridgeNode(Node):
         self._state_pub = self.create_publisher(ChainState, STATE_TOPIC, state_qos())
         self._clock_pub = self.create_publisher(Clock, '/clock', state_qos())
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
+        # Scheduled changes of the controller (ko, tau_max, digital_stiffness) go to every vertex
+        # through its parameter service, before the tick they belong to starts.
+        self._param_clients = {i: self.create_client(SetParameters, f'{NAMESPACE}/{vertex_name(i)}/set_parameters')
+                               for i in self.enabled}
         self.torque = np.zeros(self.n)
         self.last_cmd = {i: None for i in self.enabled}      # wall time of the last valid command
         self._tick_torques: dict[int, float] = {}
         self.current_tick = 0
         self.absent: set[int] = set()
         self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
-                       'watchdog_events': 0, 'kicks': 0, 'overruns': 0}
+                       'watchdog_events': 0, 'kicks': 0, 'overruns': 0, 'parameter_pushes': 0,
+                       'parameter_push_failures': 0}
         self._logged: set[str] = set()
         self.latencies: list[float] = []
         self._watchdog_zeroed: set[int] = set()
@@ -131,6 +141,27 @@ class BridgeNode(Node):
         except ValueError as exc:
             resp.accepted, resp.message = False, str(exc)
         return resp
+
+    def push_parameters(self, executor, args: dict) -> None:
+        """Set the scheduled controller parameters on every live vertex; wait (1 s at most) for the answers."""
+        values = [Parameter(name=k, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(v)))
+                  for k, v in args.items() if k in ('ko', 'tau_max', 'digital_stiffness')]
+        if not values:
+            return
+        futures = {}
+        for i, cli in self._param_clients.items():
+            if i in self.absent or not cli.service_is_ready():
+                self.counts['parameter_push_failures'] += 1
+                continue
+            futures[i] = cli.call_async(SetParameters.Request(parameters=values))
+        deadline = time.monotonic() + 1.0
+        while any(not f.done() for f in futures.values()) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for i, f in futures.items():
+            ok = f.done() and f.result() is not None and all(r.successful for r in f.result().results)
+            self.counts['parameter_pushes' if ok else 'parameter_push_failures'] += 1
+            if not ok:
+                self._once('push', f'vertex {i} did not accept {", ".join(p.name for p in values)}')
 
     # ------------------------------------------------------------ outgoing
     def _publish_encoders(self, tick: int, stamp: Time) -> None:
@@ -186,6 +217,7 @@ class BridgeNode(Node):
             raise RuntimeError(f'vertices did not appear on the DDS graph within {self.start_timeout} s')
         t0 = time.perf_counter()
         error = None
+        self.get_logger().info(f'tick loop started ({self.clock_mode}, {self.loop.n_ticks} ticks)')
         try:
             if self.clock_mode == 'lockstep':
                 self._run_lockstep(executor)
@@ -204,7 +236,7 @@ class BridgeNode(Node):
         p = self.scn.chain
         timeout = float(self.scn.run['tick_timeout'])
         for n in range(self.loop.n_ticks):
-            self.loop.apply_schedule()
+            self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
             self.current_tick = n
             self._tick_torques = {}
             self._publish_encoders(n, time_msg(n * p.control_period))
@@ -235,7 +267,7 @@ class BridgeNode(Node):
         wd = float(self.scn.run['watchdog_timeout'])
         start = time.monotonic()
         for n in range(self.loop.n_ticks):
-            self.loop.apply_schedule()
+            self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
             self._publish_encoders(n, time_msg(time.time()))
             deadline = start + (n + 1) * period
             # Always drain what has arrived, even when the tick is late (else a late bridge would
@@ -267,7 +299,9 @@ class BridgeNode(Node):
                'wall_time_s': wall, 'ticks': eng.tick, 'n_vertices': self.n,
                'tick_timeouts': self.counts['tick_timeouts'], 'watchdog_events': self.counts['watchdog_events'],
                'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale')},
-               'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps}
+               'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps,
+               'parameter_pushes': self.counts['parameter_pushes'],
+               'parameter_push_failures': self.counts['parameter_push_failures']}
         if self.clock_mode == 'realtime' and self.latencies:
             lat = np.array(self.latencies) * 1e3
             out['latency_ms'] = {'median': float(np.median(lat)), 'p99': float(np.percentile(lat, 99)),

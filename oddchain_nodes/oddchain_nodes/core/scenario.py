@@ -42,6 +42,7 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'watchdog_timeout': (float, 0.05, 'motor command age [s] after which the bridge zeroes a torque'),
     'tick_timeout': (float, 2.0, 'lockstep: how long [s] the bridge waits for the torques of a tick'),
     'respawn': (bool, False, 'the launcher respawns a vertex process that dies'),
+    'keep_going': (bool, False, 'a vertex process that dies does not stop the run (its torque goes to 0)'),
     'seed': (int, 0, 'random seed (noise, perturbations)'),
     'camera': (bool, False, 'DDS runs: start the camera and the marker tracker nodes'),
     'camera_fps': (float, 50.0, 'camera frame rate [frames/s], > 0'),

@@ -1,0 +1,139 @@
+"""The distributed chain under change and failure, over real DDS: live ko changes, rogue torques,
+a killed vertex (watchdog), a respawned vertex (rejoin)."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import assert_no_leftovers, wait_for
+from oddchain_nodes.core.local_run import run_local
+from oddchain_nodes.core.scenario import load
+from oddchain_nodes.dds_run import run_dds
+from oddchain_nodes.launcher import NodeSpec
+
+pytestmark = pytest.mark.integration
+LOCKSTEP_ANGLE_TOL = 1e-9        # rad, as for the plain lockstep test (issue 7)
+
+KO_STEP = """
+name: truss-ko-step
+description: the truss with ko switched on at t = 1 s (one step of the paper's protocol)
+parameters:
+  n_vertices: 4
+  material: silicone
+  left_end: clamped
+  right_end: clamped
+  clamp_anchor: true
+  strain: 0.04
+  ko: 0.0
+  rtol: 1.0e-4
+  initial_kick: 1.0e-4
+  duration: 2.0
+  analysis: truss
+schedule:
+  - {t: 1.0, set: {ko: 6.0e-3}}
+"""
+
+
+def test_scheduled_ko_change_reaches_every_vertex_and_lockstep_still_equals_local(tmp_path):
+    path = tmp_path / 'ko_step.yaml'
+    path.write_text(KO_STEP)
+    scn = load(str(path))
+    local = run_local(scn)
+    out = run_dds(scn, {}, clock='lockstep', say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert out['parameter_pushes'] == 4 and out['parameter_push_failures'] == 0
+    traj = np.load(out['trajectory_npz'])
+    tq = traj['torques']
+    assert not np.any(tq[:100]) and np.any(tq[100:])           # ko = 0 until t = 1 s, then on
+    assert np.max(np.abs(traj['dtheta'] - np.array(local.recording.dtheta))) < LOCKSTEP_ANGLE_TOL
+    assert_no_leftovers(out['pids'].values())
+
+
+ROGUE = """
+import math, time, rclpy
+from oddchain_msgs.msg import TorqueCommand
+from sim_bridge.topics import control_qos, torque_topic
+rclpy.init()
+node = rclpy.create_node('rogue')
+pub = node.create_publisher(TorqueCommand, torque_topic(1), control_qos('lockstep'))
+sent = 0
+try:
+    while True:
+        if pub.get_subscription_count() >= 1:
+            for v, tau in ((1, 1.0), (1, math.nan), (9, 1e-3)):
+                pub.publish(TorqueCommand(vertex=v, torque=tau, tick=0))
+            sent += 3
+            if sent % 150 == 0:
+                print('sent', sent, flush=True)
+        time.sleep(0.02)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def test_rogue_torques_are_clamped_or_dropped():
+    """A node that is not vertex 1 publishes on its torque topic: too large, NaN, a wrong index."""
+    scn = load('truss', {'duration': '3.0'})
+    rogue = NodeSpec('/rogue', [sys.executable, '-c', ROGUE], required=False)
+    out = run_dds(scn, {'duration': '3.0'}, clock='lockstep', extra_specs=[rogue], say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    d = out['dropped']
+    assert d['clamped'] > 0 and d['non_finite'] > 0 and d['unknown_vertex'] > 0, d
+    tq = np.load(out['trajectory_npz'])['torques']
+    assert np.all(np.isfinite(tq)) and np.max(np.abs(tq)) <= scn.chain.tau_max
+    assert out['ticks'] == 300
+    assert_no_leftovers(out['pids'].values())
+
+
+def _kill_later(log_dir, delay: float, name: str, record: dict):
+    """on_start hook: SIGKILL ``name`` ``delay`` s after the bridge's tick loop has started."""
+    def on_start(launcher):
+        def go():
+            log = log_dir / 'chain_bridge.log'
+            wait_for(lambda: log.is_file() and 'tick loop started' in log.read_text(), 60,
+                     what='the bridge to start ticking')
+            time.sleep(delay)
+            pid = launcher.pids()[name]
+            record['pid'] = pid
+            os.kill(pid, signal.SIGKILL)
+        threading.Thread(target=go, daemon=True).start()
+    return on_start
+
+
+def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp_path):
+    ov = {'duration': '4.0', 'keep_going': 'true'}
+    scn = load('truss', ov)
+    killed: dict = {}
+    out = run_dds(scn, ov, clock='realtime', log_dir=tmp_path, on_start=_kill_later(tmp_path, 1.5, '/chain/v01', killed),
+                  say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert any('exited /chain/v01' in e for e in out['launcher_events']), out['launcher_events']
+    assert out['watchdog_events'] >= 1 and out['ticks'] == 400
+    tq = np.load(out['trajectory_npz'])['torques']
+    assert np.any(tq[:50, 1])                       # vertex 1 commanded before it was killed ...
+    assert not np.any(tq[-150:, 1])                 # ... and its motor is off for the last 1.5 s
+    assert np.all(np.any(tq[-150:, [0, 2, 3]], axis=0))      # the others go on commanding
+    assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
+
+
+def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
+    # tick_timeout above the vertices' neighbour timeout (0.5 s): the dead vertex's neighbours, which
+    # wait that long for its angle, must not be declared absent with it.
+    ov = {'duration': '3.0', 'respawn': 'true', 'tick_timeout': '1.0'}
+    scn = load('truss', ov)
+    killed: dict = {}
+    out = run_dds(scn, ov, clock='lockstep', log_dir=tmp_path, on_start=_kill_later(tmp_path, 0.5, '/chain/v02', killed),
+                  say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert any('respawned /chain/v02' in e for e in out['launcher_events']), out['launcher_events']
+    assert out['tick_timeouts'] >= 1 and out['ticks'] == 300
+    tq = np.load(out['trajectory_npz'])['torques']
+    assert np.all(tq[-50:, 2] != 0)                 # the new process commands vertex 2 again
+    assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
