@@ -2,7 +2,6 @@
 a killed vertex (watchdog), a respawned vertex (rejoin)."""
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys

@@ -21,7 +21,8 @@ from .launcher import Launcher, NodeSpec
 PY = sys.executable
 
 
-def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None) -> list[NodeSpec]:
+def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
+                 netns: Optional[dict[int, str]] = None) -> list[NodeSpec]:
     hinged_idx, _ = _vertex_roles(scn)
     p = scn.chain
     hinged = [i in hinged_idx for i in range(p.n_vertices)]
@@ -37,6 +38,8 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None) -> l
         for k, v in args.items():
             cmd += ['-p', f'{k}:={_ros_value(v)}']
         cmd += ['-p', 'neighbors:=[' + ','.join(str(j) for j in nbs) + ']']
+        if netns and i in netns:              # another "host": a network namespace of this machine
+            cmd = ['ip', 'netns', 'exec', netns[i]] + cmd
         specs.append(NodeSpec(f'/chain/v{i:02d}', cmd,
                               respawn=scn.run['respawn'] if respawn is None else respawn,
                               required=not scn.run['keep_going']))
@@ -136,17 +139,21 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             extra_specs: list[NodeSpec] | None = None, on_ready: Callable[[Launcher], None] | None = None,
             on_start: Callable[[Launcher], None] | None = None,
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
-            record: Optional[Path] = None, record_options: dict[str, Any] | None = None) -> dict:
+            record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
+            netns: Optional[dict[int, str]] = None) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
     before tick 0) and the summary gains ``recording`` (counts and losses per topic).
+    ``netns`` maps vertex indices to network namespaces (``ip netns``) to start them in: the chain
+    split over several "hosts" of this machine; the caller sets up the namespaces and the DDS
+    discovery between them (see tests/test_multihost.py).
     """
     work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
     result = work / 'result.json'
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None)]
-    specs += vertex_specs(scn, clock) + list(extra_specs or [])
+    specs += vertex_specs(scn, clock, netns=netns) + list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)
     if record is not None:
