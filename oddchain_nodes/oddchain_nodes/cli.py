@@ -212,6 +212,21 @@ def build_parser() -> argparse.ArgumentParser:
     tk.add_argument('--marker-radius-px', type=float, help='marker radius [px] (default: 5 mm at the scale)')
     tk.set_defaults(func=lambda a: __import__('oddchain_nodes.track_video', fromlist=['main_args']).main_args(a))
 
+    sw = sub.add_parser('sweep', help='sweep one scenario parameter (resumable, progress bar, CSV/JSON table)',
+                        description='Run a scenario once per value of one parameter. Completed points are kept '
+                        'in OUT/points.jsonl, so an interrupted sweep resumes where it stopped.')
+    sw.add_argument('scenario', help='scenario name or YAML path')
+    sw.add_argument('--param', required=True, help='the parameter to sweep (any --set key), e.g. ko')
+    sw.add_argument('--values', metavar='LIST', help='comma-separated values (SI units)')
+    sw.add_argument('--range', nargs=3, type=float, metavar=('A', 'B', 'STEP'), help='A to B (included) by STEP')
+    sw.add_argument('--jobs', type=int, default=1, help='points run in parallel (local transport only)')
+    sw.add_argument('--transport', choices=('local', 'dds'), default='local', help='how each point runs (default local)')
+    sw.add_argument('--set', action='append', metavar='KEY=VALUE', help='fixed overrides for every point')
+    sw.add_argument('--duration', type=float, help='simulated time per point [s]')
+    sw.add_argument('--out', metavar='DIR', help='output folder (default sweeps/SCENARIO-PARAM)')
+    sw.add_argument('--json', action='store_true', help='print the table as JSON')
+    sw.set_defaults(func=lambda a: __import__('oddchain_nodes.sweep', fromlist=['main_args']).main_args(a))
+
     bench = sub.add_parser('bench', help='benchmarks that print ratios side by side',
                            description='Benchmarks. physics: engine vs scipy solve_ivp (Radau); '
                            'dds: lockstep ticks/s and realtime latency of the distributed emulation.')
@@ -221,8 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     for name, issue, what, helptext in (
-            ('sweep', 6, 'parameter sweeps', 'sweep one scenario parameter (resumable)'),
-            ('report', 6, 'the paper-comparison report', 'run the experiments and write the Markdown report')):
+            ('report', 6, 'the paper-comparison report', 'run the experiments and write the Markdown report'),):
         p = sub.add_parser(name, help=f'{helptext} [issue {issue}: not built yet]',
                            description=f'{helptext}. Not built in this revision (issue {issue}).')
         p.add_argument('args', nargs='*', help='arguments (not used yet)')
