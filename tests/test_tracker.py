@@ -195,3 +195,21 @@ def test_track_cli_bad_videos(tmp_path, kind):
     assert r.returncode == 1
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and expect in lines[0], r.stderr
+
+
+def test_long_gap_during_fast_motion_is_recovered_at_once():
+    """A tracker that missed 16 frames (a stalled process) finds every marker in the next one."""
+    model = CameraModel(seed=7)
+    ren = Renderer(model)
+    pos = [_chain(N, k / 50, amp=0.15) for k in range(60)]
+    truth = [model.calibration.to_pixels(p) for p in pos]
+    tr = MarkerTracker(N, model.marker_radius_px)
+    tr.initialise(ren.render(pos[0]))
+    for p in pos[1:20]:
+        tr.update(ren.render(p))
+    after = tr.update(ren.render(pos[37]), steps=17)
+    moved = np.max(np.linalg.norm(truth[37] - truth[19], axis=1))
+    assert moved > 3 * (model.marker_radius_px + tr.gate)          # far outside any local window
+    assert after.valid.all()
+    assert np.median(np.linalg.norm(after.px - truth[37], axis=1)) < MEDIAN_PX
+    assert _swaps([after], [truth[37]]) == 0

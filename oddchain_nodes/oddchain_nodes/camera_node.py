@@ -8,11 +8,13 @@ The calibration (metres per pixel, the table point at the image centre, size) is
 The image centre is put on the chain's centre in the first state unless ``origin_x``/``origin_y``
 are given.
 
-QoS of images: reliable, keep last ``IMAGE_DEPTH`` (4): a subscriber that falls further behind loses
+QoS of images: reliable, keep last ``IMAGE_DEPTH`` (8): a subscriber that falls further behind loses
 the oldest frames instead of queueing them (the tracker counts the frames it missed from the
 sequence numbers and reports how old the images it processed were); reliable because a 2 MB
 frame travels in many fragments, and best effort loses the whole frame with any one of them
-(measured: 105 of 180 frames lost best effort, 72 reliable, before the fast serializer below).
+(measured, realtime truss with recorder on 2 cores: best effort depth 1 lost 105 of 180 frames;
+reliable depth 1 lost 72; depth 4 with the fast serializer below lost 1 to 30 from run to run;
+depth 8 lost 2 in each of 3 runs -- the whole emulation shares two cores and delivers in bursts).
 Parameters: width, height, fps, metres_per_pixel, origin_x, origin_y (NaN = auto), noise, blur_px,
 gradient, marker_radius_m, seed.
 """
@@ -35,7 +37,7 @@ from .image_cdr import serialize_mono8
 
 IMAGE_TOPIC = '/camera/image_raw'
 CALIBRATION_TOPIC = '/camera/calibration'
-IMAGE_DEPTH = 4          # frames a subscriber may fall behind (80 ms at 50 fps) before frames are dropped
+IMAGE_DEPTH = 8          # frames a subscriber may fall behind (160 ms at 50 fps) before frames are dropped
 
 
 def image_qos() -> QoSProfile:

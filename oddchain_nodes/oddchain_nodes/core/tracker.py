@@ -23,8 +23,9 @@ Method (chosen for accuracy and speed; the numbers are in ``oddchain bench track
    is below a quarter of the marker's expected weight, or that lies outside the frame gives an
    invalid marker for that frame: its position is then the prediction, reported with valid = False
    (never an invented measurement). A marker invalid for ``reacquire_after`` frames is searched for
-   by detection again, and matched to detections by minimum-cost assignment (Hungarian) with a gate
-   that grows with the time it has been lost.
+   by detection again, and matched to detections by minimum-cost assignment (Hungarian) from where
+   it was last seen, with a gate that grows with the camera frames since then (skipped frames
+   count: after a 17-frame stall during a snap, a constant-velocity guess was 200 px off).
 """
 from __future__ import annotations
 
@@ -34,6 +35,9 @@ from typing import Optional
 
 import cv2
 import numpy as np
+# Imported up front, not at the first lost marker: the import takes ~0.4 s, a stall that would
+# drop ~20 camera frames in a live run.
+from scipy.optimize import linear_sum_assignment
 
 
 #: Centroid weights start at this fraction of the way from the window's mean to its peak. Measured
@@ -79,7 +83,9 @@ class MarkerTracker:
         self.pos = np.zeros((0, 2))
         self.vel = np.zeros((0, 2))
         self.valid = np.zeros(0, bool)
-        self.lost = np.zeros(0, int)
+        self.lost = np.zeros(0, int)            # updates since the marker was last measured
+        self.seen = np.zeros((0, 2))            # where it was last measured [px]
+        self.unseen = np.zeros(0, int)          # camera frames since then (skipped frames included)
         self.frames = 0
 
     # ------------------------------------------------------------ measurement (vectorised over markers)
@@ -168,6 +174,7 @@ class MarkerTracker:
         self._expected_weight = float(np.median(sums))
         self.pos, self.vel = found.copy(), np.zeros_like(found)
         self.valid, self.lost = np.ones(self.n, bool), np.zeros(self.n, int)
+        self.seen, self.unseen = found.copy(), np.zeros(self.n, int)
         self.frames = 1
         return self._result()
 
@@ -183,13 +190,16 @@ class MarkerTracker:
         if self.frames == 0:
             return self.initialise(img)
         steps = max(1, int(steps))
-        pred = self.pos + self.vel * steps
+        # Constant velocity over a few frames; over a longer gap the motion is unknown (a snap can
+        # reverse within it), so the search starts where the marker was.
+        pred = self.pos + self.vel * steps if steps <= 3 else self.pos.copy()
         c, ok, _s = self.measure(img, pred)
         was = self.valid
-        self.vel = np.where(ok[:, None], np.where(was[:, None], (c - self.pos) / steps, 0.0),
-                            np.where((self.lost > 2)[:, None], 0.0, self.vel))
+        self.vel = np.where(ok[:, None], np.where(was[:, None] & (steps <= 3), (c - self.pos) / steps, 0.0), 0.0)
         self.pos = np.where(ok[:, None], c, pred)
         self.lost = np.where(ok, 0, self.lost + 1)
+        self.seen = np.where(ok[:, None], c, self.seen)
+        self.unseen = np.where(ok, 0, self.unseen + steps)
         self.valid = ok
         lost = np.nonzero(~ok & (self.lost >= self.reacquire_after))[0]
         if len(lost):
@@ -198,7 +208,6 @@ class MarkerTracker:
         return self._result()
 
     def _reacquire(self, img: np.ndarray, lost: np.ndarray) -> None:
-        from scipy.optimize import linear_sum_assignment
         found = self.detect(img)
         if not len(found):
             return
@@ -208,12 +217,14 @@ class MarkerTracker:
             found = found[d > 2 * self.r]
         if not len(found):
             return
-        cost = np.linalg.norm(self.pos[lost][:, None] - found[None], axis=2)
+        # Matched from where each marker was last seen; the gate grows with the frames since then.
+        cost = np.linalg.norm(self.seen[lost][:, None] - found[None], axis=2)
         rows, cols = linear_sum_assignment(cost)
         for r, c in zip(rows, cols):
             t = lost[r]
-            if cost[r, c] <= self.gate + 3.0 * self.r * (1 + self.lost[t]):
+            if cost[r, c] <= self.gate + 3.0 * self.r * (1 + self.unseen[t]):
                 self.pos[t], self.vel[t], self.valid[t], self.lost[t] = found[c], 0.0, True, 0
+                self.seen[t], self.unseen[t] = found[c], 0
 
     def _result(self) -> FrameResult:
         return FrameResult(np.arange(self.n), self.pos.copy(), self.valid.copy())
