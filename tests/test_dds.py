@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import assert_no_leftovers, oddchain, pid_alive, wait_for
+from conftest import assert_no_leftovers, oddchain, wait_for
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_run import run_dds
