@@ -62,6 +62,9 @@ class BridgeNode(Node):
         self.start_timeout = self.declare_parameter('start_timeout', 60.0).value
         # With a recorder, tick 0 waits until it too has subscribed to every topic (nothing unrecorded).
         self.wait_for_recorder = bool(self.declare_parameter('wait_for_recorder', False).value)
+        # With the camera, tick 0 also waits for the camera and the tracker (a cold start of OpenCV
+        # and SciPy can take seconds: the run's first seconds would go unfilmed).
+        self.wait_for_camera = bool(self.declare_parameter('wait_for_camera', False).value)
         if self.clock_mode not in ('lockstep', 'realtime'):
             raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
         self.scn = load(scenario, overrides)
@@ -201,6 +204,10 @@ class BridgeNode(Node):
             ok = ok and all(self.count_publishers(torque_topic(i)) >= 1 for i in self.enabled)
             ok = ok and all(self.count_subscribers(torque_topic(i)) >= 1 + extra for i in self.enabled)
             ok = ok and self.count_subscribers(STATE_TOPIC) >= extra and self.count_subscribers('/clock') >= extra
+            if self.wait_for_camera:
+                ok = ok and self.count_publishers('/camera/image_raw') >= 1
+                ok = ok and self.count_subscribers('/camera/image_raw') >= 1
+                ok = ok and self.count_publishers('/chain/markers') >= 1
             for i in self.hinged:
                 need = sum(1 for j in (i - 1, i + 1) if j in hinged) + extra
                 ok = ok and self.count_publishers(angle_topic(i)) >= 1 and self.count_subscribers(angle_topic(i)) >= need
