@@ -63,6 +63,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
         raise ValueError(f'{path}: nothing to replay (no messages after --start {start} s on the chosen topics)')
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     sent = 0
+    used: list[str] = []
     t_wall0 = time.monotonic()
     try:
         node = rclpy.create_node('replay', namespace='/oddchain', start_parameter_services=False)
@@ -102,5 +103,5 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     finally:
         rclpy.try_shutdown()
     wall = time.monotonic() - t_wall0
-    return {'recording': str(path), 'messages_sent': sent, 'topics': len(schedule and used),
+    return {'recording': str(path), 'messages_sent': sent, 'topics': len(used),
             'recording_span_s': schedule[-1][0], 'rate': rate, 'wall_time_s': wall}

@@ -54,8 +54,8 @@ def track_video(path: Path, n_markers: int, metres_per_pixel: float = 1e-3, mark
         k = 0
         while ok:
             grey = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            t_ms = cap.get(cv2.CAP_PROP_POS_MSEC)
-            t = (k / fps if fps > 0 else float(k)) if not t_ms or k == 0 and t_ms < 0 else t_ms / 1e3
+            # Frame times from the container's frame rate; without one, the decoder's position.
+            t = k / fps if fps > 0 else cap.get(cv2.CAP_PROP_POS_MSEC) / 1e3
             if k == 0:
                 try:
                     res = tracker.initialise(grey)
@@ -64,7 +64,7 @@ def track_video(path: Path, n_markers: int, metres_per_pixel: float = 1e-3, mark
             else:
                 res = tracker.update(grey)
             xy = cal.to_metres(res.px)
-            frames.append({'t': round(k / fps, 9) if fps > 0 else t,
+            frames.append({'t': round(t, 9),
                            'markers': [{'id': int(i), 'x_px': float(p[0]), 'y_px': float(p[1]),
                                         'x_m': float(m[0]), 'y_m': float(m[1]), 'valid': bool(v)}
                                        for i, p, m, v in zip(res.ids, res.px, xy, res.valid)]})

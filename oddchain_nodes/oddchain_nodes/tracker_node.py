@@ -8,7 +8,8 @@ stamp) with the hinge angles computed from the tracked positions.
 
 At exit it writes ``stats_path`` (JSON): frames processed, dropped, processing time and image age
 (now - stamp, meaningful in realtime runs) median / p99 / max, and whether the age grew over the run
-(first vs last quarter) -- the sign of a growing queue.
+(first vs last quarter) -- the sign of a growing queue -- and the first 50 gaps in the camera's
+sequence as (frames processed before, frames missed), to see when frames were lost.
 Parameters: n_markers, marker_radius_m (5 mm), stats_path.
 """
 from __future__ import annotations

@@ -21,12 +21,11 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 
 from oddchain_msgs.msg import EncoderReading, TorqueCommand, VertexAngle
+from oddchain_nodes.node_main import run_node
 from sim_bridge.torque_law import odd_torque
 from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
 
@@ -166,20 +165,7 @@ class VertexNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = VertexNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+    run_node(VertexNode, args=args)      # rclpy.spin: a SingleThreadedExecutor
 
 
 if __name__ == '__main__':

@@ -30,7 +30,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -334,22 +333,15 @@ class BridgeNode(Node):
         tmp.replace(path)
 
 
+def _run_and_write(node: 'BridgeNode') -> None:
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    node.write_result(node.run(executor))
+
+
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = BridgeNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        summary = node.run(executor)
-        node.write_result(summary)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+    from oddchain_nodes.node_main import run_node
+    run_node(BridgeNode, body=_run_and_write, args=args)
 
 
 if __name__ == '__main__':

@@ -17,6 +17,18 @@ import numpy as np
 TRANSIENT_FRACTION = 0.5
 
 
+def turning_angles(pos: np.ndarray) -> np.ndarray:
+    """theta - pi at each vertex from positions (..., N, 2): the counter-clockwise turn between
+    its two bonds (the engine's convention, flat = pi); 0 at the two ends."""
+    pos = np.asarray(pos, float)
+    b = pos[..., 1:, :] - pos[..., :-1, :]
+    cross = b[..., :-1, 0] * b[..., 1:, 1] - b[..., :-1, 1] * b[..., 1:, 0]
+    dot = np.einsum('...ij,...ij->...i', b[..., :-1, :], b[..., 1:, :])
+    out = np.zeros(pos.shape[:-1])
+    out[..., 1:-1] = np.arctan2(cross, dot)
+    return out
+
+
 @dataclass
 class Trajectory:
     t: np.ndarray            # (T,) [s]

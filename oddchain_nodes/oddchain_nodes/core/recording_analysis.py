@@ -30,7 +30,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .analysis import TRANSIENT_FRACTION, Trajectory, dominant_frequency, truss_observables
+from .analysis import TRANSIENT_FRACTION, Trajectory, dominant_frequency, truss_observables, turning_angles
 from .mcap_io import RecordingContents
 
 STATE_TOPIC = '/chain/state'
@@ -40,16 +40,6 @@ SOURCES = ('auto', 'state', 'markers')
 
 class AnalysisError(ValueError):
     """A recording that cannot be analysed (no positions on the chosen source)."""
-
-
-def _turning_angles(pos: np.ndarray) -> np.ndarray:
-    """(T, N) theta - pi at interior vertices from positions (T, N, 2); 0 at the two ends."""
-    b = pos[:, 1:] - pos[:, :-1]
-    cross = b[:, :-1, 0] * b[:, 1:, 1] - b[:, :-1, 1] * b[:, 1:, 0]
-    dot = np.einsum('tij,tij->ti', b[:, :-1], b[:, 1:])
-    out = np.zeros(pos.shape[:2])
-    out[:, 1:-1] = np.arctan2(cross, dot)
-    return out
 
 
 def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
@@ -86,7 +76,7 @@ def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
                 pos[k, i] = (m.x[j], m.y[j])
     pos = _fill_invalid(pos)
     ext, n_left = _with_anchors(pos, params, direction)
-    dtheta = (_turning_angles(ext) + (math.pi - theta0))[:, n_left:n_left + n]
+    dtheta = (turning_angles(ext) + (math.pi - theta0))[:, n_left:n_left + n]
     dtheta = np.where(_hinged(params, None, n)[None, :], dtheta, 0.0)
     return Trajectory(t - t[0], pos, dtheta, np.zeros((len(t), n)), direction,
                       source='tracked markers (/chain/markers)')
@@ -197,7 +187,7 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         'dtheta_rms_rad': float(np.sqrt(np.mean(tr.dtheta[w] ** 2))) if len(tw) else 0.0,
         'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if tr.torques.size else 0.0,
     }
-    if meta.get('parameters', {}).get('analysis', meta.get('analysis')) == 'truss' or meta.get('scenario') == 'truss':
+    if params.get('analysis') == 'truss':
         b = float(np.mean(params.get('hinge_stiffness', 1.0))) + float(params.get('digital_stiffness', 0.0))
         gamma = float(np.mean(params.get('hinge_damping', 0.0)))
         out.update(truss_observables(tr, b, gamma, float(params.get('ko', 0.0))))

@@ -39,6 +39,8 @@ import numpy as np
 # drop ~20 camera frames in a live run.
 from scipy.optimize import linear_sum_assignment
 
+from .analysis import turning_angles
+
 
 #: Centroid weights start at this fraction of the way from the window's mean to its peak. Measured
 #: (12 markers, r = 5 px; median / max error): 0.5 -> 0.049 / 0.083 px noise-free, 0.033 / 0.093 px
@@ -277,15 +279,9 @@ class HoughTracker:
 
 def hinge_angles(xy: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Hinge angles theta [rad] (flat = pi) from positions (N, 2): pi at the two ends, NaN where the
-    vertex or a neighbour is not valid. Counter-clockwise turning, as the engine measures them."""
-    xy = np.asarray(xy, float)
-    out = np.full(len(xy), math.pi)
-    if len(xy) >= 3:
-        b = xy[1:] - xy[:-1]
-        cross = b[:-1, 0] * b[1:, 1] - b[:-1, 1] * b[1:, 0]
-        dot = np.einsum('ij,ij->i', b[:-1], b[1:])
-        out[1:-1] = math.pi + np.arctan2(cross, dot)
-        ok = np.asarray(valid, bool)
-        bad = ~(ok[:-2] & ok[1:-1] & ok[2:])
-        out[1:-1][bad] = np.nan
+    vertex or a neighbour is not valid."""
+    out = math.pi + turning_angles(xy)
+    ok = np.asarray(valid, bool)
+    if len(ok) >= 3:
+        out[1:-1][~(ok[:-2] & ok[1:-1] & ok[2:])] = np.nan
     return out
