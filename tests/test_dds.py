@@ -44,7 +44,7 @@ def test_lockstep_dds_reproduces_local_run_and_state_messages_carry_the_chain():
     spinner = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)])
     spinner.start()
     try:
-        out = run_dds(scn, overrides, clock='lockstep', say=lambda s: None)
+        out = run_dds(scn, overrides, clock='lockstep', say=lambda s: None, state_listeners=1)
         wait_for(lambda: len(got) >= 100, 10, what='state messages')
     finally:
         stop.set()

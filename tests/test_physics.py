@@ -237,3 +237,92 @@ def test_stiff_bonds_need_no_microscopic_steps():
         tq, _ = chain_torques(list(eng.dtheta()), eng.has_hinge, p.ko, p.tau_max)
         eng.step(tq)
     assert eng.stats.steps / 100 < 20, eng.stats
+
+
+# --------------------------------------------------------------------------- integrator and compiled path
+TOL_JACOBIAN = 1e-7           # analytic Jacobian vs central differences, relative to its largest entry
+TOL_BACKENDS_SMOOTH = 1e-9    # numba vs numpy [rad]: the same steps, only rounding differs
+TOL_BACKENDS_CONTACT = 1e-6   # with contact kinks the accepted step sequences may differ (rtol 1e-5)
+ORDER, ORDER_TOL = 4.0, 0.4   # Shampine's ROS4
+
+
+def _inertial(n=8, **kw) -> ChainParams:
+    base = dict(n_vertices=n, hinge_stiffness=8.78e-3, hinge_damping=22.04e-3, mass=0.2, left_end='clamped',
+                right_end='clamped', clamp_anchor=True, strain=0.05, ko=0.010, rtol=1e-5)
+    base.update(kw)
+    return ChainParams(**base)
+
+
+BACKEND_CASES = {
+    'overdamped truss': (truss(ko=0.3 * B, tau_max=12e-3, substrate_friction=0.0, rtol=1e-4), TOL_BACKENDS_SMOOTH),
+    'inertial clamped': (_inertial(), TOL_BACKENDS_SMOOTH),
+    'brace': (_inertial(brace=True), TOL_BACKENDS_SMOOTH),
+    'sliding clamp': (_inertial(slide_end='right'), TOL_BACKENDS_SMOOTH),
+    'ground, gravity (inertial)': (_inertial(ground=True, ground_y=1e-3, gravity=9.81, left_end='free',
+                                             right_end='free', strain=0.0), TOL_BACKENDS_CONTACT),
+    'ground (overdamped)': (_inertial(ground=True, ground_y=1e-3, mass=0.0, substrate_friction=0.01,
+                                      left_end='free', right_end='free', strain=0.0), TOL_BACKENDS_CONTACT),
+    'obstacle': (_inertial(obstacles=[(0.2, 0.05, 0.03)]), TOL_BACKENDS_CONTACT),
+}
+
+
+@pytest.mark.parametrize('case', list(BACKEND_CASES))
+def test_compiled_kernels_match_numpy_reference(case):
+    p, tol = BACKEND_CASES[case]
+    engines = [ChainEngine(p, backend='numpy'), ChainEngine(p, backend='numba')]
+    assert engines[1].backend == 'numba'
+    vertex = 1 if p.n_vertices == 4 else 3
+    for e in engines:
+        e.kick(vertex, 'displacement', 0.0, 2e-3)
+    worst = 0.0
+    for _ in range(100):
+        for e in engines:
+            tq, _ = chain_torques(list(e.dtheta()), e.has_hinge, p.ko, p.tau_max)
+            e.step(tq)
+        worst = max(worst, float(np.max(np.abs(engines[0].angles() - engines[1].angles()))))
+    assert np.all(np.isfinite(engines[1].angles()))
+    assert worst < tol, (case, worst)
+
+
+@pytest.mark.parametrize('params', [_inertial(), truss(ko=0.3 * B, substrate_friction=0.0)],
+                         ids=['inertial', 'overdamped'])
+def test_analytic_jacobian_matches_finite_differences(params):
+    eng = ChainEngine(params, backend='numpy')
+    eng.kick(1, 'displacement', 0.0, 1e-3)
+    eng.motor = np.where(eng.has_hinge, 3e-3, 0.0)
+    y = eng._y() + np.random.default_rng(1).normal(size=len(eng._y())) * 1e-4
+    _, A = eng._rhs(y, True)
+    eps = 1e-7
+    num = np.empty_like(A)
+    for i in range(len(y)):
+        d = np.zeros(len(y))
+        d[i] = eps
+        num[:, i] = (eng._rhs(y + d, False)[0] - eng._rhs(y - d, False)[0]) / (2 * eps)
+    assert np.max(np.abs(A - num)) / np.max(np.abs(num)) < TOL_JACOBIAN
+
+
+def test_integrator_is_fourth_order():
+    """Fixed steps over two ticks: the error falls as h^4 (slope of log error vs log h).
+
+    Order is an asymptotic property: the steps are small against the arm mode (h omega < 0.2);
+    at h = 5 ms the stiff arm transient still lowers the observed slope (3.5)."""
+    p = _inertial(n=6)
+    eng = ChainEngine(p, backend='numpy')
+    eng.kick(2, 'displacement', 0.0, 2e-3)
+    eng.motor = np.where(eng.has_hinge, 4e-3, 0.0)
+    y0 = eng._y()
+    scale = np.ones(len(y0))
+
+    def solve(steps):
+        y, h = y0.copy(), 0.02 / steps
+        for _ in range(steps):
+            y, _ = eng._ros4_step(y, h, np.eye(len(y)), scale)
+        return y
+
+    ref = solve(1024)
+    hs, errs = [], []
+    for steps in (16, 32, 64):
+        hs.append(0.02 / steps)
+        errs.append(float(np.max(np.abs(solve(steps) - ref))))
+    slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert abs(slope - ORDER) < ORDER_TOL, (slope, errs)

@@ -10,7 +10,8 @@ Called by every make target and by ./oddchain (with the system python, before .v
    CMake files name, to this interpreter's include dir and numpy's include dir;
 5. colcon build the workspace ros_ws/ (packages oddchain_msgs, sim_bridge, oddchain_nodes) with
    --symlink-install, so Python edits need no rebuild;
-6. write stamps: a second run with nothing changed only hashes a few files and returns (< 5 s).
+6. compile the numba physics kernels into numba's cache (sim_bridge/physics/kernels.py);
+7. write stamps: a second run with nothing changed only hashes a few files and returns (< 5 s).
 
 Each stage has its own stamp keyed by the hash of what it depends on, so editing a .msg file
 rebuilds the workspace without reinstalling the wheels.
@@ -203,6 +204,24 @@ def ensure_workspace() -> None:
     _write_stamp('workspace', key)
 
 
+def ensure_kernels() -> None:
+    # numba compiles the physics kernels once (~10 s) into its cache beside the module; without
+    # this, the first bridge or local run of a fresh clone would pay it inside its first tick.
+    src = ROOT / 'sim_bridge' / 'sim_bridge' / 'physics' / 'kernels.py'
+    req = (STAMPS / 'requirements').read_text() if (STAMPS / 'requirements').exists() else ''
+    key = _hash_files([src], extra=req)
+    if _stamp_ok('kernels', key):
+        return
+    _say('compiling the physics kernels (numba, once)')
+    code = ('from sim_bridge.physics import ChainEngine, ChainParams\n'
+            'ChainEngine(ChainParams(n_vertices=4, left_end="clamped", right_end="clamped", clamp_anchor=True, '
+            'strain=0.04), backend="numba")\n')
+    cmd = ['bash', '-c', 'set +u; source ros_ws/install/local_setup.bash && exec "$0" -c "$1"',
+           str(_venv_python()), code]
+    _run_logged(cmd, WS / 'log' / 'bootstrap-kernels.log', env=build_env(), cwd=ROOT, what='kernel compilation')
+    _write_stamp('kernels', key)
+
+
 def main() -> int:
     t0 = time.monotonic()
     try:
@@ -210,6 +229,7 @@ def main() -> int:
         ensure_venv(_python())
         ensure_requirements()
         ensure_workspace()
+        ensure_kernels()
     except BootstrapError as exc:
         print(f'oddchain bootstrap: {exc}', file=sys.stderr)
         return 1

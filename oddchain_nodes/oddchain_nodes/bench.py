@@ -1,6 +1,7 @@
 """``oddchain bench``: figures printed side by side in one run (ratios, not timed assertions).
 
-physics  -- our engine (ROS2 W-method, analytic Jacobian, zero-order hold per 10 ms tick) against
+physics  -- our engine (ROS4 Rosenbrock, exact analytic Jacobian, compiled kernels, zero-order hold per
+            10 ms tick) against
             scipy.integrate.solve_ivp(method='Radau') on the same reduced ODE, restarted at every
             tick as the torque hold requires, with the same analytic Jacobian and tolerance; the max
             angle difference between the two trajectories says the accuracy is the same.
@@ -43,6 +44,9 @@ def bench_physics(quick: bool) -> dict:
     from sim_bridge.physics import ChainEngine
     from sim_bridge.torque_law import chain_torques
     rows = []
+    t0 = time.perf_counter()     # load the compiled kernels (numba cache) before anything is timed
+    backend = ChainEngine(_chain(4, 0.01).chain).backend
+    load_s = time.perf_counter() - t0
     for n in (4, 12, 22, 64):
         ticks_ref = 20 if quick else 100
         ticks_ours = ticks_ref if quick else 300
@@ -82,7 +86,8 @@ def bench_physics(quick: bool) -> dict:
                      'radau_sim_s_per_wall_s': sim_ref, 'speedup_vs_radau': sim_ours / sim_ref,
                      'max_angle_diff_rad': diff, 'steps_per_tick': eng.stats.steps / ticks_ours,
                      'rtol': p.rtol})
-    return {'bench': 'physics', 'scenario': BENCH_SCENARIO, 'rows': rows,
+    return {'bench': 'physics', 'scenario': BENCH_SCENARIO, 'rows': rows, 'backend': backend,
+            'kernel_load_s': load_s,
             'targets': {'speedup_vs_radau_at_12': 20.0, 'ticks_per_s_at_22': 1000.0}}
 
 
@@ -297,7 +302,13 @@ def _print(res: dict) -> None:
             print(f'{r["n_vertices"]:>4} {r["sim_s_per_wall_s"]:>13.3f} {r["ticks_per_s"]:>9.0f} '
                   f'{r["radau_sim_s_per_wall_s"]:>14.4f} {r["speedup_vs_radau"]:>7.1f}x '
                   f'{r["max_angle_diff_rad"]:>17.2e} {r["steps_per_tick"]:>10.1f}')
-        print('targets: >= 20x Radau at N = 12; >= 1000 ticks/s at N = 22 (local)')
+        print(f'engine backend {res["backend"]} (compiled kernels loaded in {res["kernel_load_s"]:.2f} s, '
+              f'before timing)')
+        rows = {r['n_vertices']: r for r in res['rows']}
+        ok12 = rows[12]['speedup_vs_radau'] >= 20
+        ok22 = rows[22]['ticks_per_s'] >= 1000
+        print(f'targets: >= 20x Radau at N = 12 ({"met" if ok12 else "NOT met"}); '
+              f'>= 1000 ticks/s at N = 22, local ({"met" if ok22 else "NOT met"})')
         return
     print(f'bench dds ({res["scenario"]}), lockstep:')
     print(f'{"N":>4} {"DDS ticks/s":>12} {"x realtime":>11} {"local ticks/s":>14} {"timeouts":>9}')

@@ -47,14 +47,14 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
 
 
 def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
-                wait_for_recorder: bool = False, wait_for_camera: bool = False) -> NodeSpec:
+                wait_for_recorder: bool = False, wait_for_camera: bool = False, state_listeners: int = 0) -> NodeSpec:
     # --set values travel in a file: a JSON string is not a valid --ros-args parameter value.
     ov = result_path.with_name('overrides.json')
     ov.write_text(json.dumps(overrides))
     cmd = [PY, '-m', 'sim_bridge.bridge_node', '--ros-args', '-p', f'scenario:={scn.source or scn.name}',
            '-p', f'overrides_file:={ov}', '-p', f'clock:={clock}',
            '-p', f'result_path:={result_path}', '-p', f'wait_for_recorder:={_ros_value(wait_for_recorder)}',
-           '-p', f'wait_for_camera:={_ros_value(wait_for_camera)}']
+           '-p', f'wait_for_camera:={_ros_value(wait_for_camera)}', '-p', f'state_listeners:={int(state_listeners)}']
     return NodeSpec('/chain/bridge', cmd, main=True)
 
 
@@ -141,7 +141,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             on_start: Callable[[Launcher], None] | None = None,
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
-            netns: Optional[dict[int, str]] = None) -> dict:
+            netns: Optional[dict[int, str]] = None, state_listeners: int = 0) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -154,7 +154,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     log_dir = Path(log_dir) if log_dir else work / 'logs'
     result = work / 'result.json'
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
-                         wait_for_camera=bool(scn.run['camera']))]
+                         wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners)]
     specs += vertex_specs(scn, clock, netns=netns) + list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)

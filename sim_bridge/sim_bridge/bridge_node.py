@@ -19,7 +19,8 @@ so a lockstep DDS run reproduces the local run exactly.
   dropped; each kind is counted and logged once.
 
 Parameters: scenario (name or path), overrides_file (JSON of --set values), clock, result_path,
-start_timeout. At the end the bridge writes ``result_path`` (JSON) and ``result_path``.npz (the
+start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits for that many extra
+/chain/state subscribers). At the end the bridge writes ``result_path`` (JSON) and ``result_path``.npz (the
 recorded trajectory), then exits 0.
 """
 from __future__ import annotations
@@ -64,6 +65,8 @@ class BridgeNode(Node):
         # With the camera, tick 0 also waits for the camera and the tracker (a cold start of OpenCV
         # and SciPy can take seconds: the run's first seconds would go unfilmed).
         self.wait_for_camera = bool(self.declare_parameter('wait_for_camera', False).value)
+        # Tick 0 waits for this many extra /chain/state subscribers (a test's listener, a plotter).
+        self.state_listeners = int(self.declare_parameter('state_listeners', 0).value)
         if self.clock_mode not in ('lockstep', 'realtime'):
             raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
         self.scn = load(scenario, overrides)
@@ -202,7 +205,7 @@ class BridgeNode(Node):
             ok = all(self.count_subscribers(encoder_topic(i)) >= 1 + extra for i in self.hinged)
             ok = ok and all(self.count_publishers(torque_topic(i)) >= 1 for i in self.enabled)
             ok = ok and all(self.count_subscribers(torque_topic(i)) >= 1 + extra for i in self.enabled)
-            ok = ok and self.count_subscribers(STATE_TOPIC) >= extra and self.count_subscribers('/clock') >= extra
+            ok = ok and self.count_subscribers(STATE_TOPIC) >= extra + self.state_listeners and self.count_subscribers('/clock') >= extra
             if self.wait_for_camera:
                 ok = ok and self.count_publishers('/camera/image_raw') >= 1
                 ok = ok and self.count_subscribers('/camera/image_raw') >= 1

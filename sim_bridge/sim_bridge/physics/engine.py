@@ -17,12 +17,17 @@ How the pieces fit
 * **Constraints.** Positions are x = P q + c: free nodes own two generalised coordinates, fixed nodes
   none (their position c is prescribed: clamps, compression), and a rigid group of fixed nodes
   (a brace, or a clamp on a rail) shares translation coordinates along given directions.
-* **Integrator.** Linearly implicit Rosenbrock-W method ROS2 (Verwer et al. 1999, gamma = 1 + 1/sqrt2,
-  second order for any Jacobian approximation, L-stable) with its embedded first-order solution for
-  step-size control. The Jacobian uses the exact stiffness of bonds and hinges (Gauss-Newton term
-  plus the geometric term), so stiff bonds (k l0^2/B up to 1e4) need no microscopic steps.
-  Motor torques are held constant over a control period (zero-order hold); in ``continuous`` mode
-  the torque law is evaluated inside the right-hand side (the paper's model, for validation).
+* **Integrator.** Linearly implicit Rosenbrock method ROS4 (Shampine 1982: order 4, embedded
+  order 3, A-stable, R(inf) = 1/3) with step-size control. It needs the exact Jacobian, which
+  ``_rhs`` assembles analytically: bond and hinge stiffness (Gauss-Newton plus geometric terms),
+  the damping Jacobian of the hinge dampers and of the turning arm dashpots, ground friction
+  (tests compare it with finite differences). Stiff bonds (k l0^2/B up to 1e4) need no microscopic
+  steps: ~1-2 steps per 10 ms tick. Motor torques are held constant over a control period
+  (zero-order hold); in ``continuous`` mode the torque law is evaluated inside the right-hand
+  side (the paper's model, for validation).
+* **Two implementations.** This file is the readable numpy reference. ``kernels.py`` computes the
+  same model compiled with numba (``backend='numba'``, the default where it applies: zero-order
+  hold and clamps / braces / slides), ~20x faster per tick; tests check that both agree.
 * **Dynamics.** mass > 0: m x'' = F - (beta I + G^T Gamma G) x'. mass = 0: overdamped. With
   beta = 0 the overdamped matrix is singular whenever a bond can stretch without changing an
   angle (a free chain); the engine then stops with a clear error instead of producing garbage.
@@ -33,6 +38,7 @@ effective drag mu N tanh(|v|/v_stick)/|v| (semi-implicit, documented limitation)
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -41,7 +47,12 @@ from scipy.linalg import LinAlgError, lu_factor, lu_solve
 
 from .params import ChainParams
 
-GAMMA_ROS2 = 1.0 + 1.0 / math.sqrt(2.0)
+#: Shampine's ROS4 parameter set (Shampine 1982; Hairer & Wanner, Solving ODEs II, Sec. IV.7):
+#: order 4 with an embedded order-3 solution, A-stable with R(inf) = 1/3. Stages solve
+#: (I/(gamma h) - J) g_i = f(y + sum a_ij g_j) + sum c_ij g_j / h; the 4th stage reuses the 3rd f.
+ROS4_GAMMA = 0.5
+ROS4 = (2.0, 48 / 25, 6 / 25, -8.0, 372 / 25, 12 / 5, -112 / 125, -54 / 125, -2 / 5,
+        19 / 9, 1 / 2, 25 / 108, 125 / 108, 17 / 54, 7 / 36, 0.0, 125 / 108)
 
 
 class SimulationDiverged(RuntimeError):
@@ -80,7 +91,8 @@ class ChainEngine:
             eng.step(torques)
     """
 
-    def __init__(self, params: ChainParams, motor_law: Optional[Callable[[np.ndarray], np.ndarray]] = None):
+    def __init__(self, params: ChainParams, motor_law: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+                 backend: Optional[str] = None):
         self.p = params.validate()
         self._law = motor_law
         N = params.n_vertices
@@ -164,6 +176,81 @@ class ChainEngine:
         self._h = params.control_period / 4
         self._v_lag = np.zeros(2 * n)            # last velocity, for overdamped ground friction
         self.mass_q = self.P.T @ (np.repeat(self.m_node, 2)[:, None] * self.P) if self.inertial else None
+        self.backend = self._choose_backend(backend)
+
+    # ---------------------------------------------------------------- compiled fast path
+    def _choose_backend(self, backend: Optional[str]) -> str:
+        """'numba' (compiled kernels.py) where it applies, else 'numpy' (this file, the reference).
+
+        ``backend`` or the environment variable ODDCHAIN_PHYSICS_BACKEND: auto | numba | numpy.
+        The compiled path needs zero-order-hold torques (no motor_law) and a P with at most one
+        non-zero per row; 'auto' falls back to numpy otherwise.
+        """
+        want = backend or os.environ.get('ODDCHAIN_PHYSICS_BACKEND', 'auto')
+        if want not in ('auto', 'numba', 'numpy'):
+            raise ValueError(f"backend = {want!r} is not allowed: 'auto', 'numba' or 'numpy'")
+        if want == 'numpy':
+            return 'numpy'
+        rows_ok = bool(np.all(np.count_nonzero(self.P, axis=1) <= 1)) and self.nq > 0
+        if self._law is not None or not rows_ok:
+            if want == 'numba':
+                raise ValueError('backend = numba is not allowed here: it needs zero-order-hold torques '
+                                 '(no continuous motor law) and clamps, braces or slides only')
+            return 'numpy'
+        try:
+            from . import kernels
+        except ImportError:
+            if want == 'numba':
+                raise
+            return 'numpy'
+        self._kernels = kernels
+        P = self.P
+        self._k_col = np.where(np.count_nonzero(P, axis=1) > 0, np.argmax(P != 0, axis=1), -1).astype(np.int64)
+        self._k_coef = np.array([P[r, c] if c >= 0 else 0.0 for r, c in enumerate(self._k_col)])
+        pr = self.p
+        g = np.zeros(2)
+        if pr.gravity > 0 and pr.mass > 0:
+            gd = np.asarray(pr.gravity_direction, float)
+            g = pr.mass * pr.gravity * gd / np.linalg.norm(gd)
+        fp = np.zeros(13)
+        fp[[kernels.K_BOND, kernels.L0, kernels.C_BOND, kernels.BETA, kernels.OFFS]] = (
+            self.k, self.l0, self.c_bond, self.beta, math.pi - self.theta0)
+        fp[kernels.GFX], fp[kernels.GFY] = g
+        fp[[kernels.GROUND, kernels.GROUND_Y, kernels.KC, kernels.MU, kernels.VS, kernels.INERTIAL]] = (
+            1.0 if pr.ground else 0.0, pr.ground_y, pr.contact_stiffness, pr.friction_coefficient,
+            pr.stick_velocity, 1.0 if self.inertial else 0.0)
+        self._k_fp = fp
+        self._k_obst = np.array(pr.obstacles, float).reshape(-1, 3)
+        self._k_motor = np.zeros(self.n_nodes)
+        self._k_minv = 1.0 / np.diag(self.mass_q) if self.inertial else np.ones(self.nq)
+        # Load (or, without a cache, compile: ~10 s) the kernels now, not in the first control tick.
+        # A zero duration runs no step; tools/bootstrap.py fills numba's cache at set-up.
+        kernels.advance(self._y(), 1e-3, 0.0, self._k_motor, self.B, self.Gam, fp, self._k_obst, self._k_col,
+                        self._k_coef, self.c, self._k_minv, self._v_lag, self._compute_scale())
+        kernels.node_dtheta(self.q, self._k_col, self._k_coef, self.c, 0.0)
+        return 'numba'
+
+    def _advance_compiled(self, y: np.ndarray, duration: float, scale: np.ndarray) -> np.ndarray:
+        motor_node = self._k_motor
+        motor_node[self.vertex_node] = self.motor
+        y_new, elapsed, h, steps, rejected, status = self._kernels.advance(
+            y, min(self._h, duration), duration, motor_node, self.B, self.Gam, self._k_fp, self._k_obst,
+            self._k_col, self._k_coef, self.c, self._k_minv, self._v_lag, scale)
+        self.stats.steps += steps
+        self.stats.rejected += rejected
+        self.stats.jac_evals += steps + rejected
+        self.stats.rhs_evals += 3 * (steps + rejected)
+        self._h = h
+        if status == 1:
+            raise SingularDynamics('overdamped dynamics are singular for this chain (a bond can stretch '
+                                   'without changing an angle): set substrate_friction > 0 or mass > 0')
+        if status:
+            self.t += elapsed
+            self._set_y(y_new)
+            why = 'singular step matrix' if status == 2 else \
+                'step size collapsed (state became non-finite or the dynamics are too stiff)'
+            raise SimulationDiverged(self.t, self._worst_vertex(y_new), why)
+        return y_new
 
     # ---------------------------------------------------------------- geometry helpers
     def _initial_shape(self, dl: float) -> np.ndarray:
@@ -221,19 +308,24 @@ class ChainEngine:
         dot = np.einsum('ij,ij->i', b[:-1], b[1:])
         return np.arctan2(cross, dot) + (math.pi - self.theta0)
 
+    def _all_dtheta(self) -> np.ndarray:
+        """theta - theta0 at every node (0 at the two chain ends)."""
+        if self.backend == 'numba':
+            return self._kernels.node_dtheta(self.q, self._k_col, self._k_coef, self.c, self._k_fp[self._kernels.OFFS])
+        b, _ = self._bonds(self.node_positions())
+        d = np.zeros(self.n_nodes)
+        d[1:-1] = self._node_dtheta(b)
+        return d
+
     def angles(self) -> np.ndarray:
         """Vertex hinge angles theta [rad] (flat = pi; pi where a vertex has no hinge)."""
-        b, _ = self._bonds(self.node_positions())
-        theta = np.full(self.n_nodes, math.pi)
-        theta[1:-1] = self._node_dtheta(b) + self.theta0
+        theta = self._all_dtheta() + self.theta0
+        theta[0] = theta[-1] = math.pi
         return theta[self.vertex_node]
 
     def dtheta(self) -> np.ndarray:
         """theta - theta0 per vertex [rad] (0 where a vertex has no hinge)."""
-        b, _ = self._bonds(self.node_positions())
-        d = np.zeros(self.n_nodes)
-        d[1:-1] = self._node_dtheta(b)
-        return d[self.vertex_node]
+        return self._all_dtheta()[self.vertex_node]
 
     # ---------------------------------------------------------------- forces and Jacobians
     def _grad_phi(self, b, L2):
@@ -376,7 +468,15 @@ class ChainEngine:
         W = np.zeros(n)
         W[1:-1] = self.Gam * thdot
         V = W[:-1] - W[1:]
-        return (G.T * self.Gam) @ R + self._assemble_blocks(V[:, None, None] * H, n)
+        # Arm dashpots c bh bh^T bdot: their direction turns with the arm,
+        # d(bh (bh . bdot))/db = ((bh . bdot) I + bh bdot^T) (I - bh bh^T) / L.
+        L = np.sqrt(np.einsum('ij,ij->i', b, b))
+        bh = b / L[:, None]
+        s = np.einsum('ij,ij->i', bh, bdot)
+        proj = np.eye(2) - bh[:, :, None] * bh[:, None, :]
+        Wd = (s[:, None, None] * np.eye(2) + bh[:, :, None] * bdot[:, None, :]) @ proj
+        Wd *= (self.c_bond / L)[:, None, None]
+        return (G.T * self.Gam) @ R + self._assemble_blocks(V[:, None, None] * H + Wd, n)
 
     def _rhs(self, y: np.ndarray, want_jac: bool):
         """F(y) of the reduced first-order system, and (optionally) its approximate Jacobian A."""
@@ -431,6 +531,13 @@ class ChainEngine:
             self.q = y.copy()
 
     def _scale(self, y: np.ndarray) -> np.ndarray:
+        """Absolute error scale per coordinate (cached: it depends on rtol only)."""
+        key = (self.p.rtol, len(y))
+        if getattr(self, '_scale_key', None) != key:
+            self._scale_key, self._scale_val = key, self._compute_scale()
+        return self._scale_val
+
+    def _compute_scale(self) -> np.ndarray:
         tol = self.p.rtol
         pos_scale = tol * self.l0
         if self.inertial:
@@ -446,40 +553,29 @@ class ChainEngine:
             self.t = max(t_end, self.t)
             return
         y = self._y()
-        if not np.all(np.isfinite(y)):
+        if not np.isfinite(y).all():
             raise SimulationDiverged(self.t, self._worst_vertex(y), 'the state is non-finite')
-        x_start = self.x_flat()
+        x_start = None if self.inertial else self.x_flat()
         t_start = self.t
         scale = self._scale(y)
+        if self.backend == 'numba':
+            y = self._advance_compiled(y, duration, scale)
+            self.t = t_end
         h = min(self._h, duration)
-        g = GAMMA_ROS2
         n_eye = np.eye(len(y))
-        while self.t < t_end - 1e-15 * max(1.0, abs(t_end)):
+        while self.backend == 'numpy' and self.t < t_end - 1e-15 * max(1.0, abs(t_end)):
             h = min(h, t_end - self.t)
-            F0, A = self._rhs(y, True)
-            self.stats.jac_evals += 1
-            try:
-                lu = lu_factor(n_eye - (g * h) * A, check_finite=False)
-            except (LinAlgError, ValueError):
-                raise SimulationDiverged(self.t, self._worst_vertex(y), 'singular step matrix')
-            k1 = lu_solve(lu, F0, check_finite=False)
-            F1, _ = self._rhs(y + h * k1, False)
-            k2 = lu_solve(lu, F1 - 2.0 * k1, check_finite=False)
-            self.stats.rhs_evals += 2
-            y_new = y + h * (1.5 * k1 + 0.5 * k2)
-            err = np.max(np.abs(0.5 * h * (k1 + k2)) / scale) if len(y) else 0.0
-            if not np.isfinite(err) or not np.all(np.isfinite(y_new)):
-                err = np.inf
+            y_new, err = self._ros4_step(y, h, n_eye, scale)
             if err <= 1.0:
                 y = y_new
                 self.t += h
                 self.stats.steps += 1
-                fac = 4.0 if err == 0 else min(4.0, max(0.2, 0.9 / math.sqrt(err)))
+                fac = 4.0 if err == 0 else min(4.0, max(0.2, 0.9 * err ** -0.25))
                 self._h = h * fac
                 h = self._h
             else:
                 self.stats.rejected += 1
-                h *= 0.2 if not np.isfinite(err) else max(0.2, 0.9 / math.sqrt(err))
+                h *= 0.2 if not np.isfinite(err) else max(0.2, 0.9 * err ** -0.25)
                 if h < 1e-12 * max(1.0, duration):
                     self._set_y(y)
                     raise SimulationDiverged(self.t, self._worst_vertex(y_new), 'step size collapsed '
@@ -487,10 +583,31 @@ class ChainEngine:
         self._h = min(self._h, self.p.control_period)
         self.t = t_end
         self._set_y(y)
-        x_end = self.x_flat()
         if not self.inertial:
             dt = self.t - t_start
-            self._v_lag = (x_end - x_start) / dt if dt > 0 else self._v_lag
+            self._v_lag = (self.x_flat() - x_start) / dt if dt > 0 else self._v_lag
+
+    def _ros4_step(self, y: np.ndarray, h: float, n_eye: np.ndarray, scale: np.ndarray):
+        """One step of Shampine's ROS4 (order 4, embedded order 3): (y_new, scaled error norm)."""
+        F0, A = self._rhs(y, True)
+        self.stats.jac_evals += 1
+        try:
+            lu = lu_factor(n_eye / (ROS4_GAMMA * h) - A, check_finite=False)
+        except (LinAlgError, ValueError):
+            raise SimulationDiverged(self.t, self._worst_vertex(y), 'singular step matrix')
+        a21, a31, a32, c21, c31, c32, c41, c42, c43, b1, b2, b3, b4, e1, e2, e3, e4 = ROS4
+        g1 = lu_solve(lu, F0, check_finite=False)
+        F1, _ = self._rhs(y + a21 * g1, False)
+        g2 = lu_solve(lu, F1 + (c21 / h) * g1, check_finite=False)
+        F2, _ = self._rhs(y + a31 * g1 + a32 * g2, False)
+        g3 = lu_solve(lu, F2 + (c31 * g1 + c32 * g2) / h, check_finite=False)
+        g4 = lu_solve(lu, F2 + (c41 * g1 + c42 * g2 + c43 * g3) / h, check_finite=False)
+        self.stats.rhs_evals += 3
+        y_new = y + b1 * g1 + b2 * g2 + b3 * g3 + b4 * g4
+        err = float(np.max(np.abs(e1 * g1 + e2 * g2 + e3 * g3 + e4 * g4) / scale)) if len(y) else 0.0
+        if not np.isfinite(err) or not np.all(np.isfinite(y_new)):
+            err = math.inf
+        return y_new, err
 
     def _worst_vertex(self, y: np.ndarray) -> int:
         bad = ~np.isfinite(y[:self._n_free_cols])
