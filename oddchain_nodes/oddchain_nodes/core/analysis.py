@@ -92,3 +92,35 @@ def generic_observables(tr: Trajectory) -> dict:
         'dominant_frequency_hz': dominant_frequency(com[w] @ normal, dt) if dt > 0 else 0.0,
         'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if len(tr.t) else 0.0,
     }
+
+
+#: A wave "travels" when the centroid of dtheta^2 moves by more than this many vertices.
+WAVE_MIN_TRAVEL = 1.0
+
+
+def wave_observables(tr: Trajectory, kick_vertex: int) -> dict:
+    """Direction of a kick's flexural wave (paper Fig. 2): where the bending goes after the kick.
+
+    Over the first half of the run (the wave, before it fills the chain): the centroid of
+    dtheta_i^2 along the chain (in vertex indices), its travel and mean speed; and the asymmetry
+    (R - L)/(R + L) of the bending energy on either side of the kicked vertex. Direction +1: toward
+    vertex N-1; -1: toward vertex 0; 0: no travel (a passive chain's bump decays in place).
+    """
+    w = slice(0, max(2, len(tr.t) // 2))
+    d2 = tr.dtheta[w] ** 2
+    idx = np.arange(d2.shape[1])
+    tot = d2.sum(axis=1)
+    ok = tot > 0
+    if ok.sum() < 2:
+        return {'wave_direction': 0, 'wave_travel_vertices': 0.0, 'wave_speed_vertices_per_s': 0.0,
+                'wave_asymmetry': 0.0, 'kick_vertex': int(kick_vertex)}
+    c = (d2[ok] @ idx) / tot[ok]
+    t = tr.t[w][ok]
+    speed = float(np.polyfit(t, c, 1)[0])
+    travel = float(c[-1] - c[0])
+    right = float(d2[:, kick_vertex + 1:].sum())
+    left = float(d2[:, :kick_vertex].sum())
+    direction = 0 if abs(travel) < WAVE_MIN_TRAVEL else (1 if travel > 0 else -1)
+    return {'wave_direction': direction, 'wave_travel_vertices': travel, 'wave_speed_vertices_per_s': speed,
+            'wave_asymmetry': (right - left) / (right + left) if right + left > 0 else 0.0,
+            'kick_vertex': int(kick_vertex)}

@@ -15,9 +15,10 @@ import numpy as np
 
 from sim_bridge.encoder import angle_to_counts, counts_to_angle
 from sim_bridge.physics import ChainEngine, SimulationDiverged
+from sim_bridge.physics import ParameterError
 from sim_bridge.torque_law import chain_torques
 
-from .analysis import Trajectory, generic_observables, truss_observables
+from .analysis import Trajectory, generic_observables, truss_observables, wave_observables
 from .scenario import Scenario
 
 
@@ -55,8 +56,11 @@ class TickLoop:
         self._events = list(scn.schedule)
         self.kicks_applied = 0
         eng = self.engine
+        self.kick_vertex = self._middle_free_vertex() if scn.run['kick_vertex'] < 0 else int(scn.run['kick_vertex'])
         if scn.run['initial_kick']:
-            mid = self._middle_free_vertex()
+            mid = self.kick_vertex
+            if mid is not None and eng.fixed[eng.vertex_node[mid]]:
+                raise ParameterError(f'kick_vertex = {mid} is not allowed: that vertex is clamped')
             if mid is not None:
                 nrm = eng._nrm
                 eng.kick(mid, 'displacement', scn.run['initial_kick'] * nrm[0], scn.run['initial_kick'] * nrm[1])
@@ -110,14 +114,19 @@ class RunResult:
     has_hinge: tuple = ()
 
 
-def observables(scn: Scenario, rec: Recording) -> dict:
+def observables(scn: Scenario, rec: Recording, kick_vertex: int = -1) -> dict:
+    """The run's observables, chosen by its ``analysis`` field (kick_vertex: the vertex kicked at t = 0)."""
     if not rec.t:
         return {}
     tr = rec.trajectory(scn.chain.chain_direction)
     if scn.analysis == 'truss':
         return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
                                  scn.chain.ko)
-    return generic_observables(tr)
+    out = generic_observables(tr)
+    if scn.analysis == 'wave':
+        out.update(wave_observables(tr, kick_vertex))
+    return out
+
 
 
 def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None) -> RunResult:
@@ -140,7 +149,7 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
                'sim_time_s': loop.engine.t, 'wall_time_s': wall, 'ticks': loop.engine.tick,
                'n_vertices': scn.chain.n_vertices, 'kicks': loop.kicks_applied,
                'integrator_steps': loop.engine.stats.steps}
-    summary.update(observables(scn, loop.rec))
+    summary.update(observables(scn, loop.rec, loop.kick_vertex if loop.kick_vertex is not None else -1))
     if error:
         summary['error'] = error
     return RunResult(summary, loop.rec, error, tuple(bool(h) for h in loop.engine.has_hinge))

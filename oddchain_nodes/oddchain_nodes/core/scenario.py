@@ -38,6 +38,7 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'material': (str, '', 'hinge material preset'),
     'disabled_vertices': (list, [], 'vertex indices whose motors are off'),
     'initial_kick': (float, 0.0, 'transverse displacement [m] of the middle vertex at t = 0 (breaks symmetry)'),
+    'kick_vertex': (int, -1, 'vertex that initial_kick moves; -1 = the middle free vertex'),
     'encoder_counts': (int, 4096, 'encoder counts per revolution (12-bit absolute encoder = 4096)'),
     'watchdog_timeout': (float, 0.05, 'motor command age [s] after which the bridge zeroes a torque'),
     'tick_timeout': (float, 2.0, 'lockstep: how long [s] the bridge waits for the torques of a tick'),
@@ -167,6 +168,9 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
     d = run['duration']
     if not (isinstance(d, float) and math.isfinite(d) and d > 0):
         raise ParameterError(f'duration = {d!r} is not allowed: {RUN_FIELDS["duration"][2]}')
+    kv = run['kick_vertex']
+    if not -1 <= kv < chain.n_vertices:
+        raise ParameterError(f'kick_vertex = {kv!r} is not allowed: -1 (the middle) or in [0, {chain.n_vertices - 1}]')
     for i in run['disabled_vertices']:
         if not (isinstance(i, int) and 0 <= i < chain.n_vertices):
             raise ParameterError(f'disabled_vertices = {run["disabled_vertices"]!r} is not allowed: '
