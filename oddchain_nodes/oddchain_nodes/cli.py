@@ -144,13 +144,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return bench.main(args)
 
 
-def _not_built(issue: int, what: str):
-    def run(args: argparse.Namespace) -> int:
-        print(f'oddchain {args.command}: {what} is not built in this revision (issue {issue})', file=sys.stderr)
-        return 1
-    return run
-
-
 def build_parser() -> argparse.ArgumentParser:
     from .core.scenario import list_scenarios
     ap = argparse.ArgumentParser(prog='oddchain', description='ROS 2 distributed emulation of the odd active '
@@ -235,12 +228,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests)')
     bench.set_defaults(func=cmd_bench)
 
-    for name, issue, what, helptext in (
-            ('report', 6, 'the paper-comparison report', 'run the experiments and write the Markdown report'),):
-        p = sub.add_parser(name, help=f'{helptext} [issue {issue}: not built yet]',
-                           description=f'{helptext}. Not built in this revision (issue {issue}).')
-        p.add_argument('args', nargs='*', help='arguments (not used yet)')
-        p.set_defaults(func=_not_built(issue, what))
+    rp = sub.add_parser('report', help='rerun the paper\'s experiments and write a Markdown report with figures',
+                        description='Runs the truss (onset, frequencies, exponent, collapse, phase diagram), the '
+                        'buckled chain (analysed from its MCAP recording) and the one-way waves, and writes '
+                        'OUT_DIR/report.md with PNG figures, each number beside the paper\'s. Crawler, walker, '
+                        'digger and kick-recovery figures are not built yet (the report lists them).')
+    rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
+    rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
+    rp.set_defaults(func=lambda a: __import__('oddchain_nodes.report', fromlist=['main_args']).main_args(a))
     return ap
 
 

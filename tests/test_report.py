@@ -1,0 +1,36 @@
+"""``oddchain report``: every figure it promises, the truss figures within the issue's bounds."""
+from __future__ import annotations
+
+import json
+import math
+
+from conftest import oddchain
+
+KO_C_TOL = 0.05                    # issue 6: onset ko_c/B within 5 % of 1/(2 sqrt 5)
+EXPONENT, EXPONENT_TOL = 0.5, 0.1  # issue 6: fitted frequency exponent 0.5 +- 0.1
+
+
+def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
+    out = tmp_path / 'report'
+    r = oddchain('report', str(out), timeout=600)
+    assert r.returncode == 0, r.stderr
+    md = (out / 'report.md').read_text()
+    for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
+                'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png'):
+        assert (out / fig).stat().st_size > 10_000, fig
+        assert fig in md or fig.split('/')[-1] in md, fig
+    assert '## Not built yet' in md and 'walker' in md
+    res = json.loads((out / 'results.json').read_text())
+    theory = 1 / (2 * math.sqrt(5))
+    assert [s['hinge_stiffness'] for s in res['truss']] == [20e-3, 8.5e-3, 6.8e-3]
+    for s in res['truss']:
+        assert abs(s['ko_c_over_b'] - theory) / theory < KO_C_TOL, s['ko_c_over_b']
+        assert abs(s['exponent'] - EXPONENT) < EXPONENT_TOL, s['exponent']
+    waves = res['waves']
+    assert waves['+0.034']['summary']['wave_direction'] == -waves['-0.034']['summary']['wave_direction'] != 0
+    assert res['buckled_chain']['analysis']['snapping']
+    # --reuse rewrites the figures and the Markdown from results.json without rerunning
+    (out / 'truss_collapse.png').unlink()
+    r2 = oddchain('report', str(out), '--reuse', timeout=120)
+    assert r2.returncode == 0 and 'reusing' in r2.stderr, r2.stderr
+    assert (out / 'truss_collapse.png').is_file()
