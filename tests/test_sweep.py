@@ -37,3 +37,23 @@ def test_sweep_bad_input_is_one_line(tmp_path):
         assert r.returncode == 1, (args, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and expect in lines[0], (args, r.stderr)
+
+
+def test_protocol_steps_ko_within_one_run_per_branch_and_resumes(tmp_path):
+    """The paper's truss protocol: up from 0 and down from 0, each ko held 10 s in one continuous run."""
+    out = tmp_path / 'proto'
+    args = ('sweep', 'truss', '--param', 'ko', '--range', '-0.006', '0.006', '0.003', '--duration', '10',
+            '--protocol', '--out', str(out), '--json')
+    r = oddchain(*args)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    got = [(x['branch'], x['ko'], x['snapping']) for x in rows]
+    assert got == [('up', 0.0, False), ('up', 0.003, False), ('up', 0.006, True),
+                   ('down', 0.0, False), ('down', -0.003, False), ('down', -0.006, True)]
+    assert [x['t_start_s'] for x in rows] == [0.0, 10.0, 20.0] * 2
+    assert len((out / 'protocol.jsonl').read_text().splitlines()) == 2
+    again = oddchain(*args)                           # both branches done: nothing reruns
+    assert again.returncode == 0 and json.loads(again.stdout) == rows
+    assert len((out / 'protocol.jsonl').read_text().splitlines()) == 2
+    bad = oddchain('sweep', 'truss', '--param', 'mass', '--values', '0.1', '--protocol', '--out', str(out))
+    assert bad.returncode == 1 and 'not allowed with --protocol' in bad.stderr

@@ -218,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument('--duration', type=float, help='simulated time per point [s]')
     sw.add_argument('--out', metavar='DIR', help='output folder (default sweeps/SCENARIO-PARAM)')
     sw.add_argument('--json', action='store_true', help='print the table as JSON')
+    sw.add_argument('--protocol', action='store_true',
+                    help='the paper\'s protocol: one continuous run up from 0 and one down from 0, each value held '
+                    '--duration s (default 30), analysed per hold (ko, strain, tau_max, digital_stiffness)')
     sw.set_defaults(func=lambda a: __import__('oddchain_nodes.sweep', fromlist=['main_args']).main_args(a))
 
     bench = sub.add_parser('bench', help='benchmarks that print ratios side by side',

@@ -8,6 +8,9 @@
   would share the same DDS domain and the same two cores).
 * At the end ``OUT/table.csv`` and ``OUT/table.json`` hold one row per value, sorted, with the
   scalar observables of each run.
+* ``--protocol``: the paper's truss protocol instead of independent runs: one continuous run up
+  from 0 through the positive values and one down from 0 through the negative ones, each value
+  held ``--duration`` seconds (default 30) and analysed on its own (see :func:`protocol`).
 """
 from __future__ import annotations
 
@@ -146,7 +149,15 @@ def main_args(args) -> int:
         if args.duration is not None:
             base['duration'] = str(args.duration)
         out = Path(args.out or f'sweeps/{Path(args.scenario).stem}-{args.param}')
-        rows = sweep(args.scenario, args.param, values, out, base, args.jobs, args.transport, bar)
+        if args.protocol:
+            if args.transport != 'local':
+                raise ParameterError(f'--transport {args.transport} is not allowed with --protocol: local only')
+            base.pop('duration', None)
+            rows = protocol(args.scenario, args.param, values, out, base,
+                            args.duration if args.duration is not None else 30.0,
+                            lambda d, t: bar(d, t, 0.0, 0))
+        else:
+            rows = sweep(args.scenario, args.param, values, out, base, args.jobs, args.transport, bar)
     except ParameterError as exc:
         print(f'oddchain sweep: {exc}', file=sys.stderr)
         return 1
@@ -155,3 +166,67 @@ def main_args(args) -> int:
     else:
         print(f'{len(rows)} points -> {out / "table.csv"}, {out / "table.json"} (per-point runs: {out / "points.jsonl"})')
     return 0
+
+
+# ---------------------------------------------------------------------------- the paper's protocol
+def protocol_branches(values: list[float]) -> dict[str, list[float]]:
+    """Up from 0 through the positive values, down from 0 through the negative ones (paper Fig. 3)."""
+    up = [0.0] + sorted(v for v in values if v > 0)
+    down = [0.0] + sorted((v for v in values if v < 0), reverse=True)
+    return {k: b for k, b in (('up', up), ('down', down)) if len(b) > 1}
+
+
+def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base: dict[str, str],
+             hold: float, progress=None) -> list[dict]:
+    """One continuous run per branch: ``param`` stepped every ``hold`` seconds by scheduled ``set``
+    events (the state carries over, as on the real truss), each hold analysed on its own second
+    half. Local transport. Finished branches are kept in OUT/protocol.jsonl (resumable)."""
+    from .core.analysis import Trajectory, generic_observables, truss_observables
+    from .core.local_run import run_local
+    from .core.scenario import SCHEDULE_SET_KEYS, ScheduleEvent, load
+    if param not in SCHEDULE_SET_KEYS:
+        raise ParameterError(f'--param {param} is not allowed with --protocol: one of {SCHEDULE_SET_KEYS}')
+    if not (math.isfinite(hold) and hold > 0):
+        raise ParameterError(f'--duration = {hold!r} is not allowed with --protocol: the hold per value, > 0 s')
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log = out_dir / 'protocol.jsonl'
+    done = {}
+    if log.exists():
+        for line in log.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[r['branch']] = r['rows']
+    branches = protocol_branches(values)
+    rows: list[dict] = []
+    for i, (name, seq) in enumerate(branches.items()):
+        if name in done and [r[param] for r in done[name]] == seq:
+            rows += done[name]
+            continue
+        scn = load(scenario, dict(base, **{param: str(seq[0]), 'duration': str(hold * len(seq))}))
+        scn.schedule = sorted(scn.schedule + [ScheduleEvent(k * hold, 'set', {param: v}) for k, v in enumerate(seq)
+                                              if k > 0], key=lambda e: e.t)
+        res = run_local(scn)
+        tr = res.recording.trajectory(scn.chain.chain_direction)
+        b = scn.chain.mean_b + scn.chain.digital_stiffness
+        branch_rows = []
+        for k, v in enumerate(seq):
+            s = (tr.t >= k * hold - 1e-9) & (tr.t < (k + 1) * hold - 1e-9)
+            seg = Trajectory(tr.t[s], tr.positions[s], tr.dtheta[s], tr.torques[s], tr.chain_direction, tr.source)
+            ko = v if param == 'ko' else scn.chain.ko
+            obs = truss_observables(seg, b, scn.chain.mean_gamma, ko) if scn.analysis == 'truss' \
+                else generic_observables(seg)
+            branch_rows.append({'branch': name, param: v, 't_start_s': k * hold, **obs})
+        with open(log, 'a') as fh:
+            fh.write(json.dumps({'branch': name, 'rows': branch_rows}) + '\n')
+        rows += branch_rows
+        if progress:
+            progress(i + 1, len(branches))
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys and isinstance(r[k], (int, float, bool, str))]
+    with open(out_dir / 'table.csv', 'w', newline='') as fh:
+        w = csv.DictWriter(fh, fieldnames=keys, extrasaction='ignore')
+        w.writeheader()
+        w.writerows(rows)
+    (out_dir / 'table.json').write_text(json.dumps(rows, indent=1))
+    return rows
