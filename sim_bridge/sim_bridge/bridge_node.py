@@ -47,6 +47,9 @@ from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, STATE_TOPIC, angle_topic
                                state_qos, torque_topic, vertex_name)
 
 
+#: Lockstep: tick 0 still unanswered after this long [s] has its encoder readings sent again.
+RESEND_S = 0.25
+
 class BridgeNode(Node):
     def __init__(self) -> None:
         super().__init__('bridge', namespace='/chain')
@@ -93,6 +96,7 @@ class BridgeNode(Node):
         self.current_tick = 0
         self.absent: set[int] = set()
         self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
+                       'encoder_resends': 0,
                        'watchdog_events': 0, 'kicks': 0, 'overruns': 0, 'parameter_pushes': 0,
                        'parameter_push_failures': 0}
         self._logged: set[str] = set()
@@ -169,9 +173,11 @@ class BridgeNode(Node):
                 self._once('push', f'vertex {i} did not accept {", ".join(p.name for p in values)}')
 
     # ------------------------------------------------------------ outgoing
-    def _publish_encoders(self, tick: int, stamp: Time) -> None:
+    def _publish_encoders(self, tick: int, stamp: Time, only=None) -> None:
         counts = self.loop.encoder_counts()
         for i in self.hinged:
+            if only is not None and i not in only:
+                continue
             m = EncoderReading()
             m.stamp = stamp
             m.tick = tick
@@ -251,7 +257,19 @@ class BridgeNode(Node):
             self._publish_encoders(n, time_msg(n * p.control_period))
             waiting = set(self.enabled) - self.absent
             deadline = time.monotonic() + timeout
+            resend_at = time.monotonic() + RESEND_S
             while not waiting.issubset(self._tick_torques):
+                if n == 0 and time.monotonic() >= resend_at:
+                    # Tick 0 only: a reading can be lost while a reader is still being matched at
+                    # start-up; send it again to the silent vertices and their neighbours, which then
+                    # repeat their angle (vertices never answer one tick twice, so values are unchanged).
+                    # Later ticks do not resend: a resend would also restart the neighbours' wait for a
+                    # dead vertex (seen in the respawn test).
+                    late = waiting - set(self._tick_torques)
+                    again = late | {j for v in late for j in (v - 1, v + 1)}
+                    self._publish_encoders(n, time_msg(n * p.control_period), only=again)
+                    self.counts['encoder_resends'] += 1
+                    resend_at = time.monotonic() + RESEND_S
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     late = sorted(waiting - set(self._tick_torques))
@@ -262,7 +280,7 @@ class BridgeNode(Node):
                         self.get_logger().warning(f'tick {n}: no torque from vertex {v} within {timeout} s; '
                                                   'its motor torque is zeroed until it answers')
                     break
-                executor.spin_once(timeout_sec=min(remaining, 0.5))
+                executor.spin_once(timeout_sec=min(remaining, RESEND_S))
                 waiting = set(self.enabled) - self.absent
             torques = np.zeros(self.n)
             for v, tau in self._tick_torques.items():
@@ -307,6 +325,7 @@ class BridgeNode(Node):
         out = {'scenario': self.scn.name, 'transport': 'dds', 'clock': self.clock_mode, 'sim_time_s': eng.t,
                'wall_time_s': wall, 'ticks': eng.tick, 'n_vertices': self.n,
                'tick_timeouts': self.counts['tick_timeouts'], 'watchdog_events': self.counts['watchdog_events'],
+               'encoder_resends': self.counts['encoder_resends'],
                'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale')},
                'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps,
                'parameter_pushes': self.counts['parameter_pushes'],
