@@ -31,6 +31,14 @@ def _recorder(tmp_path, out, *extra, log):
                   f'stats_path:={tmp_path / "stats.json"}', *extra, log=log)
 
 
+def _kill_if_running(*procs: subprocess.Popen) -> None:
+    """After a failed check: end the processes this test started, so none is left behind."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 def _msg_fields(m) -> dict:
     """Field values of a ROS message or a rosbags message, as plain Python values."""
     names = m.get_fields_and_field_types().keys() if hasattr(m, 'get_fields_and_field_types') else \
@@ -61,10 +69,7 @@ def test_recorded_run_decodes_with_rosbags_and_equals_what_was_published(tmp_pat
             rec.send_signal(signal.SIGINT)
             assert rec.wait(timeout=20) == 0
         finally:
-            for p in (rec, gen):
-                if p.poll() is None:
-                    p.kill()
-                    p.wait()
+            _kill_if_running(rec, gen)
     published = json.loads((tmp_path / 'lg.json').read_text())['published']
     stats = json.loads((tmp_path / 'stats.json').read_text())
     assert stats['lost'] == 0
@@ -95,10 +100,7 @@ def test_sigkill_loses_at_most_the_last_chunk(tmp_path):
             rec.wait(timeout=10)
             assert gen.wait(timeout=60) == 0
         finally:
-            for p in (rec, gen):
-                if p.poll() is None:
-                    p.kill()
-                    p.wait()
+            _kill_if_running(rec, gen)
     assert not pid_alive(rec.pid)
     got = read_recording(out)
     assert not got.complete

@@ -68,8 +68,11 @@ def truss_series(material: str, b: float, tick: Callable[[], None]) -> dict:
     for d in EXPONENT_DELTAS:
         tick()
         om.append(_truss(material, ko_c + d, b)['omega_gamma_over_b'])
-    exponent = float(np.polyfit(np.log(EXPONENT_DELTAS), np.log(om), 1)[0]) if all(o > 0 for o in om) else float('nan')
-    amp = float(np.exp(np.mean(np.log(om) - PAPER_EXPONENT * np.log(EXPONENT_DELTAS)))) if all(o > 0 for o in om) else 0.0
+    exponent, amp = float('nan'), 0.0
+    if all(o > 0 for o in om):         # all snap: fit the exponent, and the sqrt law's amplitude
+        x, y = np.log(EXPONENT_DELTAS), np.log(om)
+        exponent = float(np.polyfit(x, y, 1)[0])
+        amp = float(np.exp(np.mean(y - PAPER_EXPONENT * x)))
     return {'material': material, 'hinge_stiffness': b, 'ko_c_over_b': ko_c, 'ko_c_nm_per_rad': ko_c * b,
             'exponent': exponent, 'sqrt_law_amplitude': amp, 'grid': grid,
             'exponent_points': [{'delta': d, 'omega_gamma_over_b': o} for d, o in zip(EXPONENT_DELTAS, om)]}
@@ -87,12 +90,13 @@ def phase_diagram(tick: Callable[[], None]) -> list[dict]:
     return out
 
 
-def buckled_chain(out_dir: Path) -> dict:
+def buckled_chain(out_dir: Path, tick: Callable[[], None]) -> dict:
     from .core.mcap_io import read_recording
     from .core.recording_analysis import analyze, public, write_plots
     from .dds_run import run_metadata
     from .local_record import record_local
     scn = load('buckled-chain', {})
+    tick()
     res = run_local(scn)
     path = out_dir / 'buckled-chain.mcap'
     record_local(path, scn, res, run_metadata(scn, {}, 'lockstep'))
@@ -108,9 +112,10 @@ def buckled_chain(out_dir: Path) -> dict:
     return {'analysis': pub, 'a1_a2_phase_deg': phase, 'figures': figs, 'recording': path.name}
 
 
-def waves() -> dict:
+def waves(tick: Callable[[], None]) -> dict:
     out = {}
     for ko in (WAVE_KO, -WAVE_KO):
+        tick()
         res = run_local(load('wave', {'ko': str(ko)}))
         out[f'{ko:+.3f}'] = {'summary': {k: v for k, v in res.summary.items() if k.startswith('wave') or k == 'kick_vertex'},
                              'dtheta': np.asarray(res.recording.dtheta).tolist(), 't': list(res.recording.t)}
@@ -130,11 +135,15 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
         plt.close(fig)
         names.append(name)
 
+    def truss_curves(ax, x, y, style, label):
+        # One curve per hinge stiffness, over the snapping points of its ko grid.
+        for s in results['truss']:
+            g = [p for p in s['grid'] if p['snapping']]
+            ax.plot([x(p) for p in g], [y(p) for p in g], style, label=label(s))
+
     fig, ax = plt.subplots(figsize=(6, 4))
-    for s in results['truss']:
-        g = [p for p in s['grid'] if p['snapping']]
-        ax.plot([p['ko_nm_per_rad'] * 1e3 for p in g], [p['snap_frequency_hz'] for p in g], 'o-',
-                label=f'B = {s["hinge_stiffness"] * 1e3:g} mN m/rad (ko_c = {s["ko_c_nm_per_rad"] * 1e3:.2f})')
+    truss_curves(ax, lambda p: p['ko_nm_per_rad'] * 1e3, lambda p: p['snap_frequency_hz'], 'o-',
+                 lambda s: f'B = {s["hinge_stiffness"] * 1e3:g} mN m/rad (ko_c = {s["ko_c_nm_per_rad"] * 1e3:.2f})')
     ax.set_xlabel('non-reciprocity ko [mN m/rad]')
     ax.set_ylabel('snapping frequency [Hz]')
     ax.set_title('truss: snapping frequency vs ko (Fig. 3)', fontsize=10)
@@ -142,10 +151,8 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
     save(fig, 'truss_frequency_vs_ko.png')
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    for s in results['truss']:
-        g = [p for p in s['grid'] if p['snapping']]
-        ax.plot([p['ko_over_b'] for p in g], [p['omega_gamma_over_b'] for p in g], 'o',
-                label=f'B = {s["hinge_stiffness"] * 1e3:g} mN m/rad')
+    truss_curves(ax, lambda p: p['ko_over_b'], lambda p: p['omega_gamma_over_b'], 'o',
+                 lambda s: f'B = {s["hinge_stiffness"] * 1e3:g} mN m/rad')
     s0 = results['truss'][0]
     x = np.linspace(s0['ko_c_over_b'], KO_GRID[-1], 200)
     ax.plot(x, s0['sqrt_law_amplitude'] * np.sqrt(x - s0['ko_c_over_b']), 'k-', lw=1,
@@ -192,7 +199,7 @@ def _rel(ours: float, paper: float) -> str:
     return f'{(ours - paper) / paper * 100:+.1f} %' if paper else 'n/a'
 
 
-def write_markdown(results: dict, figs: list[str], out_dir: Path) -> Path:
+def write_markdown(results: dict, out_dir: Path) -> Path:
     L = ['# oddchain: the paper\'s experiments, rerun', '',
          f'Code revision `{results["revision"]}`; runs took {results["wall_s"]:.0f} s '
          f'({results["runs"]} runs, `--transport local`). Regenerate with `./oddchain report {out_dir}`.', '',
@@ -260,14 +267,14 @@ def main_args(args) -> int:
         print('\ntruss phase diagram (ko, strain)', file=sys.stderr)
         pd = phase_diagram(tick)
         print('\nbuckled chain (recorded, analysed from MCAP)', file=sys.stderr)
-        bc = buckled_chain(out_dir)
+        bc = buckled_chain(out_dir, tick)
         print('waves, both signs of ko', file=sys.stderr)
-        wv = waves()
+        wv = waves(tick)
         results = {'revision': rev, 'truss': truss, 'phase_diagram': pd, 'buckled_chain': bc, 'waves': wv,
-                   'runs': runs[0] + 3, 'wall_s': time.monotonic() - t0}
+                   'runs': runs[0], 'wall_s': time.monotonic() - t0}
         cache.write_text(json.dumps(results))
     figs = _plots(results, out_dir)
-    md = write_markdown(results, figs, out_dir)
+    md = write_markdown(results, out_dir)
     print(f'wrote {md} and {len(figs)} figures')
     for s in results['truss']:
         print(f'truss B = {s["hinge_stiffness"] * 1e3:g} mN m/rad: ko_c/B = {s["ko_c_over_b"]:.4f} '

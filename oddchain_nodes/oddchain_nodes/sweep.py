@@ -118,8 +118,13 @@ def write_table(rows: list[dict], param: str, out_dir: Path) -> None:
     flat = []
     for r in sorted(rows, key=lambda r: r['value']):
         s = r['summary']
-        flat.append({param: r['value'], **{k: v for k, v in s.items() if isinstance(v, (int, float, bool, str))
-                                          and k not in ('scenario', 'transport', 'clock')}})
+        flat.append({param: r['value'], **{k: v for k, v in s.items() if k not in ('scenario', 'transport', 'clock')}})
+    write_rows(flat, out_dir)
+
+
+def write_rows(rows: list[dict], out_dir: Path) -> None:
+    """OUT/table.csv (the scalar columns, in order of first appearance) and OUT/table.json."""
+    flat = [{k: v for k, v in r.items() if isinstance(v, (int, float, bool, str))} for r in rows]
     keys: list[str] = []
     for row in flat:
         keys += [k for k in row if k not in keys]
@@ -221,12 +226,5 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
         rows += branch_rows
         if progress:
             progress(i + 1, len(branches))
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys and isinstance(r[k], (int, float, bool, str))]
-    with open(out_dir / 'table.csv', 'w', newline='') as fh:
-        w = csv.DictWriter(fh, fieldnames=keys, extrasaction='ignore')
-        w.writeheader()
-        w.writerows(rows)
-    (out_dir / 'table.json').write_text(json.dumps(rows, indent=1))
+    write_rows(rows, out_dir)
     return rows

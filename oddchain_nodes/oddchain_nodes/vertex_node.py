@@ -62,7 +62,6 @@ class VertexNode(Node):
         for j in self._neighbors:
             self.create_subscription(VertexAngle, angle_topic(j), self._on_angle, qos)
         self._pending = None          # (tick, stamp, own deviation, wall time received) in lockstep
-        self._answered = -1           # last lockstep tick this vertex answered
         self.commands = 0
         if self.clock_mode == 'lockstep':
             self.create_timer(0.1, self._on_watchdog)
@@ -105,9 +104,8 @@ class VertexNode(Node):
         self._angle_pub.publish(out)
         if self.clock_mode == 'realtime':
             self._command(msg.tick, msg.stamp, dev, {j: v[1] for j, v in self._nb_latest.items()})
-        elif msg.tick > self._answered:     # a resent reading of an answered tick only repeats the angle
-            if self._pending is None or self._pending[0] != msg.tick:   # a resend keeps the first arrival time
-                self._pending = (msg.tick, msg.stamp, dev, time.monotonic())
+        else:
+            self._pending = (msg.tick, msg.stamp, dev, time.monotonic())
             self._try_lockstep()
 
     def _on_angle(self, msg: VertexAngle) -> None:
@@ -144,7 +142,6 @@ class VertexNode(Node):
                 return                 # wait for this neighbour
             values[j] = 0.0            # missing neighbour: dtheta = 0 (paper's end rule)
         self._pending = None
-        self._answered = tick
         self._command(tick, stamp, dev, values)
         for j in self._neighbors:
             book = self._nb_angles[j]

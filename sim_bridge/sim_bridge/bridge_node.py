@@ -47,9 +47,6 @@ from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, STATE_TOPIC, angle_topic
                                state_qos, torque_topic, vertex_name)
 
 
-#: Lockstep: tick 0 still unanswered after this long [s] has its encoder readings sent again.
-RESEND_S = 0.25
-
 class BridgeNode(Node):
     def __init__(self) -> None:
         super().__init__('bridge', namespace='/chain')
@@ -81,8 +78,9 @@ class BridgeNode(Node):
         self.enabled = [i for i in range(self.n) if self.loop.enabled[i]]
         qos = control_qos(self.clock_mode)
         self._enc_pub = {i: self.create_publisher(EncoderReading, encoder_topic(i), qos) for i in self.hinged}
-        for i in range(self.n):
-            self.create_subscription(TorqueCommand, torque_topic(i), lambda m, i=i: self._on_torque(i, m), qos)
+        self._torque_sub = {i: self.create_subscription(TorqueCommand, torque_topic(i),
+                                                        lambda m, i=i: self._on_torque(i, m), qos)
+                            for i in range(self.n)}
         self._state_pub = self.create_publisher(ChainState, STATE_TOPIC, state_qos())
         self._clock_pub = self.create_publisher(Clock, '/clock', state_qos())
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
@@ -96,7 +94,6 @@ class BridgeNode(Node):
         self.current_tick = 0
         self.absent: set[int] = set()
         self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
-                       'encoder_resends': 0,
                        'watchdog_events': 0, 'kicks': 0, 'overruns': 0, 'parameter_pushes': 0,
                        'parameter_push_failures': 0}
         self._logged: set[str] = set()
@@ -173,11 +170,9 @@ class BridgeNode(Node):
                 self._once('push', f'vertex {i} did not accept {", ".join(p.name for p in values)}')
 
     # ------------------------------------------------------------ outgoing
-    def _publish_encoders(self, tick: int, stamp: Time, only=None) -> None:
+    def _publish_encoders(self, tick: int, stamp: Time) -> None:
         counts = self.loop.encoder_counts()
         for i in self.hinged:
-            if only is not None and i not in only:
-                continue
             m = EncoderReading()
             m.stamp = stamp
             m.tick = tick
@@ -203,13 +198,18 @@ class BridgeNode(Node):
 
     # ------------------------------------------------------------ run
     def wait_for_graph(self, executor) -> bool:
-        """Wait until every vertex's topics are matched, so no tick-0 message is lost."""
+        """Wait until every vertex's topics are matched, so no tick-0 message is lost.
+
+        The bridge's own links (its encoder writers, its torque readers) are checked by their matched
+        counts: the graph can list an endpoint before the writer and the reader have matched, and a
+        reading sent then is lost (a 23-process start on 2 cores lost tick 0 that way). The links
+        between other processes (angles, recorder, camera) can only be seen on the graph."""
         deadline = time.monotonic() + self.start_timeout
         hinged = set(self.hinged)
         extra = 1 if self.wait_for_recorder else 0
         while time.monotonic() < deadline:
-            ok = all(self.count_subscribers(encoder_topic(i)) >= 1 + extra for i in self.hinged)
-            ok = ok and all(self.count_publishers(torque_topic(i)) >= 1 for i in self.enabled)
+            ok = all(self._enc_pub[i].get_subscription_count() >= 1 + extra for i in self.hinged)
+            ok = ok and all(self._torque_sub[i].get_publisher_count() >= 1 for i in self.enabled)
             ok = ok and all(self.count_subscribers(torque_topic(i)) >= 1 + extra for i in self.enabled)
             ok = ok and self.count_subscribers(STATE_TOPIC) >= extra + self.state_listeners and self.count_subscribers('/clock') >= extra
             if self.wait_for_camera:
@@ -257,19 +257,7 @@ class BridgeNode(Node):
             self._publish_encoders(n, time_msg(n * p.control_period))
             waiting = set(self.enabled) - self.absent
             deadline = time.monotonic() + timeout
-            resend_at = time.monotonic() + RESEND_S
             while not waiting.issubset(self._tick_torques):
-                if n == 0 and time.monotonic() >= resend_at:
-                    # Tick 0 only: a reading can be lost while a reader is still being matched at
-                    # start-up; send it again to the silent vertices and their neighbours, which then
-                    # repeat their angle (vertices never answer one tick twice, so values are unchanged).
-                    # Later ticks do not resend: a resend would also restart the neighbours' wait for a
-                    # dead vertex (seen in the respawn test).
-                    late = waiting - set(self._tick_torques)
-                    again = late | {j for v in late for j in (v - 1, v + 1)}
-                    self._publish_encoders(n, time_msg(n * p.control_period), only=again)
-                    self.counts['encoder_resends'] += 1
-                    resend_at = time.monotonic() + RESEND_S
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     late = sorted(waiting - set(self._tick_torques))
@@ -280,7 +268,7 @@ class BridgeNode(Node):
                         self.get_logger().warning(f'tick {n}: no torque from vertex {v} within {timeout} s; '
                                                   'its motor torque is zeroed until it answers')
                     break
-                executor.spin_once(timeout_sec=min(remaining, RESEND_S))
+                executor.spin_once(timeout_sec=min(remaining, 0.5))
                 waiting = set(self.enabled) - self.absent
             torques = np.zeros(self.n)
             for v, tau in self._tick_torques.items():
@@ -325,7 +313,6 @@ class BridgeNode(Node):
         out = {'scenario': self.scn.name, 'transport': 'dds', 'clock': self.clock_mode, 'sim_time_s': eng.t,
                'wall_time_s': wall, 'ticks': eng.tick, 'n_vertices': self.n,
                'tick_timeouts': self.counts['tick_timeouts'], 'watchdog_events': self.counts['watchdog_events'],
-               'encoder_resends': self.counts['encoder_resends'],
                'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale')},
                'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps,
                'parameter_pushes': self.counts['parameter_pushes'],
@@ -338,7 +325,7 @@ class BridgeNode(Node):
             out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
         if self.clock_mode == 'realtime':
             out['overruns'] = self.counts['overruns']
-        out.update(observables(self.scn, self.loop.rec, self.loop.kick_vertex if self.loop.kick_vertex is not None else -1))
+        out.update(observables(self.scn, self.loop.rec, self.loop.kick_vertex))
         if error:
             out['error'] = error
         return out

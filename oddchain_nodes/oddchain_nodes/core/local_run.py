@@ -56,23 +56,22 @@ class TickLoop:
         self._events = list(scn.schedule)
         self.kicks_applied = 0
         eng = self.engine
+        # The vertex initial_kick moves (-1: none is free).
         self.kick_vertex = self._middle_free_vertex() if scn.run['kick_vertex'] < 0 else int(scn.run['kick_vertex'])
-        if scn.run['initial_kick']:
-            mid = self.kick_vertex
-            if mid is not None and eng.fixed[eng.vertex_node[mid]]:
-                raise ParameterError(f'kick_vertex = {mid} is not allowed: that vertex is clamped')
-            if mid is not None:
-                nrm = eng._nrm
-                eng.kick(mid, 'displacement', scn.run['initial_kick'] * nrm[0], scn.run['initial_kick'] * nrm[1])
+        if scn.run['initial_kick'] and self.kick_vertex >= 0:
+            if eng.fixed[eng.vertex_node[self.kick_vertex]]:
+                raise ParameterError(f'kick_vertex = {self.kick_vertex} is not allowed: that vertex is clamped')
+            d = scn.run['initial_kick'] * eng._nrm
+            eng.kick(self.kick_vertex, 'displacement', d[0], d[1])
         self.enabled = [bool(h) and i not in scn.run['disabled_vertices'] for i, h in enumerate(eng.has_hinge)]
         self.ko = scn.chain.ko
         self.tau_max = scn.chain.tau_max
         self.digital_stiffness = scn.chain.digital_stiffness
 
-    def _middle_free_vertex(self) -> Optional[int]:
+    def _middle_free_vertex(self) -> int:
         eng = self.engine
         free = [i for i in range(self.params.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
-        return free[len(free) // 2] if free else None
+        return free[len(free) // 2] if free else -1
 
     def apply_schedule(self, on_set: Callable[[dict], None] | None = None) -> None:
         """Apply every scheduled event due at the current tick's start time."""
@@ -149,7 +148,7 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
                'sim_time_s': loop.engine.t, 'wall_time_s': wall, 'ticks': loop.engine.tick,
                'n_vertices': scn.chain.n_vertices, 'kicks': loop.kicks_applied,
                'integrator_steps': loop.engine.stats.steps}
-    summary.update(observables(scn, loop.rec, loop.kick_vertex if loop.kick_vertex is not None else -1))
+    summary.update(observables(scn, loop.rec, loop.kick_vertex))
     if error:
         summary['error'] = error
     return RunResult(summary, loop.rec, error, tuple(bool(h) for h in loop.engine.has_hinge))

@@ -176,6 +176,7 @@ class ChainEngine:
         self._h = params.control_period / 4
         self._v_lag = np.zeros(2 * n)            # last velocity, for overdamped ground friction
         self.mass_q = self.P.T @ (np.repeat(self.m_node, 2)[:, None] * self.P) if self.inertial else None
+        self._err_scale = self._compute_scale()
         self.backend = self._choose_backend(backend)
 
     # ---------------------------------------------------------------- compiled fast path
@@ -191,7 +192,8 @@ class ChainEngine:
             raise ValueError(f"backend = {want!r} is not allowed: 'auto', 'numba' or 'numpy'")
         if want == 'numpy':
             return 'numpy'
-        rows_ok = bool(np.all(np.count_nonzero(self.P, axis=1) <= 1)) and self.nq > 0
+        nnz = np.count_nonzero(self.P, axis=1)
+        rows_ok = bool(np.all(nnz <= 1)) and self.nq > 0
         if self._law is not None or not rows_ok:
             if want == 'numba':
                 raise ValueError('backend = numba is not allowed here: it needs zero-order-hold torques '
@@ -205,7 +207,7 @@ class ChainEngine:
             return 'numpy'
         self._kernels = kernels
         P = self.P
-        self._k_col = np.where(np.count_nonzero(P, axis=1) > 0, np.argmax(P != 0, axis=1), -1).astype(np.int64)
+        self._k_col = np.where(nnz > 0, np.argmax(P != 0, axis=1), -1).astype(np.int64)
         self._k_coef = np.array([P[r, c] if c >= 0 else 0.0 for r, c in enumerate(self._k_col)])
         pr = self.p
         g = np.zeros(2)
@@ -226,16 +228,16 @@ class ChainEngine:
         # Load (or, without a cache, compile: ~10 s) the kernels now, not in the first control tick.
         # A zero duration runs no step; tools/bootstrap.py fills numba's cache at set-up.
         kernels.advance(self._y(), 1e-3, 0.0, self._k_motor, self.B, self.Gam, fp, self._k_obst, self._k_col,
-                        self._k_coef, self.c, self._k_minv, self._v_lag, self._compute_scale())
+                        self._k_coef, self.c, self._k_minv, self._v_lag, self._err_scale)
         kernels.node_dtheta(self.q, self._k_col, self._k_coef, self.c, 0.0)
         return 'numba'
 
-    def _advance_compiled(self, y: np.ndarray, duration: float, scale: np.ndarray) -> np.ndarray:
+    def _advance_compiled(self, y: np.ndarray, duration: float) -> np.ndarray:
         motor_node = self._k_motor
         motor_node[self.vertex_node] = self.motor
         y_new, elapsed, h, steps, rejected, status = self._kernels.advance(
             y, min(self._h, duration), duration, motor_node, self.B, self.Gam, self._k_fp, self._k_obst,
-            self._k_col, self._k_coef, self.c, self._k_minv, self._v_lag, scale)
+            self._k_col, self._k_coef, self.c, self._k_minv, self._v_lag, self._err_scale)
         self.stats.steps += steps
         self.stats.rejected += rejected
         self.stats.jac_evals += steps + rejected
@@ -530,14 +532,8 @@ class ChainEngine:
         else:
             self.q = y.copy()
 
-    def _scale(self, y: np.ndarray) -> np.ndarray:
-        """Absolute error scale per coordinate (cached: it depends on rtol only)."""
-        key = (self.p.rtol, len(y))
-        if getattr(self, '_scale_key', None) != key:
-            self._scale_key, self._scale_val = key, self._compute_scale()
-        return self._scale_val
-
     def _compute_scale(self) -> np.ndarray:
+        """Absolute error scale per coordinate of y (depends on rtol, l0 and Gamma/B only)."""
         tol = self.p.rtol
         pos_scale = tol * self.l0
         if self.inertial:
@@ -557,15 +553,24 @@ class ChainEngine:
             raise SimulationDiverged(self.t, self._worst_vertex(y), 'the state is non-finite')
         x_start = None if self.inertial else self.x_flat()
         t_start = self.t
-        scale = self._scale(y)
         if self.backend == 'numba':
-            y = self._advance_compiled(y, duration, scale)
-            self.t = t_end
+            y = self._advance_compiled(y, duration)
+        else:
+            y = self._advance_numpy(y, t_end, duration)
+        self._h = min(self._h, self.p.control_period)
+        self.t = t_end
+        self._set_y(y)
+        if not self.inertial:
+            dt = self.t - t_start
+            self._v_lag = (self.x_flat() - x_start) / dt if dt > 0 else self._v_lag
+
+    def _advance_numpy(self, y: np.ndarray, t_end: float, duration: float) -> np.ndarray:
+        """The reference step loop: ROS4 steps with error control until t_end."""
         h = min(self._h, duration)
         n_eye = np.eye(len(y))
-        while self.backend == 'numpy' and self.t < t_end - 1e-15 * max(1.0, abs(t_end)):
+        while self.t < t_end - 1e-15 * max(1.0, abs(t_end)):
             h = min(h, t_end - self.t)
-            y_new, err = self._ros4_step(y, h, n_eye, scale)
+            y_new, err = self._ros4_step(y, h, n_eye, self._err_scale)
             if err <= 1.0:
                 y = y_new
                 self.t += h
@@ -580,12 +585,7 @@ class ChainEngine:
                     self._set_y(y)
                     raise SimulationDiverged(self.t, self._worst_vertex(y_new), 'step size collapsed '
                                              '(state became non-finite or the dynamics are too stiff)')
-        self._h = min(self._h, self.p.control_period)
-        self.t = t_end
-        self._set_y(y)
-        if not self.inertial:
-            dt = self.t - t_start
-            self._v_lag = (self.x_flat() - x_start) / dt if dt > 0 else self._v_lag
+        return y
 
     def _ros4_step(self, y: np.ndarray, h: float, n_eye: np.ndarray, scale: np.ndarray):
         """One step of Shampine's ROS4 (order 4, embedded order 3): (y_new, scaled error norm)."""

@@ -25,14 +25,19 @@ import math
 import numpy as np
 from numba import njit
 
+from .engine import ROS4, ROS4_GAMMA
+
 # Float parameters, packed by ChainEngine._kernel_consts in this order.
 K_BOND, L0, C_BOND, BETA, OFFS, GFX, GFY, GROUND, GROUND_Y, KC, MU, VS, INERTIAL = range(13)
 
+# The engine's ROS4 tableau, written out here on purpose: numba compiles module constants into its
+# cache and only notices edits of this file, not of engine.py. The assertion keeps the two equal.
 GAM = 0.5
 A21, A31, A32 = 2.0, 48 / 25, 6 / 25
 C21, C31, C32, C41, C42, C43 = -8.0, 372 / 25, 12 / 5, -112 / 125, -54 / 125, -2 / 5
 B1, B2, B3, B4 = 19 / 9, 1 / 2, 25 / 108, 125 / 108
 E1, E2, E3, E4 = 17 / 54, 7 / 36, 0.0, 125 / 108
+assert (GAM, (A21, A31, A32, C21, C31, C32, C41, C42, C43, B1, B2, B3, B4, E1, E2, E3, E4)) == (ROS4_GAMMA, ROS4)
 
 
 @njit(cache=True)
