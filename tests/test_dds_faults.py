@@ -134,5 +134,9 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     assert any('respawned /chain/v02' in e for e in out['launcher_events']), out['launcher_events']
     assert out['tick_timeouts'] >= 1 and out['ticks'] == 300
     tq = np.load(out['trajectory_npz'])['torques']
-    assert np.all(tq[-50:, 2] != 0)                 # the new process commands vertex 2 again
+    # The new process commands vertex 2 again: the bridge waits for it once more (it is not absent at
+    # the end) and its torques are back. (Not "every torque != 0": the law acts on quantised encoder
+    # angles, so a torque crossing zero can be exactly 0; a fresh clone's run hit that.)
+    assert 2 not in out['absent_vertices'], out['absent_vertices']
+    assert np.count_nonzero(tq[-50:, 2]) >= 45
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])

@@ -313,6 +313,7 @@ class BridgeNode(Node):
         out = {'scenario': self.scn.name, 'transport': 'dds', 'clock': self.clock_mode, 'sim_time_s': eng.t,
                'wall_time_s': wall, 'ticks': eng.tick, 'n_vertices': self.n,
                'tick_timeouts': self.counts['tick_timeouts'], 'watchdog_events': self.counts['watchdog_events'],
+               'absent_vertices': sorted(self.absent),
                'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale')},
                'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps,
                'parameter_pushes': self.counts['parameter_pushes'],
