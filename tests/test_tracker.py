@@ -150,6 +150,20 @@ def test_mono8_cdr_matches_rclpy_serializer():
     assert bytes(back.data) == f.tobytes()
 
 
+@pytest.mark.parametrize('frame_id', ['camera', 'cam', ''])
+def test_mono8_cdr_parser_reads_rclpy_and_our_messages(frame_id):
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Image
+    from oddchain_nodes.image_cdr import parse_mono8, serialize_mono8
+    f = (np.arange(33 * 7) % 251).astype(np.uint8).reshape(33, 7)
+    m = Image(height=33, width=7, encoding='mono8', step=7, data=f.tobytes())
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 12, 345, frame_id
+    for raw in (serialize_message(m), serialize_mono8(12, 345, frame_id, f)):
+        sec, nanosec, enc, px = parse_mono8(raw)
+        assert (sec, nanosec, enc) == (12, 345, 'mono8')
+        assert np.array_equal(px, f)
+
+
 def test_track_cli_on_a_lossless_video(tmp_path):
     model = CameraModel(seed=6)
     ren = Renderer(model)

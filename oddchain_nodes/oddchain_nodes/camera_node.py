@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import math
 
+from typing import Optional
+
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -67,10 +69,15 @@ class CameraNode(Node):
         self._img_pub = self.create_publisher(Image, IMAGE_TOPIC, image_qos())
         self._cal_pub = self.create_publisher(String, CALIBRATION_TOPIC, calibration_qos())
         self.create_subscription(ChainState, STATE_TOPIC, self._on_state, state_qos())
+        if not any(math.isnan(v) for v in self.origin):
+            # Known origin (the launcher passes the chain's initial centre): build the renderer and
+            # publish the calibration now, not at the first state, where the set-up (noise bank)
+            # would stall a realtime stream and the frames queued behind it would be dropped.
+            self._setup(None)
 
-    def _setup(self, pos: np.ndarray) -> None:
+    def _setup(self, pos: Optional[np.ndarray]) -> None:
         ox, oy = self.origin
-        centre = pos.mean(axis=0)
+        centre = pos.mean(axis=0) if pos is not None else (ox, oy)
         cal = Calibration(self.mpp, centre[0] if math.isnan(ox) else ox, centre[1] if math.isnan(oy) else oy,
                           self.width, self.height)
         self.renderer = Renderer(CameraModel(calibration=cal, **self.model_kw))

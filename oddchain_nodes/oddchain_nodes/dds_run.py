@@ -89,8 +89,12 @@ def recorder_spec(scn: Scenario, overrides: dict[str, Any], clock: str, path: Pa
 
 def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
     """The camera (renders /chain/state) and the tracker (images -> /chain/markers)."""
+    from sim_bridge.physics import ChainEngine
     r = scn.run
+    # The frame is centred on the chain at rest, so the camera can set up before the run starts.
+    ox, oy = ChainEngine(scn.chain, backend='numpy').positions().mean(axis=0)
     cam = [PY, '-m', 'oddchain_nodes.camera_node', '--ros-args', '-p', f'fps:={float(r["camera_fps"])!r}',
+           '-p', f'origin_x:={float(ox)!r}', '-p', f'origin_y:={float(oy)!r}',
            '-p', f'metres_per_pixel:={float(r["camera_metres_per_pixel"])!r}',
            '-p', f'noise:={float(r["camera_noise"])!r}', '-p', f'seed:={int(r["seed"])}']
     trk = [PY, '-m', 'oddchain_nodes.tracker_node', '--ros-args', '-p', f'n_markers:={scn.chain.n_vertices}',

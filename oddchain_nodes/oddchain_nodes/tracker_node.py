@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
@@ -29,6 +30,7 @@ from sim_bridge.stamps import seconds
 from .camera_node import CALIBRATION_TOPIC, IMAGE_TOPIC, calibration_qos, image_qos
 from .core.camera import Calibration
 from .core.tracker import MarkerTracker, TrackerError, hinge_angles
+from .image_cdr import parse_mono8
 from .node_main import run_node
 
 MARKER_TOPIC = '/chain/markers'
@@ -50,15 +52,19 @@ class TrackerNode(Node):
         self.gaps: list[tuple[int, int]] = []       # (frames processed before, frames missed)
         self.proc_ms: list[float] = []
         self.age_ms: list[float] = []
-        self._pub = self.create_publisher(TrackedMarkers, MARKER_TOPIC, 10)
+        # /chain/markers appears once the calibration is in and the tracker is built: the bridge
+        # waits for that publisher before tick 0, so the first frames meet a ready tracker.
+        self._pub = None
         self.create_subscription(String, CALIBRATION_TOPIC, self._on_cal, calibration_qos())
-        self.create_subscription(Image, IMAGE_TOPIC, self._on_image, image_qos())
+        self.create_subscription(Image, IMAGE_TOPIC, self._on_image, image_qos(), raw=True)
 
     def _on_cal(self, msg: String) -> None:
         self.cal = Calibration.from_json(msg.data)
         self.tracker = MarkerTracker(self.n, self.marker_radius_m / self.cal.metres_per_pixel)
+        if self._pub is None:
+            self._pub = self.create_publisher(TrackedMarkers, MARKER_TOPIC, 10)
 
-    def _on_image(self, msg: Image, info) -> None:
+    def _on_image(self, raw: bytes, info) -> None:
         seq = info.get('publication_sequence_number')
         steps = 1
         if seq:
@@ -73,7 +79,8 @@ class TrackerNode(Node):
             self.dropped += 1                       # no calibration yet: cannot map pixels to metres
             return
         t0 = time.perf_counter()
-        frame = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)[:, :msg.width]
+        sec, nanosec, _enc, frame = parse_mono8(raw)     # serialized Image: no 2 MB conversion
+        stamp = Time(sec=sec, nanosec=nanosec)
         try:
             res = self.tracker.update(frame, steps)
         except TrackerError as exc:
@@ -83,7 +90,7 @@ class TrackerNode(Node):
             self.tracker.frames = 0
             return
         xy = self.cal.to_metres(res.px)
-        out = TrackedMarkers(stamp=msg.header.stamp, frame=self.processed)
+        out = TrackedMarkers(stamp=stamp, frame=self.processed)
         out.ids = res.ids.tolist()
         out.x, out.y = xy[:, 0].tolist(), xy[:, 1].tolist()
         out.x_px, out.y_px = res.px[:, 0].tolist(), res.px[:, 1].tolist()
@@ -92,7 +99,7 @@ class TrackerNode(Node):
         self._pub.publish(out)
         self.processed += 1
         self.proc_ms.append((time.perf_counter() - t0) * 1e3)
-        self.age_ms.append((time.time() - seconds(msg.header.stamp)) * 1e3)
+        self.age_ms.append((time.time() - seconds(stamp)) * 1e3)
 
     def stats(self) -> dict:
         def summary(v):

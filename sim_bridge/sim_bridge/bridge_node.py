@@ -285,15 +285,18 @@ class BridgeNode(Node):
             self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
             self._publish_encoders(n, time_msg(time.time()))
             deadline = start + (n + 1) * period
-            # Always drain what has arrived, even when the tick is late (else a late bridge would
-            # never read a torque); a tick that overran its period is counted and the clock re-based.
-            for _ in range(2 * self.n + 4):
-                executor.spin_once(timeout_sec=0.0)
+            if deadline <= time.monotonic():
+                # Already late: still drain what has arrived (else a late bridge would never read a
+                # torque). On time, the wait below reads the torques as they come, without the cost
+                # of empty spins (each spin_once builds a wait set: ~0.1 ms).
+                for _ in range(2 * self.n + 4):
+                    executor.spin_once(timeout_sec=0.0)
             while True:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
                 executor.spin_once(timeout_sec=remaining)
+            # A tick that overran its period is counted and the clock re-based.
             if time.monotonic() - deadline > period:
                 self.counts['overruns'] += 1
                 start = time.monotonic() - (n + 1) * period
