@@ -91,6 +91,7 @@ class BridgeNode(Node):
         self.torque = np.zeros(self.n)
         self.last_cmd = {i: None for i in self.enabled}      # wall time of the last valid command
         self._tick_torques: dict[int, float] = {}
+        self._torque_msgs = 0
         self.current_tick = 0
         self.absent: set[int] = set()
         self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
@@ -107,6 +108,7 @@ class BridgeNode(Node):
             self.get_logger().warning(text + ' (logged once; counted)')
 
     def _on_torque(self, topic_vertex: int, msg: TorqueCommand) -> None:
+        self._torque_msgs += 1                  # every message read (the realtime drain stops on none)
         v = int(msg.vertex)
         if v != topic_vertex or v not in self.last_cmd:
             self.counts['unknown_vertex'] += 1
@@ -285,18 +287,20 @@ class BridgeNode(Node):
             self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
             self._publish_encoders(n, time_msg(time.time()))
             deadline = start + (n + 1) * period
-            if deadline <= time.monotonic():
-                # Already late: still drain what has arrived (else a late bridge would never read a
-                # torque). On time, the wait below reads the torques as they come, without the cost
-                # of empty spins (each spin_once builds a wait set: ~0.1 ms).
-                for _ in range(2 * self.n + 4):
-                    executor.spin_once(timeout_sec=0.0)
+            # Always drain what has arrived, even when the tick is late (else a late bridge would
+            # never read a torque), but stop at the first spin that reads no torque: each spin_once
+            # builds a wait set (~0.1 ms), and on time there is usually nothing waiting. A tick that
+            # overran its period is counted and the clock re-based.
+            for _ in range(2 * self.n + 4):
+                before = self._torque_msgs
+                executor.spin_once(timeout_sec=0.0)
+                if self._torque_msgs == before:
+                    break
             while True:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
                 executor.spin_once(timeout_sec=remaining)
-            # A tick that overran its period is counted and the clock re-based.
             if time.monotonic() - deadline > period:
                 self.counts['overruns'] += 1
                 start = time.monotonic() - (n + 1) * period
