@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.physics import ChainEngine, ChainParams, SimulationDiverged, SingularDynamics
+from sim_bridge.physics import ChainEngine, ChainParams, ParameterError, SimulationDiverged, SingularDynamics
 from sim_bridge.torque_law import chain_torques, odd_torque
 
 B, GAMMA, L0 = 20e-3, 0.4e-3, 0.075        # silicone hinge (Fig. 3)
@@ -263,6 +263,10 @@ BACKEND_CASES = {
     'ground (overdamped)': (_inertial(ground=True, ground_y=1e-3, mass=0.0, substrate_friction=0.01,
                                       left_end='free', right_end='free', strain=0.0), TOL_BACKENDS_CONTACT),
     'obstacle': (_inertial(obstacles=[(0.2, 0.05, 0.03)]), TOL_BACKENDS_CONTACT),
+    'standing, sliding clamp, tilted, lowered': (_inertial(
+        n=6, left_end='clamped', right_end='free', slide_end='left', chain_direction=(0.0, -1.0), tilt=0.1,
+        origin=(0.0, 0.5), ground=True, ground_strain=0.2, ground_ramp=0.5, gravity=0.5, strain=0.0,
+        friction_coefficient=1.0, ko=0.03), TOL_BACKENDS_CONTACT),
 }
 
 
@@ -284,8 +288,11 @@ def test_compiled_kernels_match_numpy_reference(case):
     assert worst < tol, (case, worst)
 
 
-@pytest.mark.parametrize('params', [_inertial(), truss(ko=0.3 * B, substrate_friction=0.0)],
-                         ids=['inertial', 'overdamped'])
+@pytest.mark.parametrize('params', [_inertial(), truss(ko=0.3 * B, substrate_friction=0.0),
+                                    truss(ko=0.0, substrate_friction=0.05, follower_force=0.02,
+                                          left_end='pinned', right_end='pinned', clamp_anchor=False),
+                                    _inertial(follower_force=-0.05)],
+                         ids=['inertial', 'overdamped', 'follower overdamped', 'follower inertial'])
 def test_analytic_jacobian_matches_finite_differences(params):
     eng = ChainEngine(params, backend='numpy')
     eng.kick(1, 'displacement', 0.0, 1e-3)
@@ -326,3 +333,52 @@ def test_integrator_is_fourth_order():
         errs.append(float(np.max(np.abs(solve(steps) - ref))))
     slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
     assert abs(slope - ORDER) < ORDER_TOL, (slope, errs)
+
+
+# --------------------------------------------------------------------------- standing chains (walker, digger)
+def _standing(**kw) -> ChainParams:
+    base = dict(n_vertices=6, hinge_stiffness=3.9e-3, hinge_damping=7.38e-3, mass=0.2, left_end='clamped',
+                right_end='free', chain_direction=(0.0, -1.0), origin=(0.0, 0.5), ground=True,
+                ground_strain=0.23, gravity=0.5, rtol=1e-5)
+    base.update(kw)
+    return ChainParams(**base)
+
+
+@pytest.mark.parametrize('tilt', [0.0, 0.2])
+def test_standing_chain_starts_buckled_with_its_foot_pushed_in(tilt):
+    p = _standing(tilt=tilt)
+    eng = ChainEngine(p)
+    X = eng.positions()
+    d = np.array([np.sin(tilt), -np.cos(tilt)])          # chain_direction (0, -1) turned by tilt
+    dl = 0.23 * 5 * p.arm_length
+    assert np.allclose(eng._dir, d)
+    assert (X[-1] - X[0]) @ d == pytest.approx(5 * p.arm_length - dl, abs=1e-3 * p.arm_length)
+    assert eng.ground_y == pytest.approx(X[-1, 1], abs=1e-3 * p.arm_length)
+    assert np.allclose(np.linalg.norm(np.diff(X, axis=0), axis=1), p.arm_length, rtol=1e-3)
+
+
+def test_lowered_standing_chain_starts_straight_and_ends_compressed():
+    p = _standing(ground_ramp=0.5, tilt=0.1)          # a tilted column buckles without a kick
+    eng = ChainEngine(p)
+    X0 = eng.positions()
+    assert np.max(np.abs(eng.dtheta())) < 1e-9                        # straight
+    assert X0[-1, 1] == pytest.approx(eng.ground_y, abs=1e-9)          # the foot touches the ground
+    for _ in range(100):
+        eng.step(np.zeros(p.n_vertices))
+    top = eng.positions()[0]
+    dl = 0.23 * 5 * p.arm_length
+    assert top[1] == pytest.approx(X0[0, 1] - dl * math.cos(0.1), abs=1e-9)   # lowered by dl along the chain
+    assert np.max(np.abs(eng.dtheta())) > 0.1                          # and buckled
+
+
+def test_standing_chain_parameters_are_checked():
+    with pytest.raises(ParameterError, match='ground_strain.*exactly one free end'):
+        _standing(right_end='pinned').validate()
+    with pytest.raises(ParameterError, match='ground_strain.*needs ground'):
+        _standing(ground=False).validate()
+    with pytest.raises(ParameterError, match='ground_strain.*point down'):
+        _standing(chain_direction=(0.0, 1.0)).validate()
+    with pytest.raises(ParameterError, match='tilt'):
+        _standing(tilt=2.0).validate()
+    with pytest.raises(ParameterError, match='ground_ramp.*ground_strain'):
+        _standing(ground_strain=0.0, ground_ramp=1.0).validate()

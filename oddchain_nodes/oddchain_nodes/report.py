@@ -9,8 +9,14 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
 * buckled chain (Fig. 1): one recorded run analysed from its MCAP recording like a lab run
   (Fourier modes a_1/a_2 and their phase, torque kymograph, the analyze plots).
 * one-way waves (Fig. 2): the 22-vertex chain kicked in the middle for both signs of ko.
+* crawler (Fig. 4a-d): velocity, snapping frequency and gait (crawling / bouncing) on a ko grid, and
+  the direction of motion against the direction of the shape wave for both signs of ko.
+* walker (Fig. 4g-h): walking velocity on a grid of tilts phi, each from both signs of the initial
+  kick (at phi = 0 the two are mirror images).
+* recovery after kicks (Fig. S-Robustness): the crawler kicked three times.
+* follower forces (SI Sec. 5): the pinned truss driven by follower forces instead of odd torques.
 
-Not built yet (listed in the report itself): crawler, walker, digger and kick-recovery figures.
+Not built yet (listed in the report itself): the digger (no granular bed in the engine).
 
 Results are cached in OUT_DIR/results.json keyed by the settings and the code revision; a second
 run with ``--reuse`` only rewrites the figures and the Markdown.
@@ -38,8 +44,10 @@ EXPONENT_DELTAS = (0.01, 0.02, 0.04, 0.08)      # ko/B - ko_c/B used for the exp
 KO_GRID = [round(0.10 + 0.02 * i, 2) for i in range(21)]         # ko/B from 0.10 to 0.50
 STRAINS = (0.01, 0.02, 0.04, 0.06, 0.08)
 WAVE_KO = 0.034                                 # [N m/rad], paper Methods "Unbuckled chain"
-NOT_BUILT = ('crawler speed and gait switch vs ko (Fig. 4a-d)', 'walker velocity vs tilt phi (Fig. 4g-h)',
-             'digger hole width for both signs of ko (Fig. 4f)', 'recovery of the limit cycle after kicks')
+CRAWLER_KO = (0.006, 0.008, 0.010, 0.012, 0.015, 0.020, 0.030, 0.040, 0.060)   # [N m/rad]
+WALKER_TILT = (-0.2, -0.1, 0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)               # phi [rad]
+FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
+NOT_BUILT = ('digger hole width for both signs of ko (Fig. 4f): the engine has no granular bed yet',)
 
 
 def _truss(material: str, ko_over_b: float, b: float, strain: float = 0.04) -> dict:
@@ -122,6 +130,60 @@ def waves(tick: Callable[[], None]) -> dict:
     return out
 
 
+def _keep(summary: dict, *keys: str) -> dict:
+    return {k: summary[k] for k in keys if k in summary}
+
+
+LOCOMOTION_KEYS = ('velocity_m_s', 'velocity_bl_s', 'airborne_fraction', 'gait', 'frequency_hz',
+                   'shape_wave_direction', 'shape_wave_phase_rad', 'error')
+
+
+def crawler(tick: Callable[[], None]) -> dict:
+    grid = []
+    for ko in CRAWLER_KO + (-0.012,):
+        tick()
+        s = run_local(load('crawler', {'ko': str(ko)})).summary
+        grid.append(dict(ko_nm_per_rad=ko, **_keep(s, *LOCOMOTION_KEYS)))
+    return {'grid': grid}
+
+
+def walker(tick: Callable[[], None]) -> dict:
+    grid = []
+    for phi in WALKER_TILT:
+        row = {'tilt_rad': phi}
+        for sign in (1, -1):
+            tick()
+            s = run_local(load('walker', {'tilt': str(phi), 'initial_kick': str(sign * 1e-3)})).summary
+            row[f'kick{sign:+d}'] = _keep(s, *LOCOMOTION_KEYS)
+        row['velocity_mean_m_s'] = 0.5 * (row['kick+1']['velocity_m_s'] + row['kick-1']['velocity_m_s'])
+        grid.append(row)
+    pos = [r for r in grid if r['tilt_rad'] >= 0]
+    v = [r['velocity_mean_m_s'] for r in pos]
+    # Toward the lean: phi > 0 puts the foot at +x of the clamp, so the chain leans toward -x.
+    toward = [-x for x in v]
+    return {'grid': grid, 'ko_nm_per_rad': float(load('walker', {}).chain.ko),
+            'increasing_with_phi': bool(all(b > a for a, b in zip(toward, toward[1:])))}
+
+
+def kicks(tick: Callable[[], None]) -> dict:
+    tick()
+    res = run_local(load('crawler-kicks', {}))
+    s = res.summary
+    d = np.asarray(res.recording.dtheta)
+    return {'summary': _keep(s, 'kick_recovery', 'all_recovered', 'recovery_window_s', 'velocity_m_s'),
+            't': list(res.recording.t), 'dtheta': d[:, 1:5].tolist()}
+
+
+def follower(tick: Callable[[], None]) -> dict:
+    rows = []
+    for fa in FOLLOWER_FORCES:
+        tick()
+        s = run_local(load('follower', {'follower_force': str(fa)})).summary
+        rows.append(dict(follower_force_n=fa, **_keep(s, 'snapping', 'snap_frequency_hz', 'theta_s_peak_to_peak_rad',
+                                                       'theta_s_mean_rad', 'error')))
+    return {'grid': rows}
+
+
 # ---------------------------------------------------------------------------- figures
 def _plots(results: dict, out_dir: Path) -> list[str]:
     import matplotlib
@@ -192,6 +254,61 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
     fig.savefig(out_dir / 'waves_kymograph.png', dpi=110)
     plt.close(fig)
     names.append('waves_kymograph.png')
+
+    cr = [g for g in results['crawler']['grid'] if g['ko_nm_per_rad'] > 0]
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    ko = [g['ko_nm_per_rad'] * 1e3 for g in cr]
+    ax1.plot(ko, [g['velocity_m_s'] * 1e3 for g in cr], 'o-', label='velocity [mm/s]')
+    ax1.plot(ko, [g['frequency_hz'] * 10 for g in cr], 's--', label='snapping frequency x 10 [Hz]')
+    ax1.set_ylabel('velocity, frequency')
+    ax1.legend(fontsize=8)
+    ax1.set_title('crawler: speed, frequency and gait vs ko (Fig. 4c)', fontsize=10)
+    ax2.plot(ko, [g['airborne_fraction'] for g in cr], 'o-', color='tab:red')
+    ax2.axhline(0.5, color='k', ls=':', lw=1, label='bouncing above (no vertex on the ground)')
+    ax2.set_ylabel('airborne fraction')
+    ax2.set_xlabel('non-reciprocity ko [mN m/rad]')
+    ax2.legend(fontsize=8)
+    save(fig, 'crawler_speed_vs_ko.png')
+
+    wk = results['walker']['grid']
+    fig, ax = plt.subplots(figsize=(6, 4))
+    phi = [r['tilt_rad'] for r in wk]
+    for key, style in (('kick+1', 'o'), ('kick-1', 'x')):
+        ax.plot(phi, [r[key]['velocity_m_s'] * 1e3 for r in wk], style, label=f'initial {key}')
+    ax.plot(phi, [r['velocity_mean_m_s'] * 1e3 for r in wk], 'k-', label='mean of both kicks')
+    ax.axhline(0, color='grey', lw=0.5)
+    ax.set_xlabel('tilt phi [rad] (phi > 0: the chain leans toward -x)')
+    ax.set_ylabel('walking velocity v_x [mm/s]')
+    ax.set_title(f'walker: velocity vs tilt (Fig. 4h), ko = {results["walker"]["ko_nm_per_rad"] * 1e3:g} mN m/rad',
+                 fontsize=10)
+    ax.legend(fontsize=8)
+    save(fig, 'walker_velocity_vs_tilt.png')
+
+    kc = results['kicks']
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    t = np.asarray(kc['t'])
+    d = np.asarray(kc['dtheta'])
+    for j in range(d.shape[1]):
+        ax.plot(t, d[:, j], lw=0.8, label=f'dtheta_{j + 1}')
+    for k in kc['summary']['kick_recovery']:
+        ax.axvline(k['t_kick_s'], color='k', ls='--', lw=1)
+    ax.set_xlabel('time t [s]')
+    ax.set_ylabel('hinge angle dtheta [rad]')
+    ax.set_title('crawler kicked three times (dashed): the limit cycle returns', fontsize=10)
+    ax.legend(fontsize=7, ncol=4)
+    save(fig, 'kick_recovery.png')
+
+    fo = sorted(results['follower']['grid'], key=lambda r: r['follower_force_n'])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([r['follower_force_n'] for r in fo], [r['theta_s_peak_to_peak_rad'] for r in fo], 'o-',
+            label='theta_S peak to peak (oscillation)')
+    ax.plot([r['follower_force_n'] for r in fo], [r['theta_s_mean_rad'] for r in fo], 's--', label='theta_S mean')
+    ax.set_xscale('symlog', linthresh=0.1)
+    ax.set_xlabel('follower force F^a [N]')
+    ax.set_ylabel('theta_S [rad]')
+    ax.set_title('pinned truss with follower forces (SI Sec. 5)', fontsize=10)
+    ax.legend(fontsize=8)
+    save(fig, 'follower.png')
     return names
 
 
@@ -235,11 +352,66 @@ def write_markdown(results: dict, out_dir: Path) -> Path:
         L.append(f'| {float(key) * 1e3:+.0f} | {s["wave_direction"]:+d} | {s["wave_travel_vertices"]:+.2f} | '
                  f'{s["wave_asymmetry"]:+.2f} |')
     L += ['', 'Paper: the bending travels one way and the way is set by the sign of ko. Kick: middle vertex '
-          '(11), 5 mm at t = 0.', '', '![waves](waves_kymograph.png)', '',
-          '## Not built yet', ''] + [f'* {x}' for x in NOT_BUILT] + ['']
+          '(11), 5 mm at t = 0.', '', '![waves](waves_kymograph.png)', '']
+    L += _locomotion_markdown(results)
+    L += ['## Not built yet', ''] + [f'* {x}' for x in NOT_BUILT] + ['']
     path = out_dir / 'report.md'
     path.write_text('\n'.join(L))
     return path
+
+
+def _locomotion_markdown(results: dict) -> list[str]:
+    cr = results['crawler']['grid']
+    L = ['## Crawler (Fig. 4a-d)', '',
+         '| ko [mN m/rad] | velocity [mm/s] | [body lengths/s] | frequency [Hz] | airborne fraction | gait | '
+         'shape wave direction |', '|---|---|---|---|---|---|---|']
+    for g in cr:
+        L.append(f'| {g["ko_nm_per_rad"] * 1e3:+g} | {g["velocity_m_s"] * 1e3:+.2f} | {g["velocity_bl_s"]:+.4f} | '
+                 f'{g.get("frequency_hz", 0):.2f} | {g["airborne_fraction"]:.2f} | {g["gait"]} | '
+                 f'{g.get("shape_wave_direction", 0):+d} |')
+    pos = [g for g in cr if g['ko_nm_per_rad'] > 0]
+    switch = next((g['ko_nm_per_rad'] for g in pos if g['gait'] == 'bouncing'), None)
+    aligned = all(np.sign(g['velocity_m_s']) == g.get('shape_wave_direction') for g in cr
+                  if abs(g['velocity_m_s']) > 1e-4)
+    L += ['', 'Paper: speed grows with ko, then the gait switches from crawling to bouncing (both limbs off the '
+          'substrate) as the snapping frequency approaches the time scale of the vertical motion; the crawler '
+          'moves the way its shape wave runs (rear to head). The paper gives no numbers in the text for Fig. 4c. '
+          f'Ours: gait switch at ko = {switch * 1e3 if switch else float("nan"):g} mN m/rad; direction of motion = '
+          f'direction of the shape wave in every moving run: {"yes" if aligned else "NO"}. Gait threshold: no '
+          'vertex on the ground more than half of the time.', '', '![crawler](crawler_speed_vs_ko.png)', '']
+    wk = results['walker']
+    L += ['## Walker (Fig. 4g-h)', '', '| tilt phi [rad] | v_x, kick + [mm/s] | v_x, kick - [mm/s] | mean [mm/s] |',
+          '|---|---|---|---|']
+    for r in wk['grid']:
+        L.append(f'| {r["tilt_rad"]:+.2f} | {r["kick+1"]["velocity_m_s"] * 1e3:+.2f} | '
+                 f'{r["kick-1"]["velocity_m_s"] * 1e3:+.2f} | {r["velocity_mean_m_s"] * 1e3:+.2f} |')
+    L += ['', f'Paper: no net motion at phi = 0; walking toward the tilt with a velocity that grows with phi. '
+          f'Ours (ko = {wk["ko_nm_per_rad"] * 1e3:g} mN m/rad): walking speed toward the lean increasing with '
+          f'phi >= 0: **{"yes" if wk["increasing_with_phi"] else "no"}**. At phi = 0 a single run walks in the '
+          'direction its initial kick breaks the mirror symmetry (the two kicks give mirror images, mean 0); '
+          'see the README for what differs from the paper.', '', '![walker](walker_velocity_vs_tilt.png)', '']
+    kc = results['kicks']['summary']
+    L += ['## Recovery after kicks (Fig. S-Robustness)', '',
+          '| kick at [s] | largest hinge jump [rad] | amplitude before [rad] | amplitude after recovery [rad] | '
+          'ratio | within 5 % |', '|---|---|---|---|---|---|']
+    for k in kc['kick_recovery']:
+        L.append(f'| {k["t_kick_s"]:g} | {k["kick_dtheta_jump_rad"]:.2f} | {k["amplitude_before_rad"]:.4f} | '
+                 f'{k["amplitude_after_rad"]:.4f} | {k["ratio"]:.4f} | {"yes" if k["recovered"] else "no"} |')
+    L += ['', 'Paper: the crawler returns to the same limit cycle after each manual perturbation. Amplitude: '
+          f'standard deviation of the hinge angles over {kc["recovery_window_s"]:g} s, before the kick and at the '
+          'end of its recovery.', '', '![kicks](kick_recovery.png)', '']
+    fo = results['follower']['grid']
+    n_snap = sum(1 for r in fo if r.get('snapping'))
+    L += ['## Follower forces (SI Sec. 5)', '',
+          f'Paper: the pinned truss driven by follower forces has a critical exceptional point like the odd '
+          f'truss. Ours: {n_snap} of {len(fo)} follower forces from -10 to 10 N gave oscillations '
+          '(theta_S peak to peak below); see the README for why this may differ.', '',
+          '| F^a [N] | oscillating | theta_S peak to peak [rad] | theta_S mean [rad] |', '|---|---|---|---|']
+    for r in sorted(fo, key=lambda r: r['follower_force_n']):
+        L.append(f'| {r["follower_force_n"]:+g} | {"yes" if r.get("snapping") else "no"} | '
+                 f'{r["theta_s_peak_to_peak_rad"]:.3g} | {r["theta_s_mean_rad"]:+.3f} |')
+    L += ['', '![follower](follower.png)', '']
+    return L
 
 
 def main_args(args) -> int:
@@ -270,8 +442,11 @@ def main_args(args) -> int:
         bc = buckled_chain(out_dir, tick)
         print('waves, both signs of ko', file=sys.stderr)
         wv = waves(tick)
+        print('crawler, walker, kicks, follower forces', file=sys.stderr)
         results = {'revision': rev, 'truss': truss, 'phase_diagram': pd, 'buckled_chain': bc, 'waves': wv,
-                   'runs': runs[0], 'wall_s': time.monotonic() - t0}
+                   'crawler': crawler(tick), 'walker': walker(tick), 'kicks': kicks(tick),
+                   'follower': follower(tick)}
+        results.update(runs=runs[0], wall_s=time.monotonic() - t0)
         cache.write_text(json.dumps(results))
     figs = _plots(results, out_dir)
     md = write_markdown(results, out_dir)
@@ -280,5 +455,9 @@ def main_args(args) -> int:
         print(f'truss B = {s["hinge_stiffness"] * 1e3:g} mN m/rad: ko_c/B = {s["ko_c_over_b"]:.4f} '
               f'(paper {CEP_KO_C_OVER_B:.4f}, {_rel(s["ko_c_over_b"], CEP_KO_C_OVER_B)}), '
               f'exponent {s["exponent"]:.3f} (paper 0.5)')
+    wk = results['walker']
+    print(f'walker (ko = {wk["ko_nm_per_rad"] * 1e3:g} mN m/rad): velocity toward the lean increasing with phi: '
+          f'{"yes" if wk["increasing_with_phi"] else "no"} (paper: yes)')
+    print(f'kick recovery within 5 %: {"yes" if results["kicks"]["summary"]["all_recovered"] else "no"}')
     print('not built yet: ' + '; '.join(NOT_BUILT))
     return 0

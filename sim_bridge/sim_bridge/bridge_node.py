@@ -333,7 +333,7 @@ class BridgeNode(Node):
             out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
         if self.clock_mode == 'realtime':
             out['overruns'] = self.counts['overruns']
-        out.update(observables(self.scn, self.loop.rec, self.loop.kick_vertex))
+        out.update(observables(self.loop))
         if error:
             out['error'] = error
         return out

@@ -58,10 +58,14 @@ def dominant_frequency(signal: np.ndarray, dt: float) -> float:
     return float(k / (n * dt))
 
 
-def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: float, ko: float) -> dict:
-    """Snapping or static, frequency, theta_S peak to peak, for the 4-vertex truss."""
+def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: float, ko: float,
+                      outer: tuple[int, int] = (0, -1)) -> dict:
+    """Snapping or static, frequency, theta_S peak to peak, for the 4-vertex truss.
+
+    ``outer``: the vertices whose angles are theta_L and theta_R (the first and last hinge).
+    """
     w = tr.window()
-    th_s = 0.5 * (tr.dtheta[w, 0] + tr.dtheta[w, -1])
+    th_s = 0.5 * (tr.dtheta[w, outer[0]] + tr.dtheta[w, outer[1]])
     dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 0.0
     crossings = int(np.sum(np.diff(np.sign(th_s)) != 0)) if len(th_s) > 1 else 0
     ptp = float(np.ptp(th_s)) if len(th_s) else 0.0
@@ -124,3 +128,94 @@ def wave_observables(tr: Trajectory, kick_vertex: int) -> dict:
     return {'wave_direction': direction, 'wave_travel_vertices': travel, 'wave_speed_vertices_per_s': speed,
             'wave_asymmetry': (right - left) / (right + left) if right + left > 0 else 0.0,
             'kick_vertex': int(kick_vertex)}
+
+
+#: A gait is "bouncing" (paper Fig. 4c: both limbs leave the substrate) when no vertex touches the
+#: ground for more than this fraction of the analysed time; "crawling" otherwise.
+BOUNCING_AIRBORNE_FRACTION = 0.5
+
+
+def phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[float, float]:
+    """(frequency [Hz], phase of b relative to a [rad] in (-pi, pi]) at a's dominant frequency.
+
+    Negative: b lags a (b(t) ~ a(t - tau)), so a disturbance runs from a to b.
+    """
+    a = np.asarray(a, float) - np.mean(a)
+    b = np.asarray(b, float) - np.mean(b)
+    win = np.hanning(len(a))
+    fa, fb = np.fft.rfft(a * win), np.fft.rfft(b * win)
+    if len(fa) < 3 or not np.any(np.abs(fa[1:]) > 0):
+        return 0.0, 0.0
+    k = int(np.argmax(np.abs(fa[1:]))) + 1
+    return float(k / (len(a) * dt)), float(np.angle(fb[k] / fa[k])) if fa[k] != 0 else 0.0
+
+
+def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices: list[int]) -> dict:
+    """Locomotion over the analysed window (crawler, walker; paper Fig. 4).
+
+    velocity: slope of a linear fit of the centre of mass along ``axis`` (unit vector) [m/s], and in
+    body lengths (N - 1 arms) per second; shape-wave direction: the phase of the transverse motion of
+    the last free vertex relative to the first, +1 when the wave runs toward vertex N-1 (the last lags);
+    airborne fraction: time with no vertex in contact (below the ground line) and the gait it implies;
+    frequency: dominant frequency of the first free vertex's angle.
+    """
+    w = tr.window()
+    t = tr.t[w]
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    out: dict = {}
+    if len(t) < 8:
+        return out
+    dt = float(np.median(np.diff(t)))
+    com = tr.positions[w].mean(axis=1) @ axis
+    v = float(np.polyfit(t, com, 1)[0])
+    body = float(np.sum(np.linalg.norm(np.diff(tr.positions[0], axis=0), axis=1)))
+    out.update({'velocity_m_s': v, 'velocity_bl_s': v / body if body > 0 else 0.0,
+                'displacement_m': float(com[-1] - com[0])})
+    contact = tr.positions[w, :, 1] < ground_y
+    airborne = float(np.mean(~contact.any(axis=1)))
+    out.update({'airborne_fraction': airborne,
+                'gait': 'bouncing' if airborne > BOUNCING_AIRBORNE_FRACTION else 'crawling',
+                'contact_fraction_per_vertex': [float(c) for c in contact.mean(axis=0)]})
+    if len(free_vertices) >= 2:
+        normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
+        first, last = free_vertices[0], free_vertices[-1]
+        y = tr.positions[w][:, [first, last]] @ normal
+        f, lag = phase_lag(y[:, 0], y[:, 1], dt)
+        out.update({'frequency_hz': dominant_frequency(tr.dtheta[w, first], dt),
+                    'shape_wave_phase_rad': lag,
+                    'shape_wave_direction': 0 if abs(lag) < 0.1 or abs(lag) > math.pi - 0.1 else
+                    (1 if lag < 0 else -1)})
+    return out
+
+
+#: A kicked limit cycle has recovered when its amplitude is back within this fraction (issue 6: 5 %).
+RECOVERY_TOLERANCE = 0.05
+
+
+def kick_recovery(tr: Trajectory, kick_times: list[float], hinges: list[int], window: float) -> dict:
+    """Limit-cycle amplitude before each kick and after it (paper Fig. S-Robustness).
+
+    Amplitude: the oscillation of dtheta (standard deviation in time, RMS over ``hinges``) in a window
+    of ``window`` seconds (a few periods). For
+    kick k: 'before' is the window ending at the kick, 'after' the window ending at the next kick (or
+    at the end of the run); the kick's size is the largest jump of a hinge angle across it; recovered = |after / before - 1| <= RECOVERY_TOLERANCE. The window must fit between kicks.
+    """
+    t = tr.t
+    d = tr.dtheta[:, hinges]
+
+    def amp(t1: float) -> float:
+        sel = (t >= t1 - window) & (t < t1)
+        return float(np.sqrt(np.mean(np.var(d[sel], axis=0)))) if sel.sum() > 1 else 0.0
+
+    rows = []
+    ends = list(kick_times[1:]) + [float(t[-1]) + 1e-9]
+    for tk, te in zip(kick_times, ends):
+        before, after = amp(tk), amp(te)
+        ratio = after / before if before > 0 else 0.0
+        i = int(np.searchsorted(t, tk))        # the first sample at or after the kick
+        jump = float(np.max(np.abs(d[min(i + 1, len(t) - 1)] - d[max(i - 1, 0)]))) if len(t) > 2 else 0.0
+        rows.append({'t_kick_s': float(tk), 'kick_dtheta_jump_rad': jump, 'amplitude_before_rad': before,
+                     'amplitude_just_after_rad': amp(min(tk + window, te)), 'amplitude_after_rad': after,
+                     'ratio': ratio, 'recovered': bool(abs(ratio - 1) <= RECOVERY_TOLERANCE)})
+    return {'kick_recovery': rows, 'all_recovered': bool(rows) and all(r['recovered'] for r in rows),
+            'recovery_window_s': window}

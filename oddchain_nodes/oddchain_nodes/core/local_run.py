@@ -18,7 +18,8 @@ from sim_bridge.physics import ChainEngine, SimulationDiverged
 from sim_bridge.physics import ParameterError
 from sim_bridge.torque_law import chain_torques
 
-from .analysis import Trajectory, generic_observables, truss_observables, wave_observables
+from .analysis import (Trajectory, generic_observables, kick_recovery, locomotion_observables, truss_observables,
+                       wave_observables)
 from .scenario import Scenario
 
 
@@ -113,19 +114,31 @@ class RunResult:
     has_hinge: tuple = ()
 
 
-def observables(scn: Scenario, rec: Recording, kick_vertex: int = -1) -> dict:
-    """The run's observables, chosen by its ``analysis`` field (kick_vertex: the vertex kicked at t = 0)."""
+def observables(loop: 'TickLoop') -> dict:
+    """The run's observables, chosen by its scenario's ``analysis`` field."""
+    scn, rec = loop.scn, loop.rec
     if not rec.t:
         return {}
-    tr = rec.trajectory(scn.chain.chain_direction)
+    tr = rec.trajectory(scn.chain.direction())
     if scn.analysis == 'truss':
+        hinges = [i for i, h in enumerate(loop.engine.has_hinge) if h]
         return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
-                                 scn.chain.ko)
+                                 scn.chain.ko, (hinges[0], hinges[-1]))
     out = generic_observables(tr)
     if scn.analysis == 'wave':
-        out.update(wave_observables(tr, kick_vertex))
+        out.update(wave_observables(tr, loop.kick_vertex))
+    if scn.analysis in ('locomotion', 'kick_recovery'):
+        eng = loop.engine
+        free = [i for i in range(scn.chain.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
+        axis = scn.chain.slide_direction if scn.chain.slide_end else scn.chain.direction()
+        out.update(locomotion_observables(tr, axis, eng.ground_y, free))
+        out['ground_y_m'] = eng.ground_y
+    if scn.analysis == 'kick_recovery':
+        kicks = [e.t for e in scn.schedule if e.kind == 'kick']
+        hinges = [i for i, h in enumerate(loop.engine.has_hinge) if h]
+        gaps = np.diff([0.0] + kicks + [scn.duration])
+        out.update(kick_recovery(tr, kicks, hinges, float(min(scn.run['recovery_window'], gaps.min()))))
     return out
-
 
 
 def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None) -> RunResult:
@@ -148,7 +161,7 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
                'sim_time_s': loop.engine.t, 'wall_time_s': wall, 'ticks': loop.engine.tick,
                'n_vertices': scn.chain.n_vertices, 'kicks': loop.kicks_applied,
                'integrator_steps': loop.engine.stats.steps}
-    summary.update(observables(scn, loop.rec, loop.kick_vertex))
+    summary.update(observables(loop))
     if error:
         summary['error'] = error
     return RunResult(summary, loop.rec, error, tuple(bool(h) for h in loop.engine.has_hinge))

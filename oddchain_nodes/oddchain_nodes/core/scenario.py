@@ -50,10 +50,13 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'camera_metres_per_pixel': (float, 1.0e-3, 'camera scale [m/px], > 0'),
     'camera_noise': (float, 2.0, 'camera sensor noise sigma [grey levels], >= 0'),
     'analysis': (str, 'generic', 'which observables the run reports'),
+    'recovery_window': (float, 6.0, 'kick_recovery: limit-cycle amplitude window [s] before a kick and at the end of its recovery'),
 }
 
 _CHAIN_FIELDS = {f.name: f for f in dataclasses.fields(ChainParams)}
 SCHEDULE_ACTIONS = ('kick', 'set')
+#: Analyses a scenario may name in its ``analysis`` field (core/local_run.observables).
+ANALYSES = ('generic', 'truss', 'wave', 'locomotion', 'kick_recovery')
 SCHEDULE_SET_KEYS = ('ko', 'strain', 'digital_stiffness', 'tau_max')
 
 
@@ -168,6 +171,8 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
     d = run['duration']
     if not (isinstance(d, float) and math.isfinite(d) and d > 0):
         raise ParameterError(f'duration = {d!r} is not allowed: {RUN_FIELDS["duration"][2]}')
+    if run['analysis'] not in ANALYSES:
+        raise ParameterError(f'analysis = {run["analysis"]!r} is not allowed: one of {ANALYSES}')
     kv = run['kick_vertex']
     if not -1 <= kv < chain.n_vertices:
         raise ParameterError(f'kick_vertex = {kv!r} is not allowed: -1 (the middle) or in [0, {chain.n_vertices - 1}]')
@@ -176,6 +181,7 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
             raise ParameterError(f'disabled_vertices = {run["disabled_vertices"]!r} is not allowed: '
                                  f'indices in [0, {chain.n_vertices - 1}]')
     for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9), ('camera_fps', 1e-9),
+                    ('recovery_window', 1e-9),
                     ('camera_metres_per_pixel', 1e-12), ('camera_noise', 0.0)):
         if not run[key] >= lo or not math.isfinite(run[key]):
             raise ParameterError(f'{key} = {run[key]!r} is not allowed: must be >= {lo}')

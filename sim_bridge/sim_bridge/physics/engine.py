@@ -160,12 +160,22 @@ class ChainEngine:
         self.free_nodes = np.flatnonzero(~fixed)
 
         # ------------------------------------------------------------ initial configuration
-        self._dir = np.asarray(params.chain_direction, float) / np.linalg.norm(params.chain_direction)
+        self._dir = np.array(params.direction())
         self._nrm = np.array([-self._dir[1], self._dir[0]]) * (1.0 if params.buckle_sign >= 0 else -1.0)
         self._origin = np.asarray(params.origin, float) - off * l0 * self._dir
         X = self._initial_shape(params.compression())
+        # The ground line: given, or through the foot of a standing chain (ground_strain).
+        self.ground_y = float(X[self._foot_node(), 1]) if params.ground_strain else params.ground_y
+        # Lowering a standing chain onto the ground (ground_ramp): the fixed end starts dl higher
+        # along the chain, straight, and comes down at a constant rate (see _lower).
+        self._lower_shift = np.zeros(2)
+        if params.ground_strain and params.ground_ramp > 0:
+            self._lower_shift = params.ground_compression() * np.array(params.foot_direction())
+            X = self._origin + np.arange(n)[:, None] * l0 * self._dir - self._lower_shift
         self.c = np.zeros(2 * n)
         self.c[np.repeat(fixed, 2)] = X.reshape(-1)[np.repeat(fixed, 2)]
+        self._c_final = self.c.copy()
+        self._c_final[np.repeat(fixed, 2)] += np.tile(self._lower_shift, int(fixed.sum()))
         self.q = np.zeros(self.nq)
         self.q[:self._n_free_cols] = X[self.free_nodes].reshape(-1)
         self.project_to_arms()
@@ -194,10 +204,11 @@ class ChainEngine:
             return 'numpy'
         nnz = np.count_nonzero(self.P, axis=1)
         rows_ok = bool(np.all(nnz <= 1)) and self.nq > 0
-        if self._law is not None or not rows_ok:
+        if self._law is not None or not rows_ok or self.p.follower_force:
             if want == 'numba':
                 raise ValueError('backend = numba is not allowed here: it needs zero-order-hold torques '
-                                 '(no continuous motor law) and clamps, braces or slides only')
+                                 '(no continuous motor law), no follower forces, and clamps, braces or '
+                                 'slides only')
             return 'numpy'
         try:
             from . import kernels
@@ -219,7 +230,7 @@ class ChainEngine:
             self.k, self.l0, self.c_bond, self.beta, math.pi - self.theta0)
         fp[kernels.GFX], fp[kernels.GFY] = g
         fp[[kernels.GROUND, kernels.GROUND_Y, kernels.KC, kernels.MU, kernels.VS, kernels.INERTIAL]] = (
-            1.0 if pr.ground else 0.0, pr.ground_y, pr.contact_stiffness, pr.friction_coefficient,
+            1.0 if pr.ground else 0.0, self.ground_y, pr.contact_stiffness, pr.friction_coefficient,
             pr.stick_velocity, 1.0 if self.inertial else 0.0)
         self._k_fp = fp
         self._k_obst = np.array(pr.obstacles, float).reshape(-1, 3)
@@ -255,20 +266,37 @@ class ChainEngine:
         return y_new
 
     # ---------------------------------------------------------------- geometry helpers
+    def _foot_node(self) -> int:
+        """The free end's node of a chain with one free end (the foot of a standing chain)."""
+        return self.n_nodes - 1 if self.p.right_end == 'free' else 0
+
     def _initial_shape(self, dl: float) -> np.ndarray:
-        """Straight chain, or a buckled first mode whose arc length matches the arms when compressed."""
+        """Straight chain, or a buckled first mode whose arc length matches the arms when compressed.
+
+        A standing chain (ground_strain) is buckled the same way between its fixed end and its foot,
+        which sits on the ground pushed in by dl along the chain.
+        """
         n, l0 = self.n_nodes, self.l0
         s = np.arange(n) * l0
         y = np.zeros(n)
+        lf, rf = self._left_fixed, self._right_fixed
+        ends = (self.p.left_end, self.p.right_end)
+        if self.p.ground_strain:          # the foot moves toward the fixed end by dl
+            dl = self.p.ground_compression()
+            foot_right = self.p.right_end == 'free'
+            i0, i1 = (max(lf), n - 1) if foot_right else (0, min(rf))
+            fixed_end = ends[0] if foot_right else ends[1]
+            ends = (fixed_end, fixed_end)
+            moved, shift = ([n - 1], -dl) if foot_right else ([0], dl)
+        elif dl != 0:                     # the right clamp moves toward the left one by dl
+            i0, i1, moved, shift = max(lf), min(rf), rf, -dl
         if dl != 0:
-            lf, rf = self._left_fixed, self._right_fixed
-            i0, i1 = max(lf), min(rf)
             s = s.copy()
-            s[rf] -= dl
+            s[moved] += shift
             span = s[i1] - s[i0]
             idx = np.arange(i0, i1 + 1)
             u = (idx - i0) / (i1 - i0)
-            clamped = self.p.left_end == 'clamped' and self.p.right_end == 'clamped'
+            clamped = ends == ('clamped', 'clamped')
             mode = (1 - np.cos(2 * np.pi * u)) / 2 if clamped else np.sin(np.pi * u)
             target = (i1 - i0) * l0
             xs = s[i0] + u * span
@@ -381,7 +409,7 @@ class ChainEngine:
         kc_diag = np.zeros(2 * n)
         fric_dv = np.zeros(2 * n)
         if pr.ground:
-            pen = pr.ground_y - X[:, 1]
+            pen = self.ground_y - X[:, 1]
             touch = pen > 0
             if touch.any():
                 N_ = pr.contact_stiffness * pen[touch]
@@ -409,6 +437,9 @@ class ChainEngine:
                 idx = np.flatnonzero(inside)
                 for c in (0, 1):
                     kc_diag[2 * idx + c] += pr.contact_stiffness
+        fa = pr.follower_force
+        if fa:      # on node i, along its bond toward node i - 1: F_i = -fa b_{i-1} / |b_{i-1}|
+            F[1:] -= fa * b / L[:, None]
         f = F.reshape(-1)
         if not want_jac:
             return f, D, None, None
@@ -425,6 +456,11 @@ class ChainEngine:
             C = C + c_node[1:-1, 1:-1]
         K += G.T @ C @ G
         K[np.diag_indices(2 * n)] += kc_diag
+        if fa:      # K = -dF/dx of the follower forces (not symmetric: the forces are not conservative)
+            proj = fa * (np.eye(2) - outer) / L[:, None, None]
+            for j in range(n - 1):
+                K[2 * j + 2:2 * j + 4, 2 * j + 2:2 * j + 4] += proj[j]
+                K[2 * j + 2:2 * j + 4, 2 * j:2 * j + 2] -= proj[j]
         return f, D, K, fric_dv
 
     @staticmethod
@@ -627,8 +663,17 @@ class ChainEngine:
             duration = (self.tick + 1) * self.p.control_period - self.t
             if abs(duration - self.p.control_period) > 1e-9 * self.p.control_period:
                 duration = self.p.control_period     # off the tick grid (explicit durations were used)
+        self._lower()
         self.advance(duration)
         self.tick += 1
+
+    def _lower(self) -> None:
+        """Place the fixed end of a standing chain that is being lowered (ground_ramp) for this tick."""
+        if not self._lower_shift.any():
+            return
+        left = max(0.0, 1.0 - (self.t + self.p.control_period) / self.p.ground_ramp)
+        fixed2 = np.repeat(self.fixed, 2)
+        self.c[fixed2] = self._c_final[fixed2] - np.tile(self._lower_shift * left, int(self.fixed.sum()))
 
     def project_to_arms(self, iterations: int = 20) -> float:
         """Move the free coordinates (minimum-norm Gauss-Newton) until every arm has length l0.

@@ -81,6 +81,18 @@ class ChainParams:
     slide_end: str = ''                       # '' | left | right: that end's clamp slides along slide_direction
     slide_direction: tuple[float, float] = (1.0, 0.0)
     chain_direction: tuple[float, float] = (1.0, 0.0)  # direction from vertex 0 to vertex N-1 at rest
+    tilt: float = 0.0                         # [rad] rotates chain_direction counter-clockwise (walker tilt phi)
+    # A chain with one free end standing on the ground (walker, digger): the ground line is placed so
+    # that the free end (the foot) is pushed in by dl = ground_strain x (n_vertices - 1) l0 along the
+    # chain (the paper's dl / 5 l0 for 6 vertices); 0 = use ground_y as given.
+    ground_strain: float = 0.0
+    # With ground_strain: the chain starts straight with its foot on the ground and the fixed end is
+    # lowered by dl at a constant rate over this time [s] (the paper drives the chain into the
+    # substrate; a tilted chain then buckles toward its lean). 0 = start in the buckled shape.
+    ground_ramp: float = 0.0
+    # Follower forces (SI Sec. 5): a force of this magnitude [N] on every node but the first, along its
+    # bond toward the previous node (> 0 pushes the chain tangentially from its far end).
+    follower_force: float = 0.0
     origin: tuple[float, float] = (0.0, 0.0)  # position of vertex 0 [m]
     buckle_sign: float = 1.0                  # initial buckling to the left (+1) or right (-1) of the chain
     control_period: float = 0.01              # [s], motor torque zero-order hold (100 Hz encoders)
@@ -146,7 +158,7 @@ class ChainParams:
                      'friction_coefficient'):
             v = _finite(name, getattr(self, name))
             _check(name, v, v >= 0, 'must be >= 0')
-        for name in ('ko', 'digital_stiffness', 'theta0', 'ground_y', 'buckle_sign'):
+        for name in ('ko', 'digital_stiffness', 'theta0', 'ground_y', 'buckle_sign', 'follower_force'):
             _finite(name, getattr(self, name))
         _check('theta0', self.theta0, 0 < self.theta0 < 2 * math.pi, 'must be in (0, 2 pi) rad')
         for name, allowed_min in (('hinge_stiffness', 0.0), ('hinge_damping', 0.0)):
@@ -171,6 +183,23 @@ class ChainParams:
         for i, ob in enumerate(self.obstacles):
             _check(f'obstacles[{i}]', ob, len(ob) == 3 and all(math.isfinite(float(c)) for c in ob)
                    and ob[2] > 0, '(x, y, radius) with radius > 0 [m]')
+        tilt = _finite('tilt', self.tilt)
+        _check('tilt', self.tilt, abs(tilt) < math.pi / 2, 'must be in (-pi/2, pi/2) rad')
+        gs = _finite('ground_strain', self.ground_strain)
+        if gs != 0:
+            _check('ground_strain', gs, 0 < gs < 1, 'must be in (0, 1)')
+            _check('ground_strain', gs, self.ground, 'needs ground: true')
+            ends = (self.left_end, self.right_end)
+            _check('ground_strain', gs, ends.count('free') == 1,
+                   f'needs exactly one free end (the foot); left_end, right_end = {ends}')
+            _check('ground_strain', gs, self.strain == 0, 'cannot be combined with strain (both ends fixed)')
+            foot = self.foot_direction()
+            _check('ground_strain', gs, foot[1] < -0.05,
+                   'needs the chain to stand on the ground: the direction from the fixed end to the foot '
+                   f'(chain_direction rotated by tilt) must point down, got ({foot[0]:.3g}, {foot[1]:.3g})')
+        ramp = _finite('ground_ramp', self.ground_ramp)
+        _check('ground_ramp', ramp, ramp >= 0, 'must be >= 0 [s]')
+        _check('ground_ramp', ramp, ramp == 0 or gs != 0, 'needs ground_strain > 0')
         _finite('strain', self.strain)
         span = self.span_bonds()
         max_strain = 1.0 - 1e-3
@@ -181,6 +210,22 @@ class ChainParams:
             _check('strain', self.strain, span > 0,
                    'needs fixed vertices at both ends (left_end and right_end pinned or clamped)')
         return self
+
+    def direction(self) -> tuple[float, float]:
+        """Unit vector from vertex 0 to vertex N-1 at rest: chain_direction rotated by tilt."""
+        dx, dy = (float(c) for c in self.chain_direction)
+        n = math.hypot(dx, dy)
+        c, s = math.cos(self.tilt), math.sin(self.tilt)
+        return ((c * dx - s * dy) / n, (s * dx + c * dy) / n)
+
+    def foot_direction(self) -> tuple[float, float]:
+        """Unit vector from the fixed end toward the free end (the foot) of a standing chain."""
+        d = self.direction()
+        return d if self.right_end == 'free' else (-d[0], -d[1])
+
+    def ground_compression(self) -> float:
+        """dl [m] by which the ground pushes in the foot of a standing chain (ground_strain)."""
+        return self.ground_strain * (self.n_vertices - 1) * self.arm_length
 
     def span_bonds(self) -> int:
         """Number of arms between the innermost fixed vertices of the two ends (0 if an end is free)."""
