@@ -2,6 +2,10 @@
 
 One-way waves (paper Fig. 2): in the unbuckled 22-vertex chain a kick of the middle vertex sends
 the bending one way, and the way flips with the sign of ko; a passive chain's bump stays in place.
+Crawler (Fig. 4a-c): it moves the way its shape wave runs, and both flip with the sign of ko.
+Walker (Fig. 4g-h): at phi = 0 the two mirror-image kicks walk with opposite velocities (no net
+motion on average); at phi > 0 both walk toward the lean. Kicks (Fig. S-Robustness): the crawler's
+limit cycle returns to the same amplitude within 5 % after each kick.
 """
 from __future__ import annotations
 
@@ -17,13 +21,22 @@ pytestmark = pytest.mark.integration
 WAVE_DURATION = '2.0'          # [s]: the wave moves ~3 vertices in 2 s at ko = 34 mN m/rad
 
 
-def _wave(ko: float) -> dict:
-    overrides = {'ko': str(ko), 'duration': WAVE_DURATION}
-    out = run_dds(load('wave', overrides), overrides, clock='lockstep', say=lambda s: None)
+CRAWLER_DURATION = '20.0'      # [s]: ~5 snapping periods analysed at ko = 12 mN m/rad
+WALKER_DURATION = '25.0'       # [s]: lowered over 2 s, then ~10 steps analysed
+MIRROR_TOL = 0.05              # |v(+kick) + v(-kick)| / |v| at phi = 0 (mirror images)
+
+
+def _dds(name: str, n_processes: int, **overrides: str) -> dict:
+    out = run_dds(load(name, overrides), overrides, clock='lockstep', say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and out['tick_timeouts'] == 0, out
-    assert out['processes'] == 23
+    assert out['processes'] == n_processes
+    assert 'error' not in out, out['error']
     assert_no_leftovers(out['pids'].values())
     return out
+
+
+def _wave(ko: float) -> dict:
+    return _dds('wave', 23, ko=str(ko), duration=WAVE_DURATION)
 
 
 def test_wave_direction_flips_with_the_sign_of_ko_over_dds():
@@ -38,3 +51,32 @@ def test_wave_direction_flips_with_the_sign_of_ko_over_dds():
 def test_passive_chain_bump_does_not_travel():
     passive = run_local(load('wave', {'ko': '0', 'duration': WAVE_DURATION})).summary
     assert passive['wave_direction'] == 0 and abs(passive['wave_asymmetry']) < 0.05, passive
+
+
+def test_crawler_moves_the_way_its_shape_wave_runs_over_dds():
+    plus = _dds('crawler', 7, ko='0.012', duration=CRAWLER_DURATION)
+    minus = _dds('crawler', 7, ko='-0.012', duration=CRAWLER_DURATION)
+    for run in (plus, minus):
+        assert abs(run['velocity_m_s']) > 1e-3, run           # > 1 mm/s: it crawls
+        assert run['shape_wave_direction'] == (1 if run['velocity_m_s'] > 0 else -1), run
+    assert plus['shape_wave_direction'] == -minus['shape_wave_direction']
+
+
+def test_walker_mirror_symmetric_at_zero_tilt_and_walks_toward_the_lean_over_dds():
+    at0 = [_dds('walker', 7, tilt='0', initial_kick=k, duration=WALKER_DURATION) for k in ('1e-3', '-1e-3')]
+    v0 = [r['velocity_m_s'] for r in at0]
+    assert abs(v0[0] + v0[1]) <= MIRROR_TOL * max(abs(v0[0]), abs(v0[1])), v0
+    # phi > 0 puts the foot at +x of the clamp: the chain leans toward -x, and walks there.
+    for k in ('1e-3', '-1e-3'):
+        tilted = _dds('walker', 7, tilt='0.1', initial_kick=k, duration=WALKER_DURATION)
+        assert tilted['velocity_m_s'] < -2e-4, tilted           # toward the lean, > 0.2 mm/s
+
+
+def test_crawler_limit_cycle_recovers_after_kicks_over_dds():
+    out = _dds('crawler-kicks', 7)
+    rows = out['kick_recovery']
+    assert len(rows) == 3
+    for r in rows:
+        assert r['kick_dtheta_jump_rad'] > 0.1, r              # the kick really moved the chain
+        assert r['recovered'] and abs(r['ratio'] - 1) <= 0.05, r
+    assert out['all_recovered']

@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from conftest import oddchain
 
 KO_C_TOL = 0.05                    # issue 6: onset ko_c/B within 5 % of 1/(2 sqrt 5)
@@ -16,10 +18,13 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     assert r.returncode == 0, r.stderr
     md = (out / 'report.md').read_text()
     for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
-                'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png'):
+                'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
+                'walker_velocity_vs_tilt.png', 'kick_recovery.png', 'follower.png'):
         assert (out / fig).stat().st_size > 10_000, fig
         assert fig in md or fig.split('/')[-1] in md, fig
-    assert '## Not built yet' in md and 'walker' in md
+    assert '## Not built yet' in md and 'digger' in md
+    for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces'):
+        assert section in md, section
     res = json.loads((out / 'results.json').read_text())
     theory = 1 / (2 * math.sqrt(5))
     assert [s['hinge_stiffness'] for s in res['truss']] == [20e-3, 8.5e-3, 6.8e-3]
@@ -29,6 +34,11 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     waves = res['waves']
     assert waves['+0.034']['summary']['wave_direction'] == -waves['-0.034']['summary']['wave_direction'] != 0
     assert res['buckled_chain']['analysis']['snapping']
+    crawl = {g['ko_nm_per_rad']: g for g in res['crawler']['grid']}
+    assert crawl[0.012]['velocity_m_s'] == pytest.approx(-crawl[-0.012]['velocity_m_s'], rel=0.05)
+    assert crawl[0.006]['gait'] == 'crawling' and crawl[0.060]['gait'] == 'bouncing'
+    assert isinstance(res['walker']['increasing_with_phi'], bool)
+    assert res['kicks']['summary']['all_recovered']
     # --reuse rewrites the figures and the Markdown from results.json without rerunning
     (out / 'truss_collapse.png').unlink()
     r2 = oddchain('report', str(out), '--reuse', timeout=120)
