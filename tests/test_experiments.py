@@ -5,7 +5,8 @@ the bending one way, and the way flips with the sign of ko; a passive chain's bu
 Crawler (Fig. 4a-c): it moves the way its shape wave runs, and both flip with the sign of ko.
 Walker (Fig. 4g-h): at phi = 0 the two mirror-image kicks walk with opposite velocities (no net
 motion on average); at phi > 0 both walk toward the lean. Kicks (Fig. S-Robustness): the crawler's
-limit cycle returns to the same amplitude within 5 % after each kick.
+limit cycle returns to the same amplitude within 5 % after each kick. Response time (Methods): in
+realtime mode the neighbour of a deflected unit reacts within the hardware bound of 50 ms.
 """
 from __future__ import annotations
 
@@ -80,3 +81,14 @@ def test_crawler_limit_cycle_recovers_after_kicks_over_dds():
         assert r['kick_dtheta_jump_rad'] > 0.1, r              # the kick really moved the chain
         assert r['recovered'] and abs(r['ratio'] - 1) <= 0.05, r
     assert out['all_recovered']
+
+
+def test_response_time_of_two_units_within_the_hardware_bound_over_dds_realtime():
+    overrides: dict = {}
+    out = run_dds(load('response-time', overrides), overrides, clock='realtime', say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and out['processes'] == 5, out
+    assert_no_leftovers(out['pids'].values())
+    assert out['kicks'] == 1 and out['response_observer'] == 2
+    # The neighbour's command changes after the kick, not before, and within the paper's 50 ms bound.
+    assert out['response_time_s'] is not None and 0 <= out['response_time_s'], out
+    assert out['response_within_paper_bound'], out

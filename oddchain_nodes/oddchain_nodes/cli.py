@@ -74,14 +74,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f'recorded {r.get("messages", 0)} messages on {len(r.get("topics", {}))} topics to {record} '
               f'({r.get("bytes", 0) / 1e6:.2f} MB of messages, {r.get("compression", "")}); lost {lost}',
               file=sys.stderr)
-    if scn.analysis == 'truss':
+    odd_truss = scn.analysis == 'truss' and not scn.chain.follower_force
+    if odd_truss:
         summary['paper_ko_c_over_b'] = PAPER_KO_C_OVER_B
     if args.json:
         print(json.dumps(summary, indent=1, default=float))
     else:
         print(f'{scn.name}: {scn.description.strip().splitlines()[0] if scn.description else ""}')
         _print_human(summary)
-        if scn.analysis == 'truss':
+        if odd_truss:
             state = 'self-snapping' if summary.get('snapping') else 'static (polarised)'
             print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}; paper: snapping above '
                   f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}')
@@ -233,9 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser('report', help='rerun the paper\'s experiments and write a Markdown report with figures',
                         description='Runs the truss (onset, frequencies, exponent, collapse, phase diagram), the '
-                        'buckled chain (analysed from its MCAP recording) and the one-way waves, and writes '
-                        'OUT_DIR/report.md with PNG figures, each number beside the paper\'s. Crawler, walker, '
-                        'digger and kick-recovery figures are not built yet (the report lists them).')
+                        'buckled chain (analysed from its MCAP recording), the one-way waves, the crawler (speed, '
+                        'gait vs ko), the walker (velocity vs tilt), kick recovery and the follower-force truss, '
+                        'and writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s. The '
+                        'digger is not built yet (the report lists it).')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
     rp.set_defaults(func=lambda a: __import__('oddchain_nodes.report', fromlist=['main_args']).main_args(a))

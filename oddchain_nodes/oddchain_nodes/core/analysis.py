@@ -219,3 +219,29 @@ def kick_recovery(tr: Trajectory, kick_times: list[float], hinges: list[int], wi
                      'ratio': ratio, 'recovered': bool(abs(ratio - 1) <= RECOVERY_TOLERANCE)})
     return {'kick_recovery': rows, 'all_recovered': bool(rows) and all(r['recovered'] for r in rows),
             'recovery_window_s': window}
+
+
+#: Hardware bound of the paper's 2-unit impulse test (Methods, Fig. ResponseTime) [s].
+PAPER_RESPONSE_BOUND = 0.050
+
+
+def response_time(tr: Trajectory, t_kick: float, observer: int, period: float) -> dict:
+    """When the neighbour of a deflected vertex reacts (paper Methods: sense -> communicate -> actuate).
+
+    From the recording, tick by tick: the recorded torque of a tick is the command the world held
+    during it (in realtime mode: what had arrived by the tick's deadline). Response = the first tick at
+    or after the kick whose torque on ``observer`` differs from the one held before the kick, minus
+    the kick's time; resolution one control period.
+    """
+    t = tr.t
+    k = int(np.searchsorted(t, t_kick - 1e-9))
+    if k == 0 or k >= len(t):
+        return {'response_time_s': None, 'response_observer': observer}
+    before = tr.torques[k - 1, observer]
+    changed = np.flatnonzero(np.abs(tr.torques[k:, observer] - before) > 0)
+    if not len(changed):
+        return {'response_time_s': None, 'response_observer': observer}
+    dt = float(t[k + changed[0]] - t_kick)
+    return {'response_time_s': dt, 'response_observer': observer, 'response_resolution_s': period,
+            'response_within_paper_bound': bool(dt + period <= PAPER_RESPONSE_BOUND),
+            'paper_response_bound_s': PAPER_RESPONSE_BOUND}

@@ -18,8 +18,8 @@ from sim_bridge.physics import ChainEngine, SimulationDiverged
 from sim_bridge.physics import ParameterError
 from sim_bridge.torque_law import chain_torques
 
-from .analysis import (Trajectory, generic_observables, kick_recovery, locomotion_observables, truss_observables,
-                       wave_observables)
+from .analysis import (Trajectory, generic_observables, kick_recovery, locomotion_observables, response_time,
+                       truss_observables, wave_observables)
 from .scenario import Scenario
 
 
@@ -133,6 +133,13 @@ def observables(loop: 'TickLoop') -> dict:
         axis = scn.chain.slide_direction if scn.chain.slide_end else scn.chain.direction()
         out.update(locomotion_observables(tr, axis, eng.ground_y, free))
         out['ground_y_m'] = eng.ground_y
+    if scn.analysis == 'response_time':
+        kick = next((e for e in scn.schedule if e.kind == 'kick'), None)
+        if kick is not None:
+            v = kick.args['vertex']
+            hinge = loop.engine.has_hinge
+            observer = v + 1 if v + 1 < len(hinge) and hinge[v + 1] else v - 1
+            out.update(response_time(tr, kick.t, observer, scn.chain.control_period))
     if scn.analysis == 'kick_recovery':
         kicks = [e.t for e in scn.schedule if e.kind == 'kick']
         hinges = [i for i, h in enumerate(loop.engine.has_hinge) if h]
