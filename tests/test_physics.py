@@ -267,6 +267,10 @@ BACKEND_CASES = {
         n=6, left_end='clamped', right_end='free', slide_end='left', chain_direction=(0.0, -1.0), tilt=0.1,
         origin=(0.0, 0.5), ground=True, ground_strain=0.2, ground_ramp=0.5, gravity=0.5, strain=0.0,
         friction_coefficient=1.0, ko=0.03), TOL_BACKENDS_CONTACT),
+    'standing in a granular bed (external forces)': (_inertial(
+        n=6, left_end='clamped', right_end='free', chain_direction=(0.0, -1.0), origin=(0.0, 0.44), ground=True,
+        ground_y=0.0, gravity=0.5, strain=0.0, bed_beads=200, bed_settle=0.3, lower_by=0.05, lower_time=0.5,
+        ko=0.04), TOL_BACKENDS_CONTACT),
 }
 
 
@@ -382,3 +386,45 @@ def test_standing_chain_parameters_are_checked():
         _standing(tilt=2.0).validate()
     with pytest.raises(ParameterError, match='ground_ramp.*ground_strain'):
         _standing(ground_strain=0.0, ground_ramp=1.0).validate()
+
+
+# --------------------------------------------------------------------------- granular bed (digger)
+def test_granular_bed_settles_inside_its_box_without_overlaps():
+    from sim_bridge.physics.granular import GranularBed
+    bed = GranularBed(beads=300, radius=4e-3, mass=1.5e-3, stiffness=200.0, drag=0.02, width=0.3, centre_x=0.0,
+                      ground_y=0.0, gravity=(0.0, -0.5), chain_radius=0.01, substeps=20)
+    bed.settle(5.0, np.array([-2.0, 10.0]), 0.01)
+    p, r = bed.pos, bed.r
+    assert np.all(p[:, 0] > -0.15 - 0.1 * r) and np.all(p[:, 0] < 0.15 + 0.1 * r)
+    assert np.all(p[:, 1] > 0.9 * r)
+    d = np.linalg.norm(p[:, None] - p[None], axis=2) + np.eye(len(p))
+    assert d.min() > 2 * r * 0.98                     # overlaps below 2 % of a diameter at rest
+    assert float(np.max(np.linalg.norm(bed.vel, axis=1))) < 1e-4   # at rest [m/s]
+    assert bed.displaced() == 0
+
+
+def test_chain_pushed_into_the_bed_digs_a_hole_and_feels_the_beads():
+    p = ChainParams(n_vertices=6, hinge_stiffness=3.9e-3, hinge_damping=7.38e-3, mass=0.2, left_end='clamped',
+                    right_end='free', chain_direction=(0.0, -1.0), origin=(0.0, 0.44), ground=True, ground_y=0.0,
+                    gravity=0.5, bed_beads=300, lower_by=0.08, lower_time=4.0, rtol=1e-5)
+    eng = ChainEngine(p)
+    bed = eng.bed
+    surface = bed.surface_y()
+    pushed = 0.0
+    for _ in range(500):
+        eng.step(np.zeros(6))
+        pushed = max(pushed, float(np.max(np.abs(eng.f_ext))))
+    assert pushed > 1e-3                               # the beads push back on the chain [N]
+    assert bed.displaced() > 10
+    assert bed.hole_width(np.array([0.5 * surface])) > 2 * p.chain_radius   # at least the arm's thickness
+
+
+def test_granular_bed_parameters_are_checked():
+    base = dict(n_vertices=6, left_end='clamped', right_end='free', chain_direction=(0.0, -1.0), ground=True,
+                bed_beads=10)
+    with pytest.raises(ParameterError, match='bed_beads.*needs ground'):
+        ChainParams(**dict(base, ground=False)).validate()
+    with pytest.raises(ParameterError, match='bed_substeps.*unstable'):
+        ChainParams(**dict(base, bed_substeps=1)).validate()
+    with pytest.raises(ParameterError, match='bead_radius'):
+        ChainParams(**dict(base, bead_radius=-1.0)).validate()

@@ -19,11 +19,10 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     md = (out / 'report.md').read_text()
     for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
                 'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
-                'walker_velocity_vs_tilt.png', 'kick_recovery.png', 'follower.png'):
+                'walker_velocity_vs_tilt.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
         assert (out / fig).stat().st_size > 10_000, fig
         assert fig in md or fig.split('/')[-1] in md, fig
-    assert '## Not built yet' in md and 'digger' in md
-    for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces'):
+    for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger'):
         assert section in md, section
     res = json.loads((out / 'results.json').read_text())
     theory = 1 / (2 * math.sqrt(5))
@@ -39,6 +38,10 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     assert crawl[0.006]['gait'] == 'crawling' and crawl[0.060]['gait'] == 'bouncing'
     assert isinstance(res['walker']['increasing_with_phi'], bool)
     assert res['kicks']['summary']['all_recovered']
+    dig = res['digger']
+    assert set(dig) == {'+0.0423', '-0.0423', '+0.0000'}
+    for d in dig.values():
+        assert len(d['runs']) == 4 and all(r['hole_width_m'] > 0 for r in d['runs'])
     # --reuse rewrites the figures and the Markdown from results.json without rerunning
     (out / 'truss_collapse.png').unlink()
     r2 = oddchain('report', str(out), '--reuse', timeout=120)

@@ -245,3 +245,20 @@ def response_time(tr: Trajectory, t_kick: float, observer: int, period: float) -
     return {'response_time_s': dt, 'response_observer': observer, 'response_resolution_s': period,
             'response_within_paper_bound': bool(dt + period <= PAPER_RESPONSE_BOUND),
             'paper_response_bound_s': PAPER_RESPONSE_BOUND}
+
+
+#: Heights of the hole-width bands, as fractions of the settled bed's surface height.
+HOLE_BANDS = (0.2, 0.4, 0.6, 0.8)
+
+
+def digger_observables(bed) -> dict:
+    """The hole a digger leaves in its granular bed (paper Fig. 4f), from the bed's final state.
+
+    hole width: the widest bead-free gap, averaged over bands at HOLE_BANDS of the settled surface
+    height; displaced: beads that moved by more than a diameter; excavated width: 10-90 % span of
+    where the displaced beads had settled.
+    """
+    surface = bed.surface_y()
+    heights = bed.ymin + np.asarray(HOLE_BANDS) * (surface - bed.ymin)
+    return {'hole_width_m': bed.hole_width(heights), 'beads_displaced': bed.displaced(),
+            'excavated_width_m': bed.excavated_width(), 'bed_surface_m': surface}

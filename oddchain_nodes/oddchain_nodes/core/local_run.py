@@ -18,8 +18,8 @@ from sim_bridge.physics import ChainEngine, SimulationDiverged
 from sim_bridge.physics import ParameterError
 from sim_bridge.torque_law import chain_torques
 
-from .analysis import (Trajectory, generic_observables, kick_recovery, locomotion_observables, response_time,
-                       truss_observables, wave_observables)
+from .analysis import (Trajectory, digger_observables, generic_observables, kick_recovery, locomotion_observables,
+                       response_time, truss_observables, wave_observables)
 from .scenario import Scenario
 
 
@@ -112,6 +112,7 @@ class RunResult:
     recording: Recording
     error: Optional[str] = None
     has_hinge: tuple = ()
+    beads: Optional[np.ndarray] = None       # final bead positions (N_beads, 2) [m] of a granular bed
 
 
 def observables(loop: 'TickLoop') -> dict:
@@ -133,6 +134,13 @@ def observables(loop: 'TickLoop') -> dict:
         axis = scn.chain.slide_direction if scn.chain.slide_end else scn.chain.direction()
         out.update(locomotion_observables(tr, axis, eng.ground_y, free))
         out['ground_y_m'] = eng.ground_y
+    if scn.analysis == 'digger':
+        eng = loop.engine
+        free = [i for i in range(scn.chain.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
+        loco = locomotion_observables(tr, scn.chain.direction(), eng.ground_y, free)
+        out.update({k: loco[k] for k in ('shape_wave_direction', 'shape_wave_phase_rad', 'frequency_hz') if k in loco})
+        if eng.bed is not None:
+            out.update(digger_observables(eng.bed))
     if scn.analysis == 'response_time':
         kick = next((e for e in scn.schedule if e.kind == 'kick'), None)
         if kick is not None:
@@ -171,7 +179,9 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
     summary.update(observables(loop))
     if error:
         summary['error'] = error
-    return RunResult(summary, loop.rec, error, tuple(bool(h) for h in loop.engine.has_hinge))
+    bed = loop.engine.bed
+    return RunResult(summary, loop.rec, error, tuple(bool(h) for h in loop.engine.has_hinge),
+                     None if bed is None else bed.pos.copy())
 
 
 def final_angles(rec: Recording) -> list[float]:

@@ -56,7 +56,7 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
 _CHAIN_FIELDS = {f.name: f for f in dataclasses.fields(ChainParams)}
 SCHEDULE_ACTIONS = ('kick', 'set')
 #: Analyses a scenario may name in its ``analysis`` field (core/local_run.observables).
-ANALYSES = ('generic', 'truss', 'wave', 'locomotion', 'kick_recovery', 'response_time')
+ANALYSES = ('generic', 'truss', 'wave', 'locomotion', 'kick_recovery', 'response_time', 'digger')
 SCHEDULE_SET_KEYS = ('ko', 'strain', 'digital_stiffness', 'tau_max')
 
 

@@ -174,8 +174,12 @@ class ChainEngine:
             X = self._origin + np.arange(n)[:, None] * l0 * self._dir - self._lower_shift
         self.c = np.zeros(2 * n)
         self.c[np.repeat(fixed, 2)] = X.reshape(-1)[np.repeat(fixed, 2)]
-        self._c_final = self.c.copy()
-        self._c_final[np.repeat(fixed, 2)] += np.tile(self._lower_shift, int(fixed.sum()))
+        # Lowering the fixed end (ground_ramp, or lower_by over lower_time): from where it starts now.
+        self._c_start = self.c.copy()
+        self._lower_time = params.ground_ramp
+        if params.lower_by:
+            self._lower_shift = params.lower_by * np.array(params.foot_direction())
+            self._lower_time = params.lower_time
         self.q = np.zeros(self.nq)
         self.q[:self._n_free_cols] = X[self.free_nodes].reshape(-1)
         self.project_to_arms()
@@ -187,6 +191,8 @@ class ChainEngine:
         self._v_lag = np.zeros(2 * n)            # last velocity, for overdamped ground friction
         self.mass_q = self.P.T @ (np.repeat(self.m_node, 2)[:, None] * self.P) if self.inertial else None
         self._err_scale = self._compute_scale()
+        self.f_ext = np.zeros(2 * n)             # external force per node, held over a tick (granular bed) [N]
+        self.bed = self._make_bed()
         self.backend = self._choose_backend(backend)
 
     # ---------------------------------------------------------------- compiled fast path
@@ -238,7 +244,7 @@ class ChainEngine:
         self._k_minv = 1.0 / np.diag(self.mass_q) if self.inertial else np.ones(self.nq)
         # Load (or, without a cache, compile: ~10 s) the kernels now, not in the first control tick.
         # A zero duration runs no step; tools/bootstrap.py fills numba's cache at set-up.
-        kernels.advance(self._y(), 1e-3, 0.0, self._k_motor, self.B, self.Gam, fp, self._k_obst, self._k_col,
+        kernels.advance(self._y(), 1e-3, 0.0, self._k_motor, self.B, self.Gam, fp, self._k_obst, self.f_ext, self._k_col,
                         self._k_coef, self.c, self._k_minv, self._v_lag, self._err_scale)
         kernels.node_dtheta(self.q, self._k_col, self._k_coef, self.c, 0.0)
         return 'numba'
@@ -248,7 +254,7 @@ class ChainEngine:
         motor_node[self.vertex_node] = self.motor
         y_new, elapsed, h, steps, rejected, status = self._kernels.advance(
             y, min(self._h, duration), duration, motor_node, self.B, self.Gam, self._k_fp, self._k_obst,
-            self._k_col, self._k_coef, self.c, self._k_minv, self._v_lag, self._err_scale)
+            self.f_ext, self._k_col, self._k_coef, self.c, self._k_minv, self._v_lag, self._err_scale)
         self.stats.steps += steps
         self.stats.rejected += rejected
         self.stats.jac_evals += steps + rejected
@@ -264,6 +270,21 @@ class ChainEngine:
                 'step size collapsed (state became non-finite or the dynamics are too stiff)'
             raise SimulationDiverged(self.t, self._worst_vertex(y_new), why)
         return y_new
+
+    def _make_bed(self):
+        """The granular bed (digger), settled under gravity before the run, or None."""
+        pr = self.p
+        if not pr.bed_beads:
+            return None
+        from .granular import GranularBed
+        gd = np.asarray(pr.gravity_direction, float)
+        g = pr.gravity * gd / np.linalg.norm(gd)
+        bed = GranularBed(beads=pr.bed_beads, radius=pr.bead_radius, mass=pr.bead_mass, stiffness=pr.bead_stiffness,
+                          drag=pr.bead_drag, width=pr.bed_width, centre_x=self.node_positions()[self.fixed][:, 0].mean()
+                          if self.fixed.any() else float(pr.origin[0]), ground_y=self.ground_y, gravity=tuple(g),
+                          chain_radius=pr.chain_radius, substeps=pr.bed_substeps, seed=pr.bed_seed)
+        bed.settle(pr.bed_settle, np.array([bed.xmin - 1.0, self.ground_y + 10.0]), pr.control_period)
+        return bed
 
     # ---------------------------------------------------------------- geometry helpers
     def _foot_node(self) -> int:
@@ -322,10 +343,14 @@ class ChainEngine:
         """Vertex positions (N, 2) [m]."""
         return self.node_positions()[self.vertex_node]
 
+    def node_velocities(self) -> np.ndarray:
+        """Node velocities (n_nodes, 2) [m/s]."""
+        v = (self.P @ self.u) if self.inertial else self._v_lag
+        return v.reshape(-1, 2)
+
     def velocities(self) -> np.ndarray:
         """Vertex velocities (N, 2) [m/s]."""
-        v = (self.P @ self.u) if self.inertial else self._v_lag
-        return v.reshape(-1, 2)[self.vertex_node]
+        return self.node_velocities()[self.vertex_node]
 
     @staticmethod
     def _bonds(X: np.ndarray):
@@ -437,6 +462,7 @@ class ChainEngine:
                 idx = np.flatnonzero(inside)
                 for c in (0, 1):
                     kc_diag[2 * idx + c] += pr.contact_stiffness
+        F += self.f_ext.reshape(n, 2)
         fa = pr.follower_force
         if fa:      # on node i, along its bond toward node i - 1: F_i = -fa b_{i-1} / |b_{i-1}|
             F[1:] -= fa * b / L[:, None]
@@ -664,16 +690,20 @@ class ChainEngine:
             if abs(duration - self.p.control_period) > 1e-9 * self.p.control_period:
                 duration = self.p.control_period     # off the tick grid (explicit durations were used)
         self._lower()
+        if self.bed is not None:       # the beads move over this tick; their mean push is held on the chain
+            X = self.node_positions()
+            self.f_ext = self.bed.step(X, self.node_velocities(), duration).reshape(-1)
         self.advance(duration)
         self.tick += 1
 
     def _lower(self) -> None:
-        """Place the fixed end of a standing chain that is being lowered (ground_ramp) for this tick."""
+        """Place the fixed end of a standing chain that is being lowered (ground_ramp, lower_by) for this
+        tick: at a constant speed, where it is at the tick's end."""
         if not self._lower_shift.any():
             return
-        left = max(0.0, 1.0 - (self.t + self.p.control_period) / self.p.ground_ramp)
+        done = min(1.0, (self.t + self.p.control_period) / self._lower_time) if self._lower_time > 0 else 1.0
         fixed2 = np.repeat(self.fixed, 2)
-        self.c[fixed2] = self._c_final[fixed2] - np.tile(self._lower_shift * left, int(self.fixed.sum()))
+        self.c[fixed2] = self._c_start[fixed2] + np.tile(self._lower_shift * done, int(self.fixed.sum()))
 
     def project_to_arms(self, iterations: int = 20) -> float:
         """Move the free coordinates (minimum-norm Gauss-Newton) until every arm has length l0.

@@ -73,7 +73,7 @@ def _hinge_stencil(p, h, g):
 
 
 @njit(cache=True)
-def _assemble(x, v, motor, B, Gam, fp, obst, want_jac, f, D, K, fdv, geo_p, geo_H):
+def _assemble(x, v, motor, B, Gam, fp, obst, fext, want_jac, f, D, K, fdv, geo_p, geo_H):
     """Fill f, D (and K, fdv when want_jac) at positions x; v is the velocity used by friction."""
     n = x.shape[0] // 2
     nb = n - 1
@@ -129,8 +129,8 @@ def _assemble(x, v, motor, B, Gam, fp, obst, want_jac, f, D, K, fdv, geo_p, geo_
                 if want_jac:
                     K[r0 + a, r0 + b] += B[h] * gg
     for i in range(n):
-        f[2 * i] += fp[GFX]
-        f[2 * i + 1] += fp[GFY]
+        f[2 * i] += fp[GFX] + fext[2 * i]
+        f[2 * i + 1] += fp[GFY] + fext[2 * i + 1]
         D[2 * i, 2 * i] += fp[BETA]
         D[2 * i + 1, 2 * i + 1] += fp[BETA]
     if fp[GROUND] > 0:
@@ -311,7 +311,7 @@ def _stage_solve(r, inertial, S, piv_s, mass, gh, Dq):
 
 
 @njit(cache=True)
-def _rhs(y, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, want_jac, nq,
+def _rhs(y, motor, B, Gam, fp, obst, fext, col, coef, c, minv, v_lag, want_jac, nq,
          f, D, K, fdv, geo_p, geo_H, x, v, Dq, Kq, Mq, piv):
     """F(y); with want_jac also Kq = P^T (K + Cv) P and Dq (inertial) or Mq (overdamped, LU'd)."""
     inertial = fp[INERTIAL] > 0
@@ -320,7 +320,7 @@ def _rhs(y, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, want_jac, nq,
         _expand(y[:nq], col, coef, c, x)
         zero = np.zeros(c.shape[0])
         _expand(y[nq:], col, coef, zero, v)
-        L, bx, by = _assemble(x, v, motor, B, Gam, fp, obst, want_jac, f, D, K, fdv, geo_p, geo_H)
+        L, bx, by = _assemble(x, v, motor, B, Gam, fp, obst, fext, want_jac, f, D, K, fdv, geo_p, geo_H)
         r = f - D @ v
         ru = np.empty(nq)
         _reduce_vec(r, col, coef, ru)
@@ -334,7 +334,7 @@ def _rhs(y, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, want_jac, nq,
             _reduce_mat(D, col, coef, Dq)
         return out, True
     _expand(y, col, coef, c, x)
-    L, bx, by = _assemble(x, v_lag, motor, B, Gam, fp, obst, want_jac, f, D, K, fdv, geo_p, geo_H)
+    L, bx, by = _assemble(x, v_lag, motor, B, Gam, fp, obst, fext, want_jac, f, D, K, fdv, geo_p, geo_H)
     _reduce_mat(D, col, coef, Mq)
     if want_jac:
         Dq[:, :] = Mq                     # keep the unfactored Mq for the step matrix
@@ -356,7 +356,7 @@ def _rhs(y, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, want_jac, nq,
 
 
 @njit(cache=True)
-def advance(y, h, duration, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, scale):
+def advance(y, h, duration, motor, B, Gam, fp, obst, fext, col, coef, c, minv, v_lag, scale):
     """Integrate y over ``duration`` with ROS4 and error control.
 
     Returns (y, elapsed, next h, accepted steps, rejected steps, status)."""
@@ -390,7 +390,7 @@ def advance(y, h, duration, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, 
     while t < duration - 1e-15 * max(1.0, duration):
         h = min(h, duration - t)
         gh = 1.0 / (GAM * h)
-        F0, ok = _rhs(y, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, True, nq,
+        F0, ok = _rhs(y, motor, B, Gam, fp, obst, fext, col, coef, c, minv, v_lag, True, nq,
                       f, D, K, fdv, geo_p, geo_H, x, v, Dq, Kq, Mq, piv)
         if not ok:
             return y, t, h, steps, rejected, 1
@@ -409,12 +409,12 @@ def advance(y, h, duration, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, 
         g1 = _stage_solve(F0, inertial, S, piv_s, mass, gh, Dq)
         for i in range(ny):
             y_try[i] = y[i] + A21 * g1[i]
-        F1, ok1 = _rhs(y_try, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, False, nq,
+        F1, ok1 = _rhs(y_try, motor, B, Gam, fp, obst, fext, col, coef, c, minv, v_lag, False, nq,
                        f, D, K, fdv, geo_p, geo_H, x, v, Dq, Kq, Mq, piv)
         g2 = _stage_solve(F1 + (C21 / h) * g1, inertial, S, piv_s, mass, gh, Dq)
         for i in range(ny):
             y_try[i] = y[i] + A31 * g1[i] + A32 * g2[i]
-        F2, ok2 = _rhs(y_try, motor, B, Gam, fp, obst, col, coef, c, minv, v_lag, False, nq,
+        F2, ok2 = _rhs(y_try, motor, B, Gam, fp, obst, fext, col, coef, c, minv, v_lag, False, nq,
                        f, D, K, fdv, geo_p, geo_H, x, v, Dq, Kq, Mq, piv)
         g3 = _stage_solve(F2 + (C31 * g1 + C32 * g2) / h, inertial, S, piv_s, mass, gh, Dq)
         g4 = _stage_solve(F2 + (C41 * g1 + C42 * g2 + C43 * g3) / h, inertial, S, piv_s, mass, gh, Dq)

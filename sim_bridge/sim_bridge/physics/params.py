@@ -90,9 +90,25 @@ class ChainParams:
     # lowered by dl at a constant rate over this time [s] (the paper drives the chain into the
     # substrate; a tilted chain then buckles toward its lean). 0 = start in the buckled shape.
     ground_ramp: float = 0.0
+    # A standing chain (one free end) whose fixed end is driven toward the foot by lower_by [m] at a
+    # constant speed over lower_time [s] from the start (the digger is pushed into its bed).
+    lower_by: float = 0.0
+    lower_time: float = 0.0
     # Follower forces (SI Sec. 5): a force of this magnitude [N] on every node but the first, along its
     # bond toward the previous node (> 0 pushes the chain tangentially from its far end).
     follower_force: float = 0.0
+    # Granular bed (digger, physics/granular.py): beads in a box open at the top, on the ground line,
+    # centred under the fixed end; 0 beads = no bed.
+    bed_beads: int = 0
+    bed_width: float = 0.30                   # [m], between the side walls
+    bead_radius: float = 4e-3                 # [m]
+    bead_mass: float = 1.5e-3                 # [kg] (paper: steel bearings of 1.5 g)
+    bead_stiffness: float = 200.0             # [N/m], contact repulsion (beads, walls, chain)
+    bead_drag: float = 0.02                   # [N s/m], rolling drag on the table
+    chain_radius: float = 0.01                # [m], half the thickness of the arms as the beads see them
+    bed_substeps: int = 20                    # explicit bead steps per control tick
+    bed_settle: float = 5.0                   # [s] the beads settle before the run (the loose lattice slides to a wall)
+    bed_seed: int = 0                         # jitter of the initial packing
     origin: tuple[float, float] = (0.0, 0.0)  # position of vertex 0 [m]
     buckle_sign: float = 1.0                  # initial buckling to the left (+1) or right (-1) of the chain
     control_period: float = 0.01              # [s], motor torque zero-order hold (100 Hz encoders)
@@ -197,9 +213,34 @@ class ChainParams:
             _check('ground_strain', gs, foot[1] < -0.05,
                    'needs the chain to stand on the ground: the direction from the fixed end to the foot '
                    f'(chain_direction rotated by tilt) must point down, got ({foot[0]:.3g}, {foot[1]:.3g})')
+        _check('bed_beads', self.bed_beads, isinstance(self.bed_beads, int) and 0 <= self.bed_beads <= 5000,
+               'an integer in [0, 5000]')
+        if self.bed_beads:
+            _check('bed_beads', self.bed_beads, self.ground, 'needs ground: true (the bed lies on the ground line)')
+            for name in ('bed_width', 'bead_radius', 'bead_mass', 'bead_stiffness', 'chain_radius'):
+                v = _finite(name, getattr(self, name))
+                _check(name, v, v > 0, 'must be > 0')
+            v = _finite('bead_drag', self.bead_drag)
+            _check('bead_drag', v, v >= 0, 'must be >= 0')
+            _check('bed_substeps', self.bed_substeps, isinstance(self.bed_substeps, int) and self.bed_substeps >= 1,
+                   'an integer >= 1')
+            v = _finite('bed_settle', self.bed_settle)
+            _check('bed_settle', v, v >= 0, 'must be >= 0 [s]')
+            dt = self.control_period / self.bed_substeps
+            limit = 0.2 * math.sqrt(self.bead_mass / self.bead_stiffness)
+            _check('bed_substeps', self.bed_substeps, dt <= limit,
+                   f'too few: a bead step of {dt:.3g} s exceeds 0.2 sqrt(bead_mass / bead_stiffness) = {limit:.3g} s '
+                   '(explicit bead dynamics would be unstable)')
         ramp = _finite('ground_ramp', self.ground_ramp)
         _check('ground_ramp', ramp, ramp >= 0, 'must be >= 0 [s]')
         _check('ground_ramp', ramp, ramp == 0 or gs != 0, 'needs ground_strain > 0')
+        lb, lt = _finite('lower_by', self.lower_by), _finite('lower_time', self.lower_time)
+        if lb:
+            _check('lower_by', lb, lb > 0, 'must be >= 0 [m]')
+            _check('lower_by', lb, (self.left_end, self.right_end).count('free') == 1,
+                   'needs exactly one free end (a standing chain)')
+            _check('lower_by', lb, not gs, 'cannot be combined with ground_strain')
+            _check('lower_time', lt, lt >= 0, 'must be >= 0 [s]')
         _finite('strain', self.strain)
         span = self.span_bonds()
         max_strain = 1.0 - 1e-3
