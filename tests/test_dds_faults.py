@@ -125,18 +125,27 @@ def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp
 def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     # tick_timeout above the vertices' neighbour timeout (0.5 s): the dead vertex's neighbours, which
     # wait that long for its angle, must not be declared absent with it.
-    ov = {'duration': '3.0', 'respawn': 'true', 'tick_timeout': '1.0'}
+    # 10 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's
+    # lockstep speeds; the run must go on well past the rejoin.
+    ov = {'duration': '10.0', 'respawn': 'true', 'tick_timeout': '1.0'}
     scn = load('truss', ov)
     killed: dict = {}
     out = run_dds(scn, ov, clock='lockstep', log_dir=tmp_path, on_start=_kill_later(tmp_path, 0.5, '/chain/v02', killed),
                   say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     assert any('respawned /chain/v02' in e for e in out['launcher_events']), out['launcher_events']
-    assert out['tick_timeouts'] >= 1 and out['ticks'] == 300
+    assert out['tick_timeouts'] >= 1 and out['ticks'] == 1000
     tq = np.load(out['trajectory_npz'])['torques']
     # The new process commands vertex 2 again: the bridge waits for it once more (it is not absent at
     # the end) and its torques are back. (Not "every torque != 0": the law acts on quantised encoder
     # angles, so a torque crossing zero can be exactly 0; a fresh clone's run hit that.)
     assert 2 not in out['absent_vertices'], out['absent_vertices']
-    assert np.count_nonzero(tq[-50:, 2]) >= 45
+    # The longest run of zero torques is the time it was dead (1 to a few ticks: while it is silent its
+    # neighbours wait neighbor_timeout for its angle each tick); it is back well before the end.
+    edges = np.diff(np.r_[0, (tq[:, 2] == 0).astype(int), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    k = np.argmax(ends - starts)
+    runs = list(zip(starts.tolist(), ends.tolist()))
+    assert ends[k] - starts[k] >= 1 and ends[k] <= 900, runs
+    assert np.count_nonzero(tq[ends[k]:, 2]) >= 0.9 * (len(tq) - ends[k]), runs
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])

@@ -150,8 +150,7 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
                       'topics:=[' + ','.join(f'{t}={got.topics[t]}' for t in tops) + ']',
                       f'stats_path:={tmp_path / "stats2.json"}', log=log)
         try:
-            time.sleep(1.0)
-            rp = oddchain('replay', str(first), '--rate', '2', '--wait', '1.5', '--json')
+            rp = oddchain('replay', str(first), '--rate', '2', '--wait', '30', '--json')
             assert rp.returncode == 0, rp.stderr
             rec2.send_signal(signal.SIGINT)
             assert rec2.wait(timeout=20) == 0

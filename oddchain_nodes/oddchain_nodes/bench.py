@@ -5,9 +5,13 @@ physics  -- our engine (ROS4 Rosenbrock, exact analytic Jacobian, compiled kerne
             scipy.integrate.solve_ivp(method='Radau') on the same reduced ODE, restarted at every
             tick as the torque hold requires, with the same analytic Jacobian and tolerance; the max
             angle difference between the two trajectories says the accuracy is the same.
-dds      -- the distributed emulation: lockstep ticks per wall second (and the ratio to real time,
-            100 Hz), beside the physics-only (local) rate of the same scenario; realtime latency
-            median/p99 and the CPU share of the whole process group at N = 22.
+dds      -- the distributed emulation: lockstep ticks per wall second at N = 4, 12, 22 (and the
+            ratio to real time, 100 Hz) for our vertices and bridge (own wait sets) beside the naive
+            design (a SingleThreadedExecutor in every process), in the same run, with the
+            physics-only (local) rate and the CPU per tick (bridge, per vertex); realtime latency
+            median/p99, delivered torques and CPU share at N = 22, naive and ours; the largest N
+            that holds each target; and the profile: the CPU cost of one DDS message between two
+            processes (``pingpong``) against publish + take inside one process.
 tracker  -- our marker tracker against a cv2.HoughCircles ROI tracker on the same rendered
             1920 x 1080 frames (12 and 22 markers): frames per second on one thread, accuracy.
 recorder -- the MCAP recorder under the N = 22 realtime message load and multiples of it (a load
@@ -19,7 +23,6 @@ recorder -- the MCAP recorder under the N = 22 realtime message load and multipl
 from __future__ import annotations
 
 import json
-import resource
 import sys
 import time
 
@@ -91,40 +94,152 @@ def bench_physics(quick: bool) -> dict:
             'targets': {'speedup_vs_radau_at_12': 20.0, 'ticks_per_s_at_22': 1000.0}}
 
 
-def bench_dds(quick: bool) -> dict:
-    from .core.local_run import run_local
+#: Lockstep runs at these N, naive (an executor in every process) beside ours (own wait sets).
+DDS_N = (4, 12, 22)
+#: Searched for the largest N that holds a target: lockstep >= LOCKSTEP_TARGET ticks/s, and
+#: realtime holding 100 Hz with p99 latency < REALTIME_P99_MS.
+DDS_SEARCH_N = (4, 6, 8, 10, 12, 16, 22)
+LOCKSTEP_TARGET = 200.0
+REALTIME_P99_MS = 5.0
+
+
+def _progress(text: str) -> None:
+    print(f'bench dds: {text}', file=sys.stderr, flush=True)
+
+
+def _dds_run(n: int, dur: float, clock: str, spin: str) -> dict:
+    """One run over DDS with the CPU time of the whole process group during its tick loop."""
     from .dds_run import run_dds
-    rows = []
+    import threading
+    cpu: dict = {}
+
+    def on_start(launcher) -> None:
+        # The CPU of the whole process group between the bridge's first and last tick (start-up and
+        # shutdown are not counted), read from /proc when the bridge logs those two moments.
+        def watch() -> None:
+            log = launcher.log_dir / 'chain_bridge.log'
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and 'end' not in cpu:
+                text = log.read_text() if log.is_file() else ''
+                for key, line in (('start', 'tick loop started'), ('end', 'tick loop ended')):
+                    if key not in cpu and line in text:
+                        cpu[key] = sum(_proc_cpu_s(pid) for pid in launcher.pids().values())
+                time.sleep(0.002)
+        threading.Thread(target=watch, daemon=True).start()
+
+    out = run_dds(_chain(n, dur), _overrides(n, dur), clock=clock, say=lambda s: None, spin=spin, on_start=on_start)
+    ticks, wall = out.get('ticks', 0), out.get('wall_time_s') or 0.0
+    loop_cpu = cpu['end'] - cpu['start'] if 'start' in cpu and 'end' in cpu else None
+    r = {'n_vertices': n, 'spin': spin, 'clock': clock, 'ticks': ticks, 'wall_time_s': wall,
+         'ticks_per_s': ticks / wall if wall else 0.0, 'tick_timeouts': out.get('tick_timeouts'),
+         'processes': out.get('processes'), 'error': out.get('error')}
+    if ticks and wall and loop_cpu is not None:
+        bridge = out.get('bridge_cpu_s', 0.0)
+        r.update({'cpu_ms_per_tick': loop_cpu / ticks * 1e3, 'bridge_cpu_ms_per_tick': bridge / ticks * 1e3,
+                  'vertex_cpu_ms_per_tick': (loop_cpu - bridge) / ticks / n * 1e3,
+                  'cpu_share_of_2_cores': loop_cpu / (wall * 2)})
+    if clock == 'realtime':
+        r.update({'latency_ms': out.get('latency_ms'), 'torques_delivered_fraction': out.get('torques_delivered_fraction'),
+                  'watchdog_events': out.get('watchdog_events'), 'overruns': out.get('overruns')})
+        lat = out.get('latency_ms') or {}
+        r['holds_100hz'] = bool(ticks and out.get('overruns', 0) <= 0.01 * ticks
+                                and (out.get('torques_delivered_fraction') or 0) >= 0.99 and wall <= 1.02 * dur)
+        r['meets_target'] = r['holds_100hz'] and lat.get('p99', 1e9) < REALTIME_P99_MS
+    _progress(f'{clock} N = {n} ({spin}): {r["ticks_per_s"]:.0f} ticks/s' + (f', error: {r["error"]}' if r['error'] else ''))
+    return r
+
+
+def _proc_cpu_s(pid: int) -> float:
+    """user + system CPU seconds of a live process (0 if it is gone)."""
+    import os
+    try:
+        with open(f'/proc/{pid}/stat') as fh:
+            f = fh.read().rsplit(')', 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def _pingpong(count: int) -> dict:
+    """The cost of one DDS message between two processes, and of publish + take in one process."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from .pingpong import in_process
+    tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-pingpong-'))
+    procs = [subprocess.Popen([sys.executable, '-m', 'oddchain_nodes.pingpong', '--ros-args', '-p', f'role:={role}',
+                               '-p', f'count:={count}', '-p', f'result_path:={tmp / role}.json'],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for role in ('pong', 'ping')]
+    for p in procs:
+        try:
+            p.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    res = {role: json.loads((tmp / f'{role}.json').read_text()) for role in ('ping', 'pong')
+           if (tmp / f'{role}.json').is_file()}
+    if len(res) == 2:
+        per_rt = sum(r['user_us_per_round_trip'] + r['sys_us_per_round_trip'] for r in res.values())
+        res['cpu_us_per_message'] = per_rt / 2          # a round trip is two messages
+        res['round_trip_us'] = res['ping']['round_trip_us']
+    res['in_process_publish_take_us'] = in_process()
+    return res
+
+
+def bench_dds(quick: bool) -> dict:
+    """Lockstep ticks/s, naive beside ours; realtime at N = 22; the largest N holding each target; profile."""
+    from .core.local_run import run_local
     dur = 1.0 if quick else 5.0
-    for n in (4, 12, 22):
-        scn = _chain(n, dur)
-        local = run_local(scn)
-        out = run_dds(scn, _overrides(n, dur), clock='lockstep',
-                      say=lambda s: None)
-        tps = out.get('ticks', 0) / out['wall_time_s'] if out.get('wall_time_s') else 0.0
+    rows, runs = [], {}
+    for n in DDS_N:
+        local = run_local(_chain(n, dur))
+        naive, ours = _dds_run(n, dur, 'lockstep', 'executor'), _dds_run(n, dur, 'lockstep', 'waitset')
+        runs[n] = ours
+        tps = ours['ticks_per_s']
         rows.append({'n_vertices': n, 'lockstep_ticks_per_s': tps, 'ratio_to_realtime': tps / 100.0,
+                     'naive_ticks_per_s': naive['ticks_per_s'],
+                     'ratio_to_naive': tps / naive['ticks_per_s'] if naive['ticks_per_s'] else None,
                      'local_physics_ticks_per_s': local.summary['ticks'] / local.summary['wall_time_s'],
-                     'tick_timeouts': out.get('tick_timeouts'), 'processes': out['processes'],
-                     'error': out.get('error')})
-    n = 22
-    scn = _chain(n, dur)
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    out = run_dds(scn, _overrides(n, dur), clock='realtime',
-                  say=lambda s: None)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    realtime = {'n_vertices': n, 'latency_ms': out.get('latency_ms'),
-                'torques_delivered_fraction': out.get('torques_delivered_fraction'),
-                'watchdog_events': out.get('watchdog_events'), 'run_wall_s': out.get('wall_time_s'),
-                'cpu_share_of_2_cores': cpu / (wall * 2), 'note': 'CPU includes start-up of all processes',
-                'error': out.get('error')}
-    return {'bench': 'dds', 'scenario': BENCH_SCENARIO, 'lockstep': rows, 'realtime': realtime,
-            'baseline_naive': {'lockstep_ticks_per_s_4': 203, 'lockstep_ticks_per_s_12': 66,
-                               'realtime_22_latency_median_ms': 41, 'realtime_22_latency_p99_ms': 145},
-            'targets': {'lockstep_ticks_per_s_4': 600, 'lockstep_ticks_per_s_12': 200,
-                        'realtime_22_p99_ms': 5.0}}
+                     'tick_timeouts': ours['tick_timeouts'], 'processes': ours['processes'],
+                     'cpu_ms_per_tick': ours.get('cpu_ms_per_tick'),
+                     'bridge_cpu_ms_per_tick': ours.get('bridge_cpu_ms_per_tick'),
+                     'vertex_cpu_ms_per_tick': ours.get('vertex_cpu_ms_per_tick'),
+                     'cpu_share_of_2_cores': ours.get('cpu_share_of_2_cores'),
+                     'naive': naive, 'error': ours.get('error')})
+    rt_naive, rt = _dds_run(22, dur, 'realtime', 'executor'), _dds_run(22, dur, 'realtime', 'waitset')
+    # The largest N that holds each target (ours), from the smallest N up, stopping at the first miss.
+    search = [] if quick else DDS_SEARCH_N
+    largest_lockstep, largest_realtime, rt_rows = None, None, {22: rt}
+    for n in search:
+        r = runs.get(n) or _dds_run(n, dur, 'lockstep', 'waitset')
+        runs[n] = r
+        if r['ticks_per_s'] < LOCKSTEP_TARGET:
+            break
+        largest_lockstep = n
+    for n in search:
+        r = rt_rows.get(n) or _dds_run(n, dur, 'realtime', 'waitset')
+        rt_rows[n] = r
+        if not r.get('meets_target'):
+            break
+        largest_realtime = n
+    _progress('profile: one message between two processes')
+    profile = _pingpong(500 if quick else 3000)
+    realtime = {'n_vertices': 22, 'latency_ms': rt.get('latency_ms'),
+                'torques_delivered_fraction': rt.get('torques_delivered_fraction'),
+                'watchdog_events': rt.get('watchdog_events'), 'overruns': rt.get('overruns'),
+                'ticks_per_s': rt['ticks_per_s'], 'holds_100hz': rt.get('holds_100hz'),
+                'cpu_share_of_2_cores': rt.get('cpu_share_of_2_cores'), 'naive': rt_naive, 'error': rt.get('error')}
+    return {'bench': 'dds', 'scenario': BENCH_SCENARIO, 'duration_s': dur, 'lockstep': rows, 'realtime': realtime,
+            'search': {'lockstep': [runs[n] for n in search if n in runs],
+                       'realtime': [rt_rows[n] for n in search if n in rt_rows]},
+            'largest_n_lockstep_200': largest_lockstep, 'largest_n_realtime_p99_5ms': largest_realtime,
+            'profile': profile,
+            'baseline_naive_reported': {'lockstep_ticks_per_s_4': 203, 'lockstep_ticks_per_s_12': 66,
+                                        'realtime_22_latency_median_ms': 41, 'realtime_22_latency_p99_ms': 145},
+            'targets': {'lockstep_ticks_per_s_4': 600, 'lockstep_ticks_per_s_12': LOCKSTEP_TARGET,
+                        'realtime_22_p99_ms': REALTIME_P99_MS}}
 
 
 #: The N = 22 realtime message load (encoders, angles, torques, state at 100 Hz, markers at 50 fps).
@@ -310,18 +425,46 @@ def _print(res: dict) -> None:
         print(f'targets: >= 20x Radau at N = 12 ({"met" if ok12 else "NOT met"}); '
               f'>= 1000 ticks/s at N = 22, local ({"met" if ok22 else "NOT met"})')
         return
-    print(f'bench dds ({res["scenario"]}), lockstep:')
-    print(f'{"N":>4} {"DDS ticks/s":>12} {"x realtime":>11} {"local ticks/s":>14} {"timeouts":>9}')
+    print(f'bench dds ({res["scenario"]}, {res["duration_s"]:g} s of simulated time per run), lockstep '
+          '(naive: a SingleThreadedExecutor in every process; ours: own wait sets):')
+    print(f'{"N":>4} {"naive t/s":>10} {"ours t/s":>9} {"ours/naive":>11} {"x realtime":>11} {"local t/s":>10} '
+          f'{"timeouts":>9} {"CPU ms/tick":>12} {"bridge":>7} {"per vertex":>11}')
     for r in res['lockstep']:
-        print(f'{r["n_vertices"]:>4} {r["lockstep_ticks_per_s"]:>12.0f} {r["ratio_to_realtime"]:>10.2f}x '
-              f'{r["local_physics_ticks_per_s"]:>14.0f} {r["tick_timeouts"]!s:>9}')
+        print(f'{r["n_vertices"]:>4} {r["naive_ticks_per_s"]:>10.0f} {r["lockstep_ticks_per_s"]:>9.0f} '
+              f'{r["ratio_to_naive"] or 0:>10.2f}x {r["ratio_to_realtime"]:>10.2f}x {r["local_physics_ticks_per_s"]:>10.0f} '
+              f'{r["tick_timeouts"]!s:>9} {r["cpu_ms_per_tick"] or 0:>12.2f} {r["bridge_cpu_ms_per_tick"] or 0:>7.2f} '
+              f'{r["vertex_cpu_ms_per_tick"] or 0:>11.3f}')
     rt = res['realtime']
-    lat = rt['latency_ms'] or {}
-    print(f'realtime N = {rt["n_vertices"]}: latency median {lat.get("median", float("nan")):.2f} ms, '
-          f'p99 {lat.get("p99", float("nan")):.2f} ms, max {lat.get("max", float("nan")):.2f} ms; '
-          f'torques delivered {100 * (rt["torques_delivered_fraction"] or 0):.1f} %; '
-          f'CPU share {100 * rt["cpu_share_of_2_cores"]:.0f} % of 2 cores')
-    print('naive baseline: 203 ticks/s (N=4), 66 ticks/s (N=12); realtime N=22 median 41 ms / p99 145 ms')
+
+    def rt_line(label, r):
+        lat = r.get('latency_ms') or {}
+        return (f'{label}: {r["ticks_per_s"]:.0f} ticks/s, latency median {lat.get("median", float("nan")):.2f} ms, '
+                f'p99 {lat.get("p99", float("nan")):.2f} ms, max {lat.get("max", float("nan")):.2f} ms; '
+                f'torques delivered {100 * (r.get("torques_delivered_fraction") or 0):.1f} %; overruns {r.get("overruns")}; '
+                f'CPU share {100 * (r.get("cpu_share_of_2_cores") or 0):.0f} % of 2 cores')
+    print(rt_line('realtime N = 22, naive', rt['naive']))
+    print(rt_line('realtime N = 22, ours ', rt))
+    if res['search']['lockstep']:
+        print('largest N holding each target (ours):')
+        print('  lockstep >= 200 ticks/s: ' + ', '.join(f'N={r["n_vertices"]} {r["ticks_per_s"]:.0f}' for r in res['search']['lockstep'])
+              + f' -> largest N = {res["largest_n_lockstep_200"]}')
+        print('  realtime 100 Hz, p99 < 5 ms: ' + ', '.join(
+            f'N={r["n_vertices"]} p99 {(r.get("latency_ms") or {}).get("p99", float("nan")):.1f} ms'
+            f'{"" if r.get("holds_100hz") else " (misses 100 Hz)"}' for r in res['search']['realtime'])
+            + f' -> largest N = {res["largest_n_realtime_p99_5ms"]}')
+    pp = res['profile']
+    if 'cpu_us_per_message' in pp:
+        n12 = next((r for r in res['lockstep'] if r['n_vertices'] == 12), None)
+        print(f'profile: one message between two processes (Fast DDS, reliable, raw CDR, own wait sets) costs '
+              f'{pp["cpu_us_per_message"]:.0f} us of CPU (sender + receiver; round trip {pp["round_trip_us"]:.0f} us, '
+              f'{pp["ping"]["voluntary_switches_per_round_trip"]:.1f} context switches per round trip per side); '
+              f'publish + take inside one process: {pp["in_process_publish_take_us"]:.1f} us')
+        if n12:
+            msgs = 4 * 12 + 2
+            print(f'  a lockstep tick at N = 12 moves {msgs} messages: {msgs * pp["cpu_us_per_message"] / 1e3:.1f} ms of '
+                  f'CPU in DDS alone (measured in all: {n12["cpu_ms_per_tick"] or 0:.1f} ms), a ceiling of '
+                  f'{2e6 / (msgs * pp["cpu_us_per_message"]):.0f} ticks/s on 2 cores')
+    print('naive baseline reported in issue 7: 203 ticks/s (N=4), 66 ticks/s (N=12); realtime N=22 median 41 ms / p99 145 ms')
     print('targets: >= 600 ticks/s (N=4), >= 200 ticks/s (N=12), realtime N=22 p99 < 5 ms')
 
 

@@ -191,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics (default: all)')
     rp.add_argument('--start', type=float, default=0.0, help='skip the first START seconds of the recording')
     rp.add_argument('--clock', action='store_true', help='publish /clock (100 Hz) with the recording\'s time')
-    rp.add_argument('--wait', type=float, default=1.0, help='seconds to wait for subscribers before starting')
+    rp.add_argument('--wait', type=float, default=1.0, help='wait at most this many seconds for a matched subscriber on every replayed topic before starting (default 1)')
     rp.add_argument('--json', action='store_true', help='print one JSON object with what was sent')
     rp.set_defaults(func=cmd_replay)
 

@@ -22,7 +22,7 @@ PY = sys.executable
 
 
 def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
-                 netns: Optional[dict[int, str]] = None) -> list[NodeSpec]:
+                 netns: Optional[dict[int, str]] = None, spin: str = 'waitset') -> list[NodeSpec]:
     hinged_idx, _ = _vertex_roles(scn)
     p = scn.chain
     hinged = [i in hinged_idx for i in range(p.n_vertices)]
@@ -32,7 +32,8 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
         enabled = hinged[i] and i not in scn.run['disabled_vertices']
         args = {'index': i, 'n_vertices': p.n_vertices, 'ko': float(p.ko), 'tau_max': float(p.tau_max),
                 'digital_stiffness': float(p.digital_stiffness), 'enabled': enabled, 'has_hinge': hinged[i],
-                'control_rate': 1.0 / p.control_period, 'theta0': float(p.theta0), 'clock': clock}
+                'control_rate': 1.0 / p.control_period, 'theta0': float(p.theta0), 'clock': clock,
+                'spin': spin}
         cmd = [PY, '-m', 'oddchain_nodes.vertex_node', '--ros-args', '-r', f'__node:=v{i:02d}',
                '-r', '__ns:=/chain']
         for k, v in args.items():
@@ -47,14 +48,16 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
 
 
 def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
-                wait_for_recorder: bool = False, wait_for_camera: bool = False, state_listeners: int = 0) -> NodeSpec:
+                wait_for_recorder: bool = False, wait_for_camera: bool = False, state_listeners: int = 0,
+                spin: str = 'waitset') -> NodeSpec:
     # --set values travel in a file: a JSON string is not a valid --ros-args parameter value.
     ov = result_path.with_name('overrides.json')
     ov.write_text(json.dumps(overrides))
     cmd = [PY, '-m', 'sim_bridge.bridge_node', '--ros-args', '-p', f'scenario:={scn.source or scn.name}',
            '-p', f'overrides_file:={ov}', '-p', f'clock:={clock}',
            '-p', f'result_path:={result_path}', '-p', f'wait_for_recorder:={_ros_value(wait_for_recorder)}',
-           '-p', f'wait_for_camera:={_ros_value(wait_for_camera)}', '-p', f'state_listeners:={int(state_listeners)}']
+           '-p', f'wait_for_camera:={_ros_value(wait_for_camera)}', '-p', f'state_listeners:={int(state_listeners)}',
+           '-p', f'spin:={spin}']
     return NodeSpec('/chain/bridge', cmd, main=True)
 
 
@@ -145,7 +148,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             on_start: Callable[[Launcher], None] | None = None,
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
-            netns: Optional[dict[int, str]] = None, state_listeners: int = 0) -> dict:
+            netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset') -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -153,13 +156,15 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     ``netns`` maps vertex indices to network namespaces (``ip netns``) to start them in: the chain
     split over several "hosts" of this machine; the caller sets up the namespaces and the DDS
     discovery between them (see tests/test_multihost.py).
+    ``spin``: how the bridge and the vertices wait for messages: ``waitset`` (their own wait set,
+    :mod:`oddchain_nodes.take_loop`) or ``executor`` (a SingleThreadedExecutor: the naive design).
     """
     work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
     result = work / 'result.json'
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
-                         wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners)]
-    specs += vertex_specs(scn, clock, netns=netns) + list(extra_specs or [])
+                         wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin)]
+    specs += vertex_specs(scn, clock, netns=netns, spin=spin) + list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)
     if record is not None:

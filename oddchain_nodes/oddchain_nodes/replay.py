@@ -7,6 +7,8 @@ sent at wall time start + (log_time_k - log_time_first) / rate.
 
 * ``--topics``: only these topics; ``--start S``: skip the first S seconds of the recording;
 * ``--loop``: start again at the end (until Ctrl-C); ``--rate R``: R times the recorded speed;
+* ``--wait S``: before the first message, wait (at most S s) until every replayed topic has a
+  matched subscriber;
 * ``--clock``: publish ``/clock`` at ``clock_hz`` with the recording's time (its log time), so that
   nodes with ``use_sim_time`` (e.g. the tracker) follow the replay; a recorded ``/clock`` is then
   not republished.
@@ -38,6 +40,23 @@ def plan(contents: RecordingContents, topics: Optional[list[str]], start: float,
     t_start = t_first + int(start * 1e9)
     msgs = [m for m in contents.messages if m.topic in keep and m.log_time_ns >= t_start]
     return [((m.log_time_ns - t_start) * 1e-9, m) for m in msgs]
+
+
+def wait_for_subscribers(pubs: list, timeout: float) -> int:
+    """Wait until every publisher has a matched subscriber (at most ``timeout`` s).
+
+    Matched counts, not the graph: a subscriber can be listed before its reader has matched ours,
+    and a reliable message sent before the match is not delivered to it. Returns how many
+    publishers still have none."""
+    deadline = time.monotonic() + timeout
+    while True:
+        left = sum(1 for p in pubs if p.get_subscription_count() < 1)
+        if left == 0:
+            time.sleep(0.2)                           # let the matched endpoints finish their handshake
+            return 0
+        if time.monotonic() >= deadline:
+            return left
+        time.sleep(0.02)
 
 
 def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[list[str]] = None,
@@ -73,7 +92,9 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
         pubs = {t: node.create_publisher(msg_class(contents.topics[t]), t, qos) for t in used}
         clock_pub = node.create_publisher(Clock, '/clock', qos) if clock else None
         t_rec0 = schedule[0][1].log_time_ns * 1e-9 - schedule[0][0]
-        time.sleep(wait)                              # let subscribers discover the publishers
+        waiting = wait_for_subscribers(list(pubs.values()) + ([clock_pub] if clock_pub else []), wait)
+        if waiting:
+            say(f'oddchain replay: no subscriber after {wait:g} s on {waiting} of the replayed topics; starting anyway')
         span = schedule[-1][0]
         say(f'oddchain replay: {len(schedule)} messages on {len(used)} topics, {span:.2f} s of recording '
             f'at {rate:g}x' + (' (looping; Ctrl-C stops)' if loop else ''))

@@ -15,17 +15,23 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
 
 Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
 tau_max, digital_stiffness, enabled, has_hinge, control_rate, theta0, clock, neighbor_timeout.
+``spin`` (fixed at start): ``waitset`` (default) takes the three subscriptions from the vertex's own
+wait set (:mod:`oddchain_nodes.take_loop`; the parameter services are served through the executor
+when they are called); ``executor`` spins a SingleThreadedExecutor, the naive design the benchmark
+compares against.
 """
 from __future__ import annotations
 
 import math
 import time
 
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 
 from oddchain_msgs.msg import EncoderReading, TorqueCommand, VertexAngle
 from oddchain_nodes.node_main import run_node
+from oddchain_nodes.take_loop import TakeLoop
 from sim_bridge.torque_law import odd_torque
 from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
 
@@ -44,6 +50,7 @@ class VertexNode(Node):
         self.theta0 = self.declare_parameter('theta0', math.pi).value
         self.clock_mode = self.declare_parameter('clock', 'lockstep').value
         self.neighbor_timeout = self.declare_parameter('neighbor_timeout', 0.5).value
+        self.spin_mode = self.declare_parameter('spin', 'waitset').value
         # Neighbours that share an angle (those with a hinge); [-1] = both adjacent indices.
         neighbors = list(self.declare_parameter('neighbors', [-1]).value)
         self._validate()
@@ -52,7 +59,8 @@ class VertexNode(Node):
         qos = control_qos(self.clock_mode)
         self._angle_pub = self.create_publisher(VertexAngle, angle_topic(self.index), qos)
         self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), qos)
-        self.create_subscription(EncoderReading, encoder_topic(self.index), self._on_encoder, qos)
+        self.hot = [(self.create_subscription(EncoderReading, encoder_topic(self.index), self._on_encoder, qos),
+                     self._on_encoder)]
         if neighbors == [-1]:
             neighbors = [self.index - 1, self.index + 1]
         self._neighbors = [j for j in neighbors if 0 <= j < self.n_vertices and abs(j - self.index) == 1]
@@ -60,16 +68,19 @@ class VertexNode(Node):
         self._nb_angles: dict[int, dict[int, float]] = {j: {} for j in self._neighbors}
         self._nb_latest: dict[int, tuple[int, float, float]] = {}     # j -> (tick, deviation, wall time)
         for j in self._neighbors:
-            self.create_subscription(VertexAngle, angle_topic(j), self._on_angle, qos)
+            self.hot.append((self.create_subscription(VertexAngle, angle_topic(j), self._on_angle, qos),
+                             self._on_angle))
         self._pending = None          # (tick, stamp, own deviation, wall time received) in lockstep
         self.commands = 0
-        if self.clock_mode == 'lockstep':
-            self.create_timer(0.1, self._on_watchdog)
+        if self.clock_mode == 'lockstep' and self.spin_mode == 'executor':
+            self.create_timer(0.1, self._on_watchdog)     # the wait-set loop checks it itself
 
     # ------------------------------------------------------------ parameters
     def _validate(self) -> None:
         if self.clock_mode not in ('lockstep', 'realtime'):
             raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
+        if self.spin_mode not in ('waitset', 'executor'):
+            raise ValueError(f"spin = {self.spin_mode!r} is not allowed: 'waitset' or 'executor'")
         if not (0 <= self.index < self.n_vertices):
             raise ValueError(f'index = {self.index} is not allowed: must be in [0, {self.n_vertices - 1}]')
         for name in ('ko', 'tau_max', 'digital_stiffness', 'control_rate', 'theta0'):
@@ -88,7 +99,7 @@ class VertexNode(Node):
                 setattr(self, p.name, v)
             elif p.name in ('enabled', 'has_hinge'):
                 setattr(self, p.name, bool(p.value))
-            elif p.name in ('index', 'n_vertices', 'clock'):
+            elif p.name in ('index', 'n_vertices', 'clock', 'spin'):
                 return SetParametersResult(successful=False, reason=f'{p.name} cannot change at run time')
         return SetParametersResult(successful=True)
 
@@ -164,8 +175,23 @@ class VertexNode(Node):
         self.commands += 1
 
 
+def spin_vertex(node: VertexNode) -> None:
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    if node.spin_mode == 'executor':
+        executor.spin()
+        return
+    loop = TakeLoop(node, executor, node.hot)
+    try:
+        while True:
+            loop.spin_once(0.1)
+            node._on_watchdog()                  # lockstep: a neighbour silent for neighbor_timeout
+    finally:
+        loop.close()
+
+
 def main(args=None) -> None:
-    run_node(VertexNode, args=args)      # rclpy.spin: a SingleThreadedExecutor
+    run_node(VertexNode, body=spin_vertex, args=args)
 
 
 if __name__ == '__main__':

@@ -20,7 +20,9 @@ so a lockstep DDS run reproduces the local run exactly.
 
 Parameters: scenario (name or path), overrides_file (JSON of --set values), clock, result_path,
 start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits for that many extra
-/chain/state subscribers). At the end the bridge writes ``result_path`` (JSON) and ``result_path``.npz (the
+/chain/state subscribers), spin (``waitset``: the torque subscriptions are taken from the bridge's
+own wait set, :mod:`oddchain_nodes.take_loop`; ``executor``: spin_once of a SingleThreadedExecutor,
+the naive design). At the end the bridge writes ``result_path`` (JSON) and ``result_path``.npz (the
 recorded trajectory), then exits 0.
 """
 from __future__ import annotations
@@ -67,6 +69,9 @@ class BridgeNode(Node):
         self.wait_for_camera = bool(self.declare_parameter('wait_for_camera', False).value)
         # Tick 0 waits for this many extra /chain/state subscribers (a test's listener, a plotter).
         self.state_listeners = int(self.declare_parameter('state_listeners', 0).value)
+        self.spin_mode = self.declare_parameter('spin', 'waitset').value
+        if self.spin_mode not in ('waitset', 'executor'):
+            raise ValueError(f"spin = {self.spin_mode!r} is not allowed: 'waitset' or 'executor'")
         if self.clock_mode not in ('lockstep', 'realtime'):
             raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
         self.scn = load(scenario, overrides)
@@ -218,6 +223,8 @@ class BridgeNode(Node):
                 ok = ok and self.count_publishers('/camera/image_raw') >= 1
                 ok = ok and self.count_subscribers('/camera/image_raw') >= 1
                 ok = ok and self.count_publishers('/chain/markers') >= 1
+                # a recorder finds /chain/markers by discovery, once the tracker has created it
+                ok = ok and self.count_subscribers('/chain/markers') >= extra
             for i in self.hinged:
                 need = sum(1 for j in (i - 1, i + 1) if j in hinged) + extra
                 ok = ok and self.count_publishers(angle_topic(i)) >= 1 and self.count_subscribers(angle_topic(i)) >= need
@@ -232,7 +239,15 @@ class BridgeNode(Node):
     def run(self, executor) -> dict:
         if not self.wait_for_graph(executor):
             raise RuntimeError(f'vertices did not appear on the DDS graph within {self.start_timeout} s')
-        t0 = time.perf_counter()
+        if self.spin_mode == 'waitset':
+            from oddchain_nodes.take_loop import TakeLoop
+            take = TakeLoop(self, executor, [(sub, lambda m, i=i: self._on_torque(i, m))
+                                             for i, sub in self._torque_sub.items()])
+            self._spin = take.spin_once
+        else:
+            take = None
+            self._spin = lambda timeout: executor.spin_once(timeout_sec=timeout)
+        t0, c0 = time.perf_counter(), time.process_time()
         error = None
         self.get_logger().info(f'tick loop started ({self.clock_mode}, {self.loop.n_ticks} ticks)')
         try:
@@ -246,8 +261,14 @@ class BridgeNode(Node):
         except (KeyboardInterrupt, ExternalShutdownException):
             # Stopped by the launcher or the user: keep what was recorded until now.
             error = f'interrupted after {self.loop.engine.tick} ticks'
+        finally:
+            if take is not None:
+                take.close()
         wall = time.perf_counter() - t0
-        return self._summary(wall, error)
+        self.get_logger().info(f'tick loop ended after {self.loop.engine.tick} ticks')
+        out = self._summary(wall, error)
+        out['bridge_cpu_s'] = time.process_time() - c0      # this process, during the tick loop
+        return out
 
     def _run_lockstep(self, executor) -> None:
         p = self.scn.chain
@@ -270,7 +291,7 @@ class BridgeNode(Node):
                         self.get_logger().warning(f'tick {n}: no torque from vertex {v} within {timeout} s; '
                                                   'its motor torque is zeroed until it answers')
                     break
-                executor.spin_once(timeout_sec=min(remaining, 0.5))
+                self._spin(min(remaining, 0.5))
                 waiting = set(self.enabled) - self.absent
             torques = np.zeros(self.n)
             for v, tau in self._tick_torques.items():
@@ -288,19 +309,19 @@ class BridgeNode(Node):
             self._publish_encoders(n, time_msg(time.time()))
             deadline = start + (n + 1) * period
             # Always drain what has arrived, even when the tick is late (else a late bridge would
-            # never read a torque), but stop at the first spin that reads no torque: each spin_once
-            # builds a wait set (~0.1 ms), and on time there is usually nothing waiting. A tick that
+            # never read a torque), but stop at the first spin that reads no torque: each spin
+            # builds a wait set, and on time there is usually nothing waiting. A tick that
             # overran its period is counted and the clock re-based.
             for _ in range(2 * self.n + 4):
                 before = self._torque_msgs
-                executor.spin_once(timeout_sec=0.0)
+                self._spin(0.0)
                 if self._torque_msgs == before:
                     break
             while True:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
-                executor.spin_once(timeout_sec=remaining)
+                self._spin(remaining)
             if time.monotonic() - deadline > period:
                 self.counts['overruns'] += 1
                 start = time.monotonic() - (n + 1) * period

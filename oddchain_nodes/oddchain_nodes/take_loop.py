@@ -1,0 +1,81 @@
+"""The control loop's own wait set: the hot subscriptions of a node taken without an executor.
+
+rclpy's executors rebuild their wait set from every entity of every node (subscriptions, timers,
+the six parameter services, guard conditions) in Python at each ``spin_once``, then dispatch through
+generators and tasks: ~0.1-0.3 ms per wake-up. A vertex wakes three times per tick (its encoder
+reading and two neighbours' angles), the bridge once per torque, so on two cores the executor was
+what bounded the lockstep tick rate (issue 7).
+
+:class:`TakeLoop` waits on one rcl wait set that holds
+
+* the hot subscriptions, each with its handler: every queued message is taken in a tight loop
+  (``take_message``) and handed to the handler, in arrival order per subscription;
+* the node's services (parameter services, the bridge's kick service): when one is ready the
+  loop hands over to the node's executor for one ``spin_once(0)``, which serves it (and whatever else
+  is ready) through the usual callbacks;
+* rclpy's signal guard condition: Ctrl-C / SIGTERM end the loop with ``ExternalShutdownException``,
+  as ``rclpy.spin`` would.
+
+Timers and clients are not in the wait set: a node that needs them (the bridge's parameter pushes)
+spins its executor for them itself. The subscriptions keep their rclpy callbacks, so the executor
+may also take hot messages when it runs; both paths call the same handler.
+"""
+from __future__ import annotations
+
+from contextlib import ExitStack
+from typing import Callable
+
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.signals import SignalHandlerGuardCondition
+
+
+class TakeLoop:
+    def __init__(self, node, executor, hot: list[tuple[object, Callable]]) -> None:
+        self.node, self.executor = node, executor
+        self._hot = list(hot)
+        self._services = list(node.services)
+        self._sigint = SignalHandlerGuardCondition(context=node.context)
+        self._stack = ExitStack()
+        for sub, _cb in self._hot:
+            self._stack.enter_context(sub.handle)
+        for srv in self._services:
+            self._stack.enter_context(srv.handle)
+        self._stack.enter_context(self._sigint.handle)
+        self._stack.enter_context(node.context.handle)
+        self._ws = _rclpy.WaitSet(len(self._hot), 1, 0, 0, len(self._services), 0, node.context.handle)
+        self._by_pointer = {sub.handle.pointer: (sub.handle.take_message, sub.msg_type, sub.raw, cb)
+                            for sub, cb in self._hot}
+        self.wakeups = 0
+        self.taken = 0
+
+    def spin_once(self, timeout_s: float) -> int:
+        """Wait at most ``timeout_s`` (< 0: forever) for work; take it all; return messages taken."""
+        ws = self._ws
+        ws.clear_entities()
+        for sub, _cb in self._hot:
+            ws.add_subscription(sub.handle)
+        for srv in self._services:
+            ws.add_service(srv.handle)
+        ws.add_guard_condition(self._sigint.handle)
+        ws.wait(-1 if timeout_s < 0 else int(timeout_s * 1e9))
+        self.wakeups += 1
+        if ws.get_ready_entities('guard_condition') or not self.node.context.ok():
+            raise ExternalShutdownException()
+        n = 0
+        for ptr in ws.get_ready_entities('subscription'):
+            take, mtype, raw, cb = self._by_pointer[ptr]
+            while True:
+                got = take(mtype, raw)
+                if got is None:
+                    break
+                cb(got[0])
+                n += 1
+        if ws.get_ready_entities('service'):
+            self.executor.spin_once(timeout_sec=0.0)
+        self.taken += n
+        return n
+
+    def close(self) -> None:
+        self._stack.close()
+        self._sigint.destroy()
