@@ -63,6 +63,39 @@ def test_lockstep_dds_reproduces_local_run_and_state_messages_carry_the_chain():
     assert_no_leftovers(out['pids'].values())
 
 
+def _fifo_allowed() -> bool:
+    import subprocess
+    import sys
+    probe = 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))'
+    return subprocess.run([sys.executable, '-c', probe], capture_output=True).returncode == 0
+
+
+def test_rt_priority_runs_every_node_at_sched_fifo_and_lockstep_still_equals_local():
+    if not _fifo_allowed():
+        pytest.skip('SCHED_FIFO needs CAP_SYS_NICE, which this machine does not give')
+    overrides = {'duration': '10.0', 'rt_priority': '10'}
+    scn = load('truss', overrides)
+    local = run_local(scn)
+    seen: dict = {}
+
+    def on_start(launcher):
+        def look():                 # once ticking, every process is in its loop
+            log = launcher.log_dir / 'chain_bridge.log'
+            wait_for(lambda: log.is_file() and 'tick loop started' in log.read_text(), 60, what='the first tick')
+            for name, pid in launcher.pids().items():
+                try:
+                    seen[name] = os.sched_getscheduler(pid) == os.SCHED_FIFO and os.sched_getparam(pid).sched_priority
+                except OSError:
+                    pass
+        threading.Thread(target=look, daemon=True).start()
+    out = run_dds(scn, overrides, clock='lockstep', say=lambda s: None, on_start=on_start)
+    assert out['launcher_exit_code'] == 0 and out['rt_priority'] == 10, out.get('error')
+    assert len(seen) == 5 and all(p == 10 for p in seen.values()), seen
+    diff = np.max(np.abs(np.load(out['trajectory_npz'])['dtheta'] - np.array(local.recording.dtheta)))
+    assert diff < LOCKSTEP_ANGLE_TOL, diff
+    assert_no_leftovers(out['pids'].values())
+
+
 def test_killing_a_vertex_stops_the_launch_within_2s_and_names_it():
     scn = load('truss', {'duration': '600'})
     killed = {}

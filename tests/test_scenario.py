@@ -16,6 +16,7 @@ from sim_bridge.physics import ParameterError
     ('tau_max', math.inf, 'tau_max'),
     ('strain', 1.2, 'strain = 1.2'),
     ('duration', -1.0, 'duration'),
+    ('rt_priority', 100, 'rt_priority = 100'),
 ])
 def test_bad_values_refused_with_field_and_range(key, value, expect):
     with pytest.raises(ParameterError) as err:

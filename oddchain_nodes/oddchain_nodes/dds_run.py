@@ -169,6 +169,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         specs += camera_specs(scn, work)
     if record is not None:
         specs.append(recorder_spec(scn, overrides, clock, Path(record).resolve(), work, record_options))
+    if scn.run['rt_priority'] > 0:            # node_main.use_rt_priority: SCHED_FIFO in every node of the run
+        for spec in specs:
+            spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])
     launcher = Launcher(specs, log_dir, say=say)
     rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start)
     out: dict[str, Any] = {}

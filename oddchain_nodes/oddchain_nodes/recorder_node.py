@@ -40,6 +40,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
+from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.topics import STATE_TOPIC
 
 DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
@@ -223,6 +224,7 @@ def _use_reader_profile() -> None:
 
 def main(args=None) -> None:
     _use_reader_profile()
+    use_rt_priority()                     # a run with rt_priority: keep up with the FIFO control loop
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:

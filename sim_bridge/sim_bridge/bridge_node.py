@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -268,6 +269,8 @@ class BridgeNode(Node):
         self.get_logger().info(f'tick loop ended after {self.loop.engine.tick} ticks')
         out = self._summary(wall, error)
         out['bridge_cpu_s'] = time.process_time() - c0      # this process, during the tick loop
+        fifo = os.sched_getscheduler(0) == os.SCHED_FIFO
+        out['rt_priority'] = os.sched_getparam(0).sched_priority if fifo else 0     # in effect in the bridge
         return out
 
     def _run_lockstep(self, executor) -> None:

@@ -44,6 +44,7 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'tick_timeout': (float, 2.0, 'lockstep: how long [s] the bridge waits for the torques of a tick'),
     'respawn': (bool, False, 'the launcher respawns a vertex process that dies'),
     'keep_going': (bool, False, 'a vertex process that dies does not stop the run (its torque goes to 0)'),
+    'rt_priority': (int, 0, 'DDS runs: SCHED_FIFO priority (1-99) of the bridge and vertex processes; 0 = normal scheduling'),
     'seed': (int, 0, 'random seed (noise, perturbations)'),
     'camera': (bool, False, 'DDS runs: start the camera and the marker tracker nodes'),
     'camera_fps': (float, 50.0, 'camera frame rate [frames/s], > 0'),
@@ -180,6 +181,9 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
         if not (isinstance(i, int) and 0 <= i < chain.n_vertices):
             raise ParameterError(f'disabled_vertices = {run["disabled_vertices"]!r} is not allowed: '
                                  f'indices in [0, {chain.n_vertices - 1}]')
+    if not 0 <= run['rt_priority'] <= 99:
+        raise ParameterError(f'rt_priority = {run["rt_priority"]!r} is not allowed: 0 (normal scheduling) or a '
+                             'SCHED_FIFO priority in [1, 99]')
     for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9), ('camera_fps', 1e-9),
                     ('recovery_window', 1e-9),
                     ('camera_metres_per_pixel', 1e-12), ('camera_noise', 0.0)):
