@@ -58,7 +58,8 @@ class VertexNode(Node):
 
         qos = control_qos(self.clock_mode)
         self._angle_pub = self.create_publisher(VertexAngle, angle_topic(self.index), qos)
-        self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), qos)
+        self._qos = qos
+        self._torque_pub = None       # created by join(), once the vertex's links are matched
         self.hot = [(self.create_subscription(EncoderReading, encoder_topic(self.index), self._on_encoder, qos),
                      self._on_encoder)]
         if neighbors == [-1]:
@@ -159,8 +160,32 @@ class VertexNode(Node):
             for t in [t for t in book if t <= tick]:
                 del book[t]
 
+    def join(self, executor, timeout: float = 10.0) -> bool:
+        """Join the control loop only once this vertex's links are matched, in both directions.
+
+        A reliable sample sent to a reader that has not yet matched its writer is dropped and only
+        resent after the next heartbeat (seconds), which stalled tick 0 of a 23-process start. The
+        bridge can check only its own side of each link; so the vertex waits until its readers
+        (encoder, neighbours' angles) have matched their writers and its angle writer has matched
+        every neighbour, and only then creates its torque writer, which the bridge waits for before
+        tick 0. After ``timeout`` s (a neighbour is dead) it joins anyway and says so."""
+        enc_sub = self.hot[0][0]
+        nb_subs = [sub for sub, _cb in self.hot[1:]]
+        deadline = time.monotonic() + timeout
+        ok = not self.has_hinge        # a vertex without a hinge gets no reading and never commands
+        while not ok:
+            ok = (enc_sub.get_publisher_count() >= 1 and all(s.get_publisher_count() >= 1 for s in nb_subs)
+                  and self._angle_pub.get_subscription_count() >= len(self._neighbors))
+            if ok or time.monotonic() >= deadline:
+                break
+            executor.spin_once(timeout_sec=0.02)
+        if not ok:
+            self.get_logger().warning(f'links not all matched after {timeout:g} s; joining anyway')
+        self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), self._qos)
+        return ok
+
     def _command(self, tick: int, stamp, dev: float, nb: dict[int, float]) -> None:
-        if not self.enabled or not self.has_hinge:
+        if not self.enabled or not self.has_hinge or self._torque_pub is None:
             return
         prev = nb.get(self.index - 1, 0.0)
         nxt = nb.get(self.index + 1, 0.0)
@@ -178,6 +203,7 @@ class VertexNode(Node):
 def spin_vertex(node: VertexNode) -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    node.join(executor)
     if node.spin_mode == 'executor':
         executor.spin()
         return
