@@ -226,10 +226,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser('bench', help='benchmarks that print ratios side by side',
                            description='Benchmarks. physics: engine vs scipy solve_ivp (Radau); '
-                           'dds: lockstep ticks/s and realtime latency of the distributed emulation.')
+                           'dds: lockstep ticks/s of the distributed emulation (naive executor, ours, ours + '
+                           'SCHED_FIFO), realtime latency at N = 22, the largest N holding each target, and the '
+                           'per-message DDS profile (~5 min); tracker: our tracker vs cv2.HoughCircles; '
+                           'recorder: the MCAP recorder under the N = 22 load and multiples of it.')
     bench.add_argument('which', choices=('physics', 'dds', 'tracker', 'recorder'))
     bench.add_argument('--json', action='store_true', help='print one JSON object with the figures')
-    bench.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests)')
+    bench.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests; dds: no largest-N search)')
     bench.set_defaults(func=cmd_bench)
 
     rp = sub.add_parser('report', help='rerun the paper\'s experiments and write a Markdown report with figures',
