@@ -129,7 +129,7 @@ def _dds_run(n: int, dur: float, clock: str, spin: str, rt_priority: int = 0) ->
                 for key, line in (('start', 'tick loop started'), ('end', 'tick loop ended')):
                     if key not in cpu and line in text:
                         cpu[key] = sum(_proc_cpu_s(pid) for pid in launcher.pids().values())
-                time.sleep(0.002)
+                time.sleep(0.02)        # 20 ms: a few ms of CPU at either end, next to 1-10 s of run
         threading.Thread(target=watch, daemon=True).start()
 
     ov = dict(_overrides(n, dur), rt_priority=rt_priority)

@@ -23,7 +23,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 
 from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand, TrackedMarkers, VertexAngle
-from oddchain_nodes.node_main import run_node
+from oddchain_nodes.node_main import run_node, wait_for_subscribers
 from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
 
 MARKER_TOPIC = '/chain/markers'
@@ -112,10 +112,7 @@ class LoadGen(Node):
         # Serialize first: the clock measures publishing, not message construction.
         ser = [[(t, serialize_message(expected(t, k, self.n))) for t in order if publishes_at(t, k)]
                for k in range(ring)]
-        deadline = time.monotonic() + self.wait_s
-        while time.monotonic() < deadline and any(p.get_subscription_count() < 1 for p in self.pubs.values()):
-            time.sleep(0.02)
-        time.sleep(0.3)                     # let matched endpoints finish their handshake
+        wait_for_subscribers(list(self.pubs.values()), self.wait_s)
         published = {t: 0 for t in order}
         rate = TICK_RATE * self.scale
         t0 = time.monotonic()

@@ -1,4 +1,5 @@
-"""The ``main()`` every oddchain node process shares: init, build the node, run it, tidy up.
+"""The ``main()`` every oddchain node process shares: init, build the node, run it, tidy up; and the
+small ROS helpers the nodes share (waiting for matched subscribers, real-time scheduling).
 
 Ctrl-C / SIGTERM (rclpy's handlers) end the run quietly; ``on_exit`` runs before the node is
 destroyed (e.g. the tracker writes its stats), also after an interrupt.
@@ -13,16 +14,34 @@ machine.
 """
 from __future__ import annotations
 
+import os
+import sys
+import time
 from typing import Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
 
+def wait_for_subscribers(pubs: list, timeout: float, settle: float = 0.3) -> int:
+    """Wait until every publisher has a matched subscriber (at most ``timeout`` s), then ``settle`` s.
+
+    Matched counts, not the graph: a subscriber can be listed before its reader has matched ours,
+    and a reliable message sent before the match is not delivered to it. Returns how many
+    publishers still have none."""
+    deadline = time.monotonic() + timeout
+    while True:
+        left = sum(1 for p in pubs if p.get_subscription_count() < 1)
+        if left == 0:
+            time.sleep(settle)                        # let the matched endpoints finish their handshake
+            return 0
+        if time.monotonic() >= deadline:
+            return left
+        time.sleep(0.02)
+
+
 def use_rt_priority() -> int:
     """Apply ODDCHAIN_RT_PRIORITY (SCHED_FIFO); returns the priority in effect (0: normal)."""
-    import os
-    import sys
     prio = int(os.environ.get('ODDCHAIN_RT_PRIORITY', '0') or 0)
     if prio <= 0:
         return 0

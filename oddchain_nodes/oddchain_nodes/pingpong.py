@@ -23,24 +23,32 @@ def _usage():
     return r.ru_utime, r.ru_stime, r.ru_nvcsw, r.ru_nivcsw
 
 
-def in_process(count: int = 5000) -> float:
-    """Microseconds for publish + take of one raw EncoderReading within one process."""
-    import rclpy
+def _link(node, out_topic: str, in_topic: str, timeout: float):
+    """A publisher on out_topic and a raw subscription to in_topic (lockstep QoS), matched both ways
+    (or timeout s), and the serialized message to send."""
     from rclpy.serialization import serialize_message
 
     from oddchain_msgs.msg import EncoderReading
     from sim_bridge.topics import control_qos
+    qos = control_qos('lockstep')
+    pub = node.create_publisher(EncoderReading, out_topic, qos)
+    sub = node.create_subscription(EncoderReading, in_topic, lambda _m: None, qos, raw=True)
+    deadline = time.monotonic() + timeout
+    while (pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return pub, sub, serialize_message(EncoderReading())
+
+
+def in_process(count: int = 5000) -> float:
+    """Microseconds for publish + take of one raw EncoderReading within one process."""
+    import rclpy
+
+    from oddchain_msgs.msg import EncoderReading
     ctx = rclpy.Context()
     rclpy.init(context=ctx, args=['--ros-args', '--disable-rosout-logs'])
     try:
         node = rclpy.create_node('oddchain_bench_inproc', context=ctx, start_parameter_services=False)
-        pub = node.create_publisher(EncoderReading, '/oddchain_bench/inproc', control_qos('lockstep'))
-        sub = node.create_subscription(EncoderReading, '/oddchain_bench/inproc', lambda _m: None,
-                                       control_qos('lockstep'), raw=True)
-        deadline = time.monotonic() + 5.0
-        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
-            time.sleep(0.01)
-        raw = serialize_message(EncoderReading())
+        pub, sub, raw = _link(node, '/oddchain_bench/inproc', '/oddchain_bench/inproc', 5.0)
         take = sub.handle.take_message
         t0 = time.perf_counter()
         for _ in range(count):
@@ -54,24 +62,16 @@ def in_process(count: int = 5000) -> float:
 def main(args=None) -> None:
     import rclpy
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-    from rclpy.serialization import serialize_message
 
     from oddchain_msgs.msg import EncoderReading
-    from sim_bridge.topics import control_qos
     rclpy.init(args=args)
     node = rclpy.create_node('oddchain_pingpong')
     role = node.declare_parameter('role', 'ping').value
     count = int(node.declare_parameter('count', 3000).value)
     result_path = node.declare_parameter('result_path', '').value
     out_topic, in_topic = (PING, PONG) if role == 'ping' else (PONG, PING)
-    qos = control_qos('lockstep')
-    pub = node.create_publisher(EncoderReading, out_topic, qos)
-    sub = node.create_subscription(EncoderReading, in_topic, lambda _m: None, qos, raw=True)
-    deadline = time.monotonic() + 30.0
-    while (pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1) and time.monotonic() < deadline:
-        time.sleep(0.01)
+    pub, sub, raw = _link(node, out_topic, in_topic, 30.0)
     time.sleep(0.5)                                   # both sides matched both ways
-    raw = serialize_message(EncoderReading())
     ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
     take = sub.handle.take_message
 

@@ -42,23 +42,6 @@ def plan(contents: RecordingContents, topics: Optional[list[str]], start: float,
     return [((m.log_time_ns - t_start) * 1e-9, m) for m in msgs]
 
 
-def wait_for_subscribers(pubs: list, timeout: float) -> int:
-    """Wait until every publisher has a matched subscriber (at most ``timeout`` s).
-
-    Matched counts, not the graph: a subscriber can be listed before its reader has matched ours,
-    and a reliable message sent before the match is not delivered to it. Returns how many
-    publishers still have none."""
-    deadline = time.monotonic() + timeout
-    while True:
-        left = sum(1 for p in pubs if p.get_subscription_count() < 1)
-        if left == 0:
-            time.sleep(0.2)                           # let the matched endpoints finish their handshake
-            return 0
-        if time.monotonic() >= deadline:
-            return left
-        time.sleep(0.02)
-
-
 def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[list[str]] = None,
            start: float = 0.0, clock: bool = False, clock_hz: float = 100.0, wait: float = 1.0,
            say: Callable[[str], None] | None = None) -> dict:
@@ -68,6 +51,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
 
     from sim_bridge.stamps import time_msg
 
+    from .node_main import wait_for_subscribers
     from .recorder_node import msg_class
     if not rate > 0:
         raise ValueError(f'--rate = {rate} is not allowed: > 0')

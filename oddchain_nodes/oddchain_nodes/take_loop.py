@@ -8,8 +8,8 @@ what bounded the lockstep tick rate (issue 7).
 
 :class:`TakeLoop` waits on one rcl wait set that holds
 
-* the hot subscriptions, each with its handler: every queued message is taken in a tight loop
-  (``take_message``) and handed to the handler, in arrival order per subscription;
+* the hot subscriptions: every queued message is taken in a tight loop (``take_message``) and
+  handed to the subscription's own callback, in arrival order per subscription;
 * the node's services (parameter services, the bridge's kick service): when one is ready the
   loop hands over to the node's executor for one ``spin_once(0)``, which serves it (and whatever else
   is ready) through the usual callbacks;
@@ -17,13 +17,12 @@ what bounded the lockstep tick rate (issue 7).
   as ``rclpy.spin`` would.
 
 Timers and clients are not in the wait set: a node that needs them (the bridge's parameter pushes)
-spins its executor for them itself. The subscriptions keep their rclpy callbacks, so the executor
-may also take hot messages when it runs; both paths call the same handler.
+spins its executor for them itself. When the executor runs it may also take hot messages; both
+paths call the same callback.
 """
 from __future__ import annotations
 
 from contextlib import ExitStack
-from typing import Callable
 
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -31,21 +30,21 @@ from rclpy.signals import SignalHandlerGuardCondition
 
 
 class TakeLoop:
-    def __init__(self, node, executor, hot: list[tuple[object, Callable]]) -> None:
+    def __init__(self, node, executor, hot: list) -> None:
         self.node, self.executor = node, executor
         self._hot = list(hot)
         self._services = list(node.services)
         self._sigint = SignalHandlerGuardCondition(context=node.context)
         self._stack = ExitStack()
-        for sub, _cb in self._hot:
+        for sub in self._hot:
             self._stack.enter_context(sub.handle)
         for srv in self._services:
             self._stack.enter_context(srv.handle)
         self._stack.enter_context(self._sigint.handle)
         self._stack.enter_context(node.context.handle)
         self._ws = _rclpy.WaitSet(len(self._hot), 1, 0, 0, len(self._services), 0, node.context.handle)
-        self._by_pointer = {sub.handle.pointer: (sub.handle.take_message, sub.msg_type, sub.raw, cb)
-                            for sub, cb in self._hot}
+        self._by_pointer = {sub.handle.pointer: (sub.handle.take_message, sub.msg_type, sub.raw, sub.callback)
+                            for sub in self._hot}
         self.wakeups = 0
         self.taken = 0
 
@@ -53,7 +52,7 @@ class TakeLoop:
         """Wait at most ``timeout_s`` (< 0: forever) for work; take it all; return messages taken."""
         ws = self._ws
         ws.clear_entities()
-        for sub, _cb in self._hot:
+        for sub in self._hot:
             ws.add_subscription(sub.handle)
         for srv in self._services:
             ws.add_service(srv.handle)

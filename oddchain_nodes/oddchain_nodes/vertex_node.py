@@ -60,17 +60,16 @@ class VertexNode(Node):
         self._angle_pub = self.create_publisher(VertexAngle, angle_topic(self.index), qos)
         self._qos = qos
         self._torque_pub = None       # created by join(), once the vertex's links are matched
-        self.hot = [(self.create_subscription(EncoderReading, encoder_topic(self.index), self._on_encoder, qos),
-                     self._on_encoder)]
+        self._enc_sub = self.create_subscription(EncoderReading, encoder_topic(self.index), self._on_encoder, qos)
         if neighbors == [-1]:
             neighbors = [self.index - 1, self.index + 1]
         self._neighbors = [j for j in neighbors if 0 <= j < self.n_vertices and abs(j - self.index) == 1]
         # Latest angle per neighbour: tick -> deviation (lockstep keeps a few ticks), and arrival time.
         self._nb_angles: dict[int, dict[int, float]] = {j: {} for j in self._neighbors}
         self._nb_latest: dict[int, tuple[int, float, float]] = {}     # j -> (tick, deviation, wall time)
-        for j in self._neighbors:
-            self.hot.append((self.create_subscription(VertexAngle, angle_topic(j), self._on_angle, qos),
-                             self._on_angle))
+        self._nb_subs = [self.create_subscription(VertexAngle, angle_topic(j), self._on_angle, qos)
+                         for j in self._neighbors]
+        self.hot = [self._enc_sub] + self._nb_subs       # what the control loop waits on
         self._pending = None          # (tick, stamp, own deviation, wall time received) in lockstep
         self.commands = 0
         if self.clock_mode == 'lockstep' and self.spin_mode == 'executor':
@@ -169,12 +168,11 @@ class VertexNode(Node):
         (encoder, neighbours' angles) have matched their writers and its angle writer has matched
         every neighbour, and only then creates its torque writer, which the bridge waits for before
         tick 0. After ``timeout`` s (a neighbour is dead) it joins anyway and says so."""
-        enc_sub = self.hot[0][0]
-        nb_subs = [sub for sub, _cb in self.hot[1:]]
         deadline = time.monotonic() + timeout
         ok = not self.has_hinge        # a vertex without a hinge gets no reading and never commands
         while not ok:
-            ok = (enc_sub.get_publisher_count() >= 1 and all(s.get_publisher_count() >= 1 for s in nb_subs)
+            ok = (self._enc_sub.get_publisher_count() >= 1
+                  and all(s.get_publisher_count() >= 1 for s in self._nb_subs)
                   and self._angle_pub.get_subscription_count() >= len(self._neighbors))
             if ok or time.monotonic() >= deadline:
                 break

@@ -242,8 +242,7 @@ class BridgeNode(Node):
             raise RuntimeError(f'vertices did not appear on the DDS graph within {self.start_timeout} s')
         if self.spin_mode == 'waitset':
             from oddchain_nodes.take_loop import TakeLoop
-            take = TakeLoop(self, executor, [(sub, lambda m, i=i: self._on_torque(i, m))
-                                             for i, sub in self._torque_sub.items()])
+            take = TakeLoop(self, executor, list(self._torque_sub.values()))
             self._spin = take.spin_once
         else:
             take = None

@@ -121,22 +121,20 @@ def observables(loop: 'TickLoop') -> dict:
     if not rec.t:
         return {}
     tr = rec.trajectory(scn.chain.direction())
+    eng = loop.engine
+    hinges = [i for i, h in enumerate(eng.has_hinge) if h]
+    free = [i for i in range(scn.chain.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
     if scn.analysis == 'truss':
-        hinges = [i for i, h in enumerate(loop.engine.has_hinge) if h]
         return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
                                  scn.chain.ko, (hinges[0], hinges[-1]))
     out = generic_observables(tr)
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, loop.kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
-        eng = loop.engine
-        free = [i for i in range(scn.chain.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
         axis = scn.chain.slide_direction if scn.chain.slide_end else scn.chain.direction()
         out.update(locomotion_observables(tr, axis, eng.ground_y, free))
         out['ground_y_m'] = eng.ground_y
     if scn.analysis == 'digger':
-        eng = loop.engine
-        free = [i for i in range(scn.chain.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
         loco = locomotion_observables(tr, scn.chain.direction(), eng.ground_y, free)
         out.update({k: loco[k] for k in ('shape_wave_direction', 'shape_wave_phase_rad', 'frequency_hz') if k in loco})
         if eng.bed is not None:
@@ -145,12 +143,10 @@ def observables(loop: 'TickLoop') -> dict:
         kick = next((e for e in scn.schedule if e.kind == 'kick'), None)
         if kick is not None:
             v = kick.args['vertex']
-            hinge = loop.engine.has_hinge
-            observer = v + 1 if v + 1 < len(hinge) and hinge[v + 1] else v - 1
+            observer = v + 1 if v + 1 in hinges else v - 1
             out.update(response_time(tr, kick.t, observer, scn.chain.control_period))
     if scn.analysis == 'kick_recovery':
         kicks = [e.t for e in scn.schedule if e.kind == 'kick']
-        hinges = [i for i, h in enumerate(loop.engine.has_hinge) if h]
         gaps = np.diff([0.0] + kicks + [scn.duration])
         out.update(kick_recovery(tr, kicks, hinges, float(min(scn.run['recovery_window'], gaps.min()))))
     return out
