@@ -2,27 +2,32 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
 import time
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conftest import assert_no_leftovers, oddchain, pid_alive, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
+from oddchain_nodes.dds_profile import fresh_domain_id
 from oddchain_nodes.loadgen import expected, publishes_at, topics
 
 pytestmark = pytest.mark.integration
 N = 4
 
 
-def _start(module: str, *params: str, log) -> subprocess.Popen:
+def _start(module: str, *params: str, log, env: dict | None = None) -> subprocess.Popen:
     cmd = [sys.executable, '-m', module, '--ros-args']
     for p in params:
         cmd += ['-p', p]
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                            env=None if env is None else {**os.environ, **env})
 
 
 def _recorder(tmp_path, out, *extra, log):
@@ -166,3 +171,41 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
     span = lambda c: (c.messages[-1].log_time_ns - c.messages[0].log_time_ns) * 1e-9   # noqa: E731
     assert span(again) == pytest.approx(span(got) / 2, rel=0.15, abs=0.05)
     assert_no_leftovers([rec2.pid])
+
+
+def _listening_ports(domain: int, shm=Path('/dev/shm')) -> dict[str, int]:
+    """Fast DDS SHM ports of ``domain`` that a live process listens on (their ``_el`` lock exists): name -> size."""
+    lo = 7400 + 250 * domain
+    out = {}
+    for f in shm.glob('fastdds_port*_el'):
+        port = f.name[len('fastdds_port'):-3]
+        if port.isdigit() and lo <= int(port) < lo + 250 and (shm / f'fastdds_port{port}').exists():
+            out[port] = (shm / f'fastdds_port{port}').stat().st_size
+    return out
+
+
+def test_recorder_listens_on_a_deep_shared_memory_port(tmp_path):
+    """The recorder's Fast DDS profile takes effect: its SHM listening ports are far larger than a
+    default participant's (65 536 descriptors against Fast DDS's 512), on a domain with no old ports."""
+    domain = fresh_domain_id()
+    env = {'ROS_DOMAIN_ID': str(domain)}
+    sizes = {}
+    with open(tmp_path / 'rec.log', 'w') as log:
+        for who, cmd in (('recorder', [sys.executable, '-m', 'oddchain_nodes.recorder_node', '--ros-args', '-p',
+                                       f'output:={tmp_path / "r.mcap"}', '-p',
+                                       'topics:=[/chain/state=oddchain_msgs/msg/ChainState]']),
+                         ('default', [sys.executable, '-c', 'import rclpy, time; rclpy.init(); '
+                                      'n = rclpy.create_node("plain"); time.sleep(30)'])):
+            p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                                 env={**os.environ, **env})
+            try:
+                wait_for(lambda: len(_listening_ports(domain)) >= 1, 30, what=f'the {who} to listen')
+                sizes[who] = max(_listening_ports(domain).values())
+            finally:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=20)
+                finally:
+                    _kill_if_running(p)
+            wait_for(lambda: not _listening_ports(domain), 20, what=f'the {who} to close its ports')
+    assert sizes['recorder'] > 20 * sizes['default'], sizes

@@ -279,14 +279,15 @@ def bench_recorder(quick: bool) -> dict:
     """The recorder against the N = 22 realtime load and multiples of it, over DDS, until the first loss.
 
     Each step: a load-generator process (loadgen) and the recorder process, launched together;
-    zero loss = every published message is in the file and no sequence gap was seen. Also the MCAP
-    writer alone (no DDS) on the same message mix, to show where the limit is.
+    zero loss = every published message is in the file and no sequence gap was seen; a step holds
+    when it lost nothing and the generator offered >= MIN_OFFERED of the target rate. Two sweeps:
+    best effort (the QoS of a realtime run, the headline) and reliable (a lockstep run's). Also the
+    MCAP writer alone (no DDS) on the same message mix, to show where the limit is.
     """
     import tempfile
     from pathlib import Path
 
     from .core.mcap_io import McapRecorder
-    from .launcher import Launcher, NodeSpec
     from .loadgen import TICK_RATE, expected, publishes_at, topics
     n = 22
     tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-recorder-'))
@@ -309,41 +310,70 @@ def bench_recorder(quick: bool) -> dict:
     (tmp / 'writer.mcap').unlink()
     per_tick = sum(1 for k in range(2) for t in tops if publishes_at(t, k)) / 2
     load_1x = per_tick * TICK_RATE
-    # 2. over DDS, step by step
-    rows = []
+    # 2. over DDS, step by step: the realtime QoS (best effort, as realtime runs record), then reliable
     dur = 1.0 if quick else 3.0
-    for scale in ((1.0, 10.0) if quick else RECORDER_SCALES):
-        out = tmp / f'x{scale:g}.mcap'
-        lg_res, rec_res = tmp / f'lg{scale:g}.json', tmp / f'rec{scale:g}.json'
+    scales = (1.0, 10.0) if quick else RECORDER_SCALES
+    sweeps = {qos: _recorder_sweep(tmp, tops, n, dur, scales, load_1x, reliable=qos == 'reliable')
+              for qos in ('best_effort', 'reliable')}
+    out = {'bench': 'recorder', 'n_vertices': n, 'load_1x_messages_per_s': load_1x, 'duration_s': dur,
+           'writer_only': writer, 'min_offered_fraction': MIN_OFFERED}
+    for qos, rows in sweeps.items():
+        ok = [r for r in rows if r.get('held')]
+        best = max(ok, key=lambda r: r['scale']) if ok else None
+        out[qos] = {'dds': rows, 'max_zero_loss_scale': best['scale'] if best else 0.0,
+                    'max_zero_loss_messages_per_s': best['published_messages_per_s'] if best else 0.0,
+                    'first_miss_scale': next((r['scale'] for r in rows if not r.get('held')), None)}
+    out.update(out['best_effort'])          # the headline: the QoS of a realtime run
+    out['target_scale'] = 10.0
+    if not any('error' in r for rows in sweeps.values() for r in rows):
+        import shutil
+        shutil.rmtree(tmp, ignore_errors=True)     # the logs stay only where a step failed
+    return out
+
+
+#: A step holds only if the generator offered at least this fraction of its target rate.
+MIN_OFFERED = 0.95
+
+
+def _recorder_sweep(tmp, tops: dict, n: int, dur: float, scales, load_1x: float, reliable: bool) -> list[dict]:
+    """Load generator + recorder at each scale until the first step that loses or is not offered."""
+    from .dds_profile import fresh_domain_id
+    from .launcher import Launcher, NodeSpec
+    rows = []
+    flag = 'true' if reliable else 'false'
+    for scale in scales:
+        tag = f'{"rel" if reliable else "be"}{scale:g}'
+        out = tmp / f'{tag}.mcap'
+        lg_res, rec_res = tmp / f'lg-{tag}.json', tmp / f'rec-{tag}.json'
         lg = NodeSpec('/bench/loadgen', [sys.executable, '-m', 'oddchain_nodes.loadgen', '--ros-args',
                                          '-p', f'n_vertices:={n}', '-p', f'scale:={scale}', '-p', f'duration:={dur}',
-                                         '-p', f'result_path:={lg_res}'], main=True)
+                                         '-p', f'reliable:={flag}', '-p', f'result_path:={lg_res}'], main=True)
         rc = NodeSpec('/chain/recorder', [sys.executable, '-m', 'oddchain_nodes.recorder_node', '--ros-args',
-                                          '-p', f'output:={out}', '-p', f'stats_path:={rec_res}',
+                                          '-p', f'output:={out}', '-p', f'stats_path:={rec_res}', '-p', f'reliable:={flag}',
                                           '-p', 'topics:=[' + ','.join(f'{t}={ty}' for t, ty in tops.items()) + ']'])
+        # A closed experiment: its own domain, on ports no earlier (killed) process left behind.
+        domain = fresh_domain_id()
+        lg.env['ROS_DOMAIN_ID'] = rc.env['ROS_DOMAIN_ID'] = str(domain)
         code = Launcher([lg, rc], tmp / 'logs', say=lambda s: None).run(timeout=dur * 4 + 60)
         if code != 0 or not lg_res.is_file() or not rec_res.is_file():
             rows.append({'scale': scale, 'error': f'launch failed (exit {code}); logs in {tmp / "logs"}'})
             break
         a, b = json.loads(lg_res.read_text()), json.loads(rec_res.read_text())
         missing = a['messages'] - b['messages']
-        row = {'scale': scale, 'target_messages_per_s': load_1x * scale, 'published_messages_per_s': a['messages_per_s'],
+        target = load_1x * scale
+        row = {'scale': scale, 'qos': 'reliable' if reliable else 'best_effort', 'domain_id': domain,
+               'target_messages_per_s': target,
+               'published_messages_per_s': a['messages_per_s'], 'offered_fraction': a['messages_per_s'] / target,
                'published': a['messages'], 'recorded': b['messages'], 'lost_sequence_gaps': b['lost'],
                'missing': missing, 'zero_loss': missing == 0 and b['lost'] == 0,
                'mb_per_s': b['bytes'] / a['wall_s'] / 1e6, 'file_mb': out.stat().st_size / 1e6,
                'message_mb': b['bytes'] / 1e6}
+        row['held'] = row['zero_loss'] and row['offered_fraction'] >= MIN_OFFERED
         rows.append(row)
         out.unlink()
-        if not row['zero_loss']:
+        if not row['held']:
             break
-    ok = [r for r in rows if r.get('zero_loss')]
-    best = max(ok, key=lambda r: r['scale']) if ok else None
-    return {'bench': 'recorder', 'n_vertices': n, 'load_1x_messages_per_s': load_1x, 'duration_s': dur,
-            'writer_only': writer, 'dds': rows,
-            'max_zero_loss_scale': best['scale'] if best else 0.0,
-            'max_zero_loss_messages_per_s': best['published_messages_per_s'] if best else 0.0,
-            'first_loss_scale': next((r['scale'] for r in rows if not r.get('zero_loss')), None),
-            'target_scale': 10.0}
+    return rows
 
 
 #: The HoughCircles baseline's parameters: the most accurate of the settings we tried on these
@@ -426,17 +456,25 @@ def _print(res: dict) -> None:
               f'(encoders, angles, torques, state at 100 Hz; markers at 50 fps), {res["duration_s"]:g} s per step')
         print(f'MCAP writer alone (zstd, no DDS): {w["messages_per_s"]:.0f} msg/s, {w["mb_per_s"]:.1f} MB/s '
               f'= {w["messages_per_s"] / res["load_1x_messages_per_s"]:.0f}x the load')
-        print(f'{"load":>6} {"target msg/s":>13} {"sent msg/s":>11} {"recorded":>9} {"gaps":>6} {"missing":>8} '
-              f'{"MB/s":>6} {"file/msg MB":>12}  zero loss')
-        for r in res['dds']:
-            if 'error' in r:
-                print(f'{r["scale"]:>5g}x  {r["error"]}')
-                continue
-            print(f'{r["scale"]:>5g}x {r["target_messages_per_s"]:>13.0f} {r["published_messages_per_s"]:>11.0f} '
-                  f'{r["recorded"]:>9} {r["lost_sequence_gaps"]:>6} {r["missing"]:>8} {r["mb_per_s"]:>6.2f} '
-                  f'{r["file_mb"]:>5.2f}/{r["message_mb"]:<6.2f}  {"yes" if r["zero_loss"] else "NO"}')
-        print(f'max load with zero loss: {res["max_zero_loss_scale"]:g}x ({res["max_zero_loss_messages_per_s"]:.0f} '
-              f'msg/s); first loss at {res["first_loss_scale"]}x; target: zero loss at 10x')
+        for qos, label in (('best_effort', 'best effort (the QoS a realtime run records with)'),
+                           ('reliable', 'reliable (the QoS a lockstep run records with)')):
+            sw = res[qos]
+            print(f'{label}:')
+            print(f'{"load":>6} {"target msg/s":>13} {"sent msg/s":>11} {"offered":>8} {"recorded":>9} {"gaps":>6} '
+                  f'{"missing":>8} {"MB/s":>6} {"file/msg MB":>12}  held')
+            for r in sw['dds']:
+                if 'error' in r:
+                    print(f'{r["scale"]:>5g}x  {r["error"]}')
+                    continue
+                held = 'yes' if r['held'] else ('NO (loss)' if not r['zero_loss'] else 'NO (not offered)')
+                print(f'{r["scale"]:>5g}x {r["target_messages_per_s"]:>13.0f} {r["published_messages_per_s"]:>11.0f} '
+                      f'{100 * r["offered_fraction"]:>7.0f}% {r["recorded"]:>9} {r["lost_sequence_gaps"]:>6} '
+                      f'{r["missing"]:>8} {r["mb_per_s"]:>6.2f} {r["file_mb"]:>5.2f}/{r["message_mb"]:<6.2f}  {held}')
+            print(f'  max load held (zero loss, >= {100 * res["min_offered_fraction"]:.0f}% of the target offered): '
+                  f'{sw["max_zero_loss_scale"]:g}x ({sw["max_zero_loss_messages_per_s"]:.0f} msg/s); '
+                  + (f'first miss at {sw["first_miss_scale"]:g}x' if sw['first_miss_scale'] is not None
+                     else f'no miss up to {sw["dds"][-1]["scale"]:g}x, the largest step'))
+        print('target: zero loss at 10x (realtime QoS)')
         return
     if res['bench'] == 'physics':
         print(f'bench physics ({res["scenario"]}, zero-order hold 10 ms, same rtol)')

@@ -9,6 +9,11 @@ Messages are serialized before the clock starts (rclpy ``publish`` of bytes), so
 can reach high rates; above ``ring_ticks`` ticks the serialized ticks are reused cyclically. It
 waits until every topic has a subscriber, publishes, and writes ``result_path`` (JSON: published
 per topic, achieved rate, wall time) before exiting.
+
+QoS: ``reliable`` (default true: keep last ``depth``, as a lockstep run's topics) or best effort (a
+realtime run's). One process sends what the 24 publishing processes of an N = 22 run send (bridge,
+22 vertices, tracker), so on one host it gets their 24 default shared-memory segments
+(``dds_profile``); with one, a best-effort sender at 10x the load runs out of buffers.
 """
 from __future__ import annotations
 
@@ -23,11 +28,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 
 from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand, TrackedMarkers, VertexAngle
+from oddchain_nodes.dds_profile import DEFAULT_SEGMENT_BYTES, use_profile
 from oddchain_nodes.node_main import run_node, wait_for_subscribers
 from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
 
 MARKER_TOPIC = '/chain/markers'
 TICK_RATE = 100.0
+#: Shared-memory segments the generator gets: one per publishing process of an N = 22 run.
+PUBLISHING_PROCESSES = 24
 
 
 def topics(n: int) -> dict[str, str]:
@@ -99,8 +107,10 @@ class LoadGen(Node):
         self.ring = int(self.declare_parameter('ring_ticks', 400).value)
         self.result_path = self.declare_parameter('result_path', '').value
         self.wait_s = float(self.declare_parameter('wait_subscribers_s', 20.0).value)
+        reliable = bool(self.declare_parameter('reliable', True).value)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(self.declare_parameter('depth', 1000).value),
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
         from oddchain_nodes.recorder_node import msg_class
         self.topics = topics(self.n)
         self.pubs = {t: self.create_publisher(msg_class(ty), t, qos) for t, ty in self.topics.items()}
@@ -141,6 +151,7 @@ class LoadGen(Node):
 
 
 def main(args=None) -> None:
+    use_profile(segment_bytes=PUBLISHING_PROCESSES * DEFAULT_SEGMENT_BYTES)
     run_node(LoadGen, body=lambda n: n.run(), args=args)
 
 

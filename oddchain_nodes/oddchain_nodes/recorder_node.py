@@ -13,7 +13,11 @@ its subscriptions and, for each ready one, takes every queued message in a tight
   appears on the graph (tracked markers, camera calibration, parameter events; camera images too
   with ``record_images``).
 * QoS: reliable, keep last ``depth`` (deep, to ride out bursts) where every publisher offers
-  reliable; best effort otherwise (best-effort publishers, as the realtime control loop's).
+  reliable and ``reliable`` is true (a lockstep run); best effort otherwise (a realtime run, whose
+  control loop is best effort: the writers then spend nothing on the recorder's acknowledgements).
+* Transport (``dds_profile``): on one host a deep shared-memory listening port (65 536 descriptors,
+  ``ODDCHAIN_RECORDER_PORT_QUEUE``), so a best-effort recorder a moment late loses nothing; readers
+  without data sharing. ``bench recorder``: zero loss at 10x the N = 22 realtime load.
 * Loss: per topic and publisher, gaps in the publication sequence numbers (``lost``); messages a
   publisher sent before its first one reached us are counted apart (``before_first``).
 * SIGINT / SIGTERM: stop taking new topics, drain what is queued for ``drain_s``, write the stats
@@ -22,12 +26,10 @@ its subscriptions and, for each ready one, takes every queued message in a tight
 """
 from __future__ import annotations
 
-import atexit
 import importlib
 import json
 import os
 import signal
-import tempfile
 import time
 from contextlib import ExitStack
 from pathlib import Path
@@ -40,6 +42,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
+from oddchain_nodes.dds_profile import use_profile
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.topics import STATE_TOPIC
 
@@ -199,27 +202,23 @@ class RecorderNode(Node):
         return stats
 
 
-#: Fast DDS profile of the recorder's readers: no data sharing. With data sharing a reader reads
-#: from the *writer's* pool, whose depth is the writer's (1 in the realtime control loop), so a
-#: recorder a moment late loses samples; without it every sample is copied into the reader's own
-#: deep history. Measured (N = 22 load at 10x): 12 387 samples lost with data sharing, 338 without.
-READER_PROFILE = '''<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <data_reader profile_name="oddchain_recorder_reader" is_default_profile="true">
-    <qos><data_sharing><kind>OFF</kind></data_sharing></qos>
-  </data_reader>
-</profiles>
-'''
+#: The recorder's DDS profile (``dds_profile``): no data sharing for its readers. With data sharing a
+#: reader reads from the *writer's* pool, whose depth is the writer's (1 in the realtime control
+#: loop), so a recorder a moment late loses samples; without it every sample is copied into the
+#: reader's own deep history. Measured (N = 22 load at 10x): 12 387 samples lost with data sharing,
+#: 338 without. On one host also a deep SHM listening port: ``ODDCHAIN_RECORDER_PORT_QUEUE``
+#: descriptors (default 65 536, about 1 s of the N = 22 load at 10x; Fast DDS's default is 512).
+PORT_QUEUE_DEFAULT = 65536
 
 
 def _use_reader_profile() -> None:
-    if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
-        return
-    fd, path = tempfile.mkstemp(prefix='oddchain-recorder-', suffix='.xml')
-    with os.fdopen(fd, 'w') as fh:
-        fh.write(READER_PROFILE)
-    os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
-    atexit.register(lambda: os.path.exists(path) and os.unlink(path))
+    raw = os.environ.get('ODDCHAIN_RECORDER_PORT_QUEUE', '') or str(PORT_QUEUE_DEFAULT)
+    try:
+        queue = int(raw)
+    except ValueError:
+        raise SystemExit(f'ODDCHAIN_RECORDER_PORT_QUEUE = {raw!r} is not allowed: an integer >= 0 '
+                         '(0: Fast DDS default)') from None
+    use_profile(port_queue_capacity=queue, reader_data_sharing=False)
 
 
 def main(args=None) -> None:

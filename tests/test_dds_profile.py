@@ -1,0 +1,56 @@
+"""The Fast DDS profiles of the recorder and the load generator (pure: no DDS started)."""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from oddchain_nodes.dds_profile import fresh_domain_id, profile_xml, single_host
+
+NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+
+
+def test_single_host_profile_sizes_shm_and_keeps_udp_on_loopback():
+    root = ET.fromstring(profile_xml(port_queue_capacity=65536, reader_data_sharing=False))
+    shm, udp = root.iter(f'{NS}transport_descriptor')
+    assert shm.findtext(f'{NS}type') == 'SHM' and shm.findtext(f'{NS}port_queue_capacity') == '65536'
+    assert shm.find(f'{NS}segment_size') is None                  # 0: Fast DDS's own default
+    assert udp.findtext(f'{NS}type') == 'UDPv4'
+    assert [i.get('name') for i in udp.iter(f'{NS}interface')] == ['127.0.0.1']
+    part = root.find(f'{NS}participant')
+    assert part.get('is_default_profile') == 'true'
+    assert part.findtext(f'{NS}rtps/{NS}useBuiltinTransports') == 'false'
+    assert root.find(f'{NS}data_reader').findtext(f'.//{NS}kind') == 'OFF'
+
+
+def test_without_transports_only_the_reader_settings_remain():
+    root = ET.fromstring(profile_xml(port_queue_capacity=65536, reader_data_sharing=False, transports=False))
+    assert root.find(f'{NS}transport_descriptors') is None and root.find(f'{NS}participant') is None
+    assert root.find(f'{NS}data_reader') is not None
+    assert ET.fromstring(profile_xml()).find(f'{NS}participant') is None      # nothing asked: Fast DDS defaults
+
+
+def test_negative_sizes_are_refused_by_name():
+    with pytest.raises(ValueError, match='port_queue_capacity = -1'):
+        profile_xml(port_queue_capacity=-1)
+
+
+def test_single_host_only_with_localhost_discovery_and_builtin_transports(monkeypatch):
+    for k in ('FASTDDS_BUILTIN_TRANSPORTS', 'ROS_STATIC_PEERS'):
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    assert single_host()
+    monkeypatch.setenv('ROS_STATIC_PEERS', '10.0.0.2')             # a multi-host run
+    assert not single_host()
+    monkeypatch.delenv('ROS_STATIC_PEERS')
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    assert not single_host()
+
+
+def test_fresh_domain_skips_domains_with_ports_in_use_or_left_behind(tmp_path):
+    for port in (7400 + 250 * 160 + 11, 7400 + 250 * 161 + 249):   # domains 160 and 161 have ports
+        (tmp_path / f'fastdds_port{port}').write_bytes(b'')
+    (tmp_path / 'fastdds_0123456789abcdef').write_bytes(b'')        # a segment: not a port
+    assert fresh_domain_id(160, 170, shm_dir=tmp_path) == 162
+    with pytest.raises(RuntimeError, match='no ROS domain in 160..161'):
+        fresh_domain_id(160, 161, shm_dir=tmp_path)
