@@ -295,8 +295,9 @@ def test_compiled_kernels_match_numpy_reference(case):
 @pytest.mark.parametrize('params', [_inertial(), truss(ko=0.3 * B, substrate_friction=0.0),
                                     truss(ko=0.0, substrate_friction=0.05, follower_force=0.02,
                                           left_end='pinned', right_end='pinned', clamp_anchor=False),
-                                    _inertial(follower_force=-0.05)],
-                         ids=['inertial', 'overdamped', 'follower overdamped', 'follower inertial'])
+                                    _inertial(follower_force=-0.05),
+                                    _inertial(slide_end='right', slide_friction=0.05, stick_velocity=1e-4)],
+                         ids=['inertial', 'overdamped', 'follower overdamped', 'follower inertial', 'rail friction'])
 def test_analytic_jacobian_matches_finite_differences(params):
     eng = ChainEngine(params, backend='numpy')
     eng.kick(1, 'displacement', 0.0, 1e-3)
@@ -428,3 +429,37 @@ def test_granular_bed_parameters_are_checked():
         ChainParams(**dict(base, bed_substeps=1)).validate()
     with pytest.raises(ParameterError, match='bead_radius'):
         ChainParams(**dict(base, bead_radius=-1.0)).validate()
+
+
+def _rail_travel(push: float, slide_friction: float) -> float:
+    """How far [m] a sliding clamp travels in 0.5 s under a constant push along its rail."""
+    p = _inertial(n=4, left_end='free', slide_end='right', slide_friction=slide_friction, stick_velocity=1e-5,
+                  strain=0.0, ko=0.0)
+    eng = ChainEngine(p)
+    clamp = [eng.vertex_node[-2], eng.vertex_node[-1]]
+    start = eng.positions()[-1, 0]
+    for _ in range(50):
+        eng.f_ext[:] = 0.0
+        for i in clamp:
+            eng.f_ext[2 * i] = push / len(clamp)
+        eng.step(np.zeros(p.n_vertices))
+    return float(eng.positions()[-1, 0] - start)
+
+
+def test_rail_friction_holds_the_clamp_below_its_force_and_lets_it_slide_above():
+    assert ChainEngine(_inertial(slide_end='right', slide_friction=0.1)).backend == 'numpy'
+    free = _rail_travel(0.05, 0.0)
+    held = _rail_travel(0.05, 0.1)            # push below the friction force: sticks
+    sliding = _rail_travel(0.3, 0.1)          # 0.2 N net: slides
+    assert free > 5e-3
+    assert abs(held) < 1e-3 * free
+    assert sliding > 0.5 * _rail_travel(0.2, 0.0)
+
+
+@pytest.mark.parametrize('kw, field', [(dict(slide_friction=0.1), 'slide_friction'),
+                                       (dict(slide_end='right', slide_friction=-0.1), 'slide_friction'),
+                                       (dict(slide_end='right', slide_friction=0.1, mass=0.0,
+                                             substrate_friction=0.1), 'slide_friction')])
+def test_rail_friction_is_refused_without_a_slide_negative_or_overdamped(kw, field):
+    with pytest.raises(ParameterError, match=field):
+        _inertial(**kw).validate()

@@ -150,11 +150,25 @@ def phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[float, float]:
     return float(k / (len(a) * dt)), float(np.angle(fb[k] / fa[k])) if fa[k] != 0 else 0.0
 
 
+def _cycle_averaged(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """x averaged over one period of its dominant oscillation (moving average), with the times of the
+    averages; unchanged where the period leaves fewer than a quarter of the samples to fit."""
+    f = dominant_frequency(x - np.polyval(np.polyfit(t, x, 1), t), dt)
+    n = int(round(1.0 / (f * dt))) if f > 0 else 0
+    if n < 2 or n > 0.75 * len(x):
+        return t, x
+    c = np.cumsum(np.concatenate(([0.0], x)))
+    avg = (c[n:] - c[:-n]) / n
+    return t[n - 1:] - 0.5 * (n - 1) * dt, avg
+
+
 def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices: list[int]) -> dict:
     """Locomotion over the analysed window (crawler, walker; paper Fig. 4).
 
     velocity: slope of a linear fit of the centre of mass along ``axis`` (unit vector) [m/s], and in
-    body lengths (N - 1 arms) per second; shape-wave direction: the phase of the transverse motion of
+    body lengths (N - 1 arms) per second; the centre of mass is first averaged over one period of
+    its own dominant frequency (a moving average), so that a slow back-and-forth stroke with a
+    fraction of a cycle in the window does not pass for net motion; shape-wave direction: the phase of the transverse motion of
     the last free vertex relative to the first, +1 when the wave runs toward vertex N-1 (the last lags);
     airborne fraction: time with no vertex in contact (below the ground line) and the gait it implies;
     frequency: dominant frequency of the first free vertex's angle.
@@ -167,7 +181,7 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
         return out
     dt = float(np.median(np.diff(t)))
     com = tr.positions[w].mean(axis=1) @ axis
-    v = float(np.polyfit(t, com, 1)[0])
+    v = float(np.polyfit(*_cycle_averaged(t, com, dt), 1)[0])
     body = float(np.sum(np.linalg.norm(np.diff(tr.positions[0], axis=0), axis=1)))
     out.update({'velocity_m_s': v, 'velocity_bl_s': v / body if body > 0 else 0.0,
                 'displacement_m': float(com[-1] - com[0])})

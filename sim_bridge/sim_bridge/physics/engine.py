@@ -157,6 +157,8 @@ class ChainEngine:
                 cols.append(e)
         self.P = np.array(cols).T if cols else np.zeros((2 * n, 0))
         self.nq = self.P.shape[1]
+        # The sliding clamp's coordinate (its translation along the rail), for rail friction.
+        self._slide_col = len(cols) - 1 if params.slide_end else -1
         self.free_nodes = np.flatnonzero(~fixed)
 
         # ------------------------------------------------------------ initial configuration
@@ -210,11 +212,11 @@ class ChainEngine:
             return 'numpy'
         nnz = np.count_nonzero(self.P, axis=1)
         rows_ok = bool(np.all(nnz <= 1)) and self.nq > 0
-        if self._law is not None or not rows_ok or self.p.follower_force:
+        if self._law is not None or not rows_ok or self.p.follower_force or self.p.slide_friction:
             if want == 'numba':
                 raise ValueError('backend = numba is not allowed here: it needs zero-order-hold torques '
-                                 '(no continuous motor law), no follower forces, and clamps, braces or '
-                                 'slides only')
+                                 '(no continuous motor law), no follower forces, no rail friction, and '
+                                 'clamps, braces or slides only')
             return 'numpy'
         try:
             from . import kernels
@@ -551,12 +553,20 @@ class ChainEngine:
             v = P @ u
             f, D, K, fdv = self._assemble(x, v, want_jac)
             rhs_u = P.T @ (f - D @ v)
+            rail_dv = 0.0
+            if self.p.slide_friction:       # Coulomb friction of the clamp on its rail, on its coordinate
+                s_col, vs = self._slide_col, self.p.stick_velocity
+                th = math.tanh(u[s_col] / vs)
+                rhs_u[s_col] -= self.p.slide_friction * th
+                rail_dv = self.p.slide_friction / vs * (1 - th * th)
             minv = 1.0 / np.diag(self.mass_q)
             F = np.concatenate((u, minv * rhs_u))
             if not want_jac:
                 return F, None
             Kq = P.T @ (K + self._damping_jacobian(v)) @ P
             Dq = P.T @ ((D + np.diag(fdv)) @ P)
+            if rail_dv:
+                Dq[self._slide_col, self._slide_col] += rail_dv
             nq = self.nq
             A = np.zeros((2 * nq, 2 * nq))
             A[:nq, nq:] = np.eye(nq)

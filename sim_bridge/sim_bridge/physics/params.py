@@ -80,6 +80,9 @@ class ChainParams:
     brace: bool = False                       # fixed vertices move together as one rigid brace (crawler)
     slide_end: str = ''                       # '' | left | right: that end's clamp slides along slide_direction
     slide_direction: tuple[float, float] = (1.0, 0.0)
+    # Coulomb friction of the sliding clamp on its rail [N]: -slide_friction tanh(v / stick_velocity)
+    # along the rail (inertial runs). 0 = a frictionless rail.
+    slide_friction: float = 0.0
     chain_direction: tuple[float, float] = (1.0, 0.0)  # direction from vertex 0 to vertex N-1 at rest
     tilt: float = 0.0                         # [rad] rotates chain_direction counter-clockwise (walker tilt phi)
     # A chain with one free end standing on the ground (walker, digger): the ground line is placed so
@@ -171,6 +174,7 @@ class ChainParams:
             _check(name, v, v > 0, 'must be > 0')
         _check('rtol', self.rtol, self.rtol <= 1e-2, 'must be in (0, 1e-2]')
         for name in ('mass', 'bond_stiffness', 'bond_damping', 'substrate_friction', 'gravity', 'contact_stiffness',
+                     'slide_friction',
                      'friction_coefficient'):
             v = _finite(name, getattr(self, name))
             _check(name, v, v >= 0, 'must be >= 0')
@@ -192,6 +196,9 @@ class ChainParams:
         if self.slide_end:
             end = self.left_end if self.slide_end == 'left' else self.right_end
             _check('slide_end', self.slide_end, end != 'free', 'the sliding end must be pinned or clamped')
+        if self.slide_friction:
+            _check('slide_friction', self.slide_friction, bool(self.slide_end), 'needs slide_end (a sliding clamp)')
+            _check('slide_friction', self.slide_friction, self.mass > 0, 'needs mass > 0 (inertial dynamics)')
         for name in ('gravity_direction', 'slide_direction', 'chain_direction'):
             vec = getattr(self, name)
             _check(name, vec, len(vec) == 2 and all(math.isfinite(float(c)) for c in vec)
