@@ -13,7 +13,9 @@ How the pieces fit
   tau_a = B_a dtheta_a + Gamma_a dtheta_dot_a + tau_motor_a. The Gamma term is assembled as the
   damping matrix G^T Gamma G (G = d theta / d x), so that the overdamped limit reads
   (beta I + G^T Gamma G) x' = F_rest (DESIGN.md); plus gravity m g_eff, ground contact (one-sided
-  penalty normal force, friction mu N tanh(v/v_stick)) and circular obstacles.
+  penalty normal force, friction mu N tanh(v/v_stick)), circular obstacles and the friction of a
+  sliding clamp on its rail (``slide_friction`` F_s: -F_s tanh(u/v_stick) on the rail coordinate u;
+  inertial runs, this reference path only).
 * **Constraints.** Positions are x = P q + c: free nodes own two generalised coordinates, fixed nodes
   none (their position c is prescribed: clamps, compression), and a rigid group of fixed nodes
   (a brace, or a clamp on a rail) shares translation coordinates along given directions.
