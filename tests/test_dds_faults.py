@@ -149,3 +149,42 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     assert ends[k] - starts[k] >= 1 and ends[k] <= 900, runs
     assert np.count_nonzero(tq[ends[k]:, 2]) >= 0.9 * (len(tq) - ends[k]), runs
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
+
+
+CRASHY = """
+import os, signal, sys, time
+marker, crashes = sys.argv[1], int(sys.argv[2])
+done = open(marker).read().count('x') if os.path.exists(marker) else 0
+if done < crashes:                      # crash before rclpy, as Fast DDS's type-lookup thread did
+    with open(marker, 'a') as fh:
+        fh.write('x')
+    os.kill(os.getpid(), signal.SIGSEGV)
+import rclpy
+rclpy.init()
+node = rclpy.create_node('crashy')
+try:
+    while True:
+        time.sleep(0.05)
+except KeyboardInterrupt:
+    pass
+"""
+BOSS = """
+import time, rclpy
+rclpy.init()
+node = rclpy.create_node('boss')
+time.sleep(4.0)
+"""
+
+
+@pytest.mark.parametrize('crashes, code', [(1, 0), (2, 3)])
+def test_a_node_that_crashes_at_start_up_is_started_once_more(tmp_path, crashes, code):
+    from oddchain_nodes.launcher import Launcher
+    specs = [NodeSpec('/crashy', [sys.executable, '-c', CRASHY, str(tmp_path / 'marker'), str(crashes)]),
+             NodeSpec('/boss', [sys.executable, '-c', BOSS], main=True)]
+    launcher = Launcher(specs, tmp_path / 'logs', say=lambda s: None)
+    assert launcher.run(timeout=60) == code
+    assert launcher.events[0] == 'restarted /crashy at start-up (signal SIGSEGV)', launcher.events
+    assert (tmp_path / 'marker').read_text() == 'x' * crashes
+    if code:                              # the second crash stops the launch and names the node
+        assert launcher.failed_node == '/crashy'
+    assert_no_leftovers(launcher.pids().values())

@@ -12,6 +12,13 @@
 * ``ready`` can lag: a second launch from the same process has been seen to find its nodes on the
   graph only ~3 s after they were up (a fresh observer participant each launch). Whoever needs to
   act at a point of the run should watch the run itself (e.g. the bridge's "tick loop started").
+* A node killed by a signal (SIGSEGV, SIGABRT, ...) *before the launch is ready* is started once
+  more, noted in ``events`` ("restarted ... at start-up"). Fast DDS 3.2 has been seen to segfault in
+  its type-lookup thread while 23 processes discover each other on two cores (dmesg:
+  ``dds.tls.replies ... segfault at 0``, about once in a few hundred start-ups). Until then the
+  bridge is normally still waiting for every vertex before tick 0 (ready can lag, see below), so
+  the restart leaves the run as it was. A second crash, a crash after ready, or an exit with an
+  error code still stops the launch.
 * A node marked ``main`` ends the run when it exits with code 0 (the bridge, when its scenario is
   done): the others are stopped and the launch succeeds.
 """
@@ -61,6 +68,7 @@ class _Proc:
     log: Path
     respawns: int = 0
     reported: bool = False
+    startup_restarts: int = 0
 
 
 class Launcher:
@@ -156,6 +164,12 @@ class Launcher:
                 continue
             if pr.spec.main and rc == 0:      # finished its job (maybe before the graph poll saw everyone)
                 return name
+            if rc < 0 and self.ready_time is None and self._signal is None and pr.startup_restarts == 0:
+                self.events.append(f'restarted {name} at start-up ({_describe(rc)})')
+                self.say(f'[launcher] {name} died with {_describe(rc)} before the launch was ready; '
+                         f'starting it once more (log: {pr.log})')
+                self._start(pr.spec, pr.respawns).startup_restarts = 1
+                continue
             if pr.spec.respawn and self._signal is None:
                 self.events.append(f'respawned {name} (exit {rc})')
                 self.say(f'[launcher] {name} exited with {_describe(rc)}; respawning')
