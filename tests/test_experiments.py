@@ -29,7 +29,8 @@ MIRROR_TOL = 0.05              # |v(+kick) + v(-kick)| / |v| at phi = 0 (mirror 
 
 def _dds(name: str, n_processes: int, **overrides: str) -> dict:
     out = run_dds(load(name, overrides), overrides, clock='lockstep', say=lambda s: None)
-    assert out['launcher_exit_code'] == 0 and out['tick_timeouts'] == 0, out
+    assert out['launcher_exit_code'] == 0 and out['tick_timeouts'] == 0, \
+        {k: out.get(k) for k in ('launcher_exit_code', 'error', 'failed_node', 'launcher_events', 'tick_timeouts')}
     assert out['processes'] == n_processes
     assert 'error' not in out, out['error']
     assert_no_leftovers(out['pids'].values())
