@@ -131,7 +131,8 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
     assert r.returncode == 0, r.stderr
     run = json.loads(r.stdout)
     rec = run['recording']
-    assert rec['lost'] == 0 and rec['missing_vs_ticks'] == 0 and rec['bridge_ticks'] == run['ticks'] == 200
+    assert rec['lost'] == 0 and rec['missing_vs_ticks'] == 0 and rec['bridge_ticks'] == run['ticks'] == 200, \
+        {k: rec.get(k) for k in ('lost', 'missing_vs_ticks', 'missing_by_topic', 'bridge_ticks')}
     got = read_recording(first)
     counts = got.counts()
     for topic in ['/chain/state', '/clock'] + [f'/chain/v{i:02d}/{k}' for i in range(4)

@@ -8,8 +8,9 @@ Why no executor: an rclpy executor costs tens of microseconds per callback, whic
 recorder at a few thousand messages per second. The recorder instead waits on one wait set of all
 its subscriptions and, for each ready one, takes every queued message in a tight loop.
 
-* Topics: ``topics`` (``/topic=pkg/msg/Type``) are subscribed at start, so the bridge can wait for
-  the recorder before tick 0; with ``discover`` every new topic under ``prefixes`` is added as it
+* Topics: ``topics`` (``/topic=pkg/msg/Type``) are subscribed at start; once each has matched a
+  publisher the recorder publishes one latched message on ``/oddchain/recorder_ready``, which a
+  bridge with ``wait_for_recorder`` waits for before tick 0; with ``discover`` every new topic under ``prefixes`` is added as it
   appears on the graph (tracked markers, camera calibration, parameter events; camera images too
   with ``record_images``).
 * QoS: reliable, keep last ``depth`` (deep, to ride out bursts) where every publisher offers
@@ -44,7 +45,7 @@ from rclpy.signals import SignalHandlerOptions
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import use_profile
 from oddchain_nodes.node_main import use_rt_priority
-from sim_bridge.topics import STATE_TOPIC
+from sim_bridge.topics import RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
 
 DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
 IMAGE_PREFIX = '/camera/image'
@@ -90,6 +91,14 @@ class RecorderNode(Node):
                 topic, _, type_name = item.partition('=')
                 self.add_topic(topic, type_name, reliable=self.reliable)
         self._last_discover = 0.0
+        # Ready: every topic given at start has matched a publisher (their matched counts, not the
+        # graph: a reader listed on the graph can still miss a writer's first samples, and one
+        # vertex's topics were once not matched for the whole of a 2 s run).
+        from std_msgs.msg import Empty
+        self._ready_msg = Empty()
+        self._ready_pub = self.create_publisher(Empty, RECORDER_READY_TOPIC, latched_qos())
+        self._given = [t for t in self.subs]
+        self.ready = False
 
     def add_topic(self, topic: str, type_name: str, reliable: bool) -> None:
         if topic in self.subs:
@@ -161,6 +170,8 @@ class RecorderNode(Node):
                     if got and self.batch_s > 0:
                         time.sleep(self.batch_s)               # let queues fill: fewer wait-set rounds
                     self.rec.poll()
+                    if not self.ready:
+                        self._check_ready()
                     now = time.monotonic()
                     if self.stopping:
                         if drain_until is None:
@@ -171,6 +182,12 @@ class RecorderNode(Node):
                     if self.discover and now - self._last_discover > 0.5:
                         self._last_discover = now
                         rebuild = self.discover_topics()
+
+    def _check_ready(self) -> None:
+        if all(self.subs[t].get_publisher_count() >= 1 for t in self._given):
+            self.ready = True
+            self._ready_pub.publish(self._ready_msg)
+            self.get_logger().info(f'ready: {len(self._given)} topics matched')
 
     def bridge_ticks(self) -> int | None:
         """Ticks the bridge completed, from the last recorded ChainState (the only decode we do)."""

@@ -46,8 +46,8 @@ from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import SimulationDiverged
 from sim_bridge.stamps import seconds, time_msg
-from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, STATE_TOPIC, angle_topic, control_qos, encoder_topic,
-                               state_qos, torque_topic, vertex_name)
+from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, STATE_TOPIC, angle_topic, control_qos,
+                               encoder_topic, latched_qos, state_qos, torque_topic, vertex_name)
 
 
 class BridgeNode(Node):
@@ -89,6 +89,11 @@ class BridgeNode(Node):
                             for i in range(self.n)}
         self._state_pub = self.create_publisher(ChainState, STATE_TOPIC, state_qos())
         self._clock_pub = self.create_publisher(Clock, '/clock', state_qos())
+        self._recorder_ready = not self.wait_for_recorder
+        if self.wait_for_recorder:
+            from std_msgs.msg import Empty
+            self._ready_sub = self.create_subscription(Empty, RECORDER_READY_TOPIC, self._on_recorder_ready,
+                                                       latched_qos())
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
         # Scheduled changes of the controller (ko, tau_max, digital_stiffness) go to every vertex
         # through its parameter service, before the tick they belong to starts.
@@ -205,11 +210,14 @@ class BridgeNode(Node):
         self._clock_pub.publish(Clock(clock=time_msg(eng.t)))
 
     # ------------------------------------------------------------ run
+    def _on_recorder_ready(self, _msg) -> None:
+        self._recorder_ready = True
+
     def wait_for_graph(self, executor) -> bool:
         """Wait until every vertex's topics are matched, so no tick-0 message is lost.
 
-        The bridge's own links (its encoder writers, its torque readers) are checked by their matched
-        counts: the graph can list an endpoint before the writer and the reader have matched, and a
+        The bridge's own links (its encoder, state and clock writers, its torque readers) are checked
+        by their matched counts: the graph can list an endpoint before the writer and the reader have matched, and a
         reading sent then is lost (a 23-process start on 2 cores lost tick 0 that way). The links
         between other processes (angles, recorder, camera) can only be seen on the graph."""
         deadline = time.monotonic() + self.start_timeout
@@ -219,7 +227,9 @@ class BridgeNode(Node):
             ok = all(self._enc_pub[i].get_subscription_count() >= 1 + extra for i in self.hinged)
             ok = ok and all(self._torque_sub[i].get_publisher_count() >= 1 for i in self.enabled)
             ok = ok and all(self.count_subscribers(torque_topic(i)) >= 1 + extra for i in self.enabled)
-            ok = ok and self.count_subscribers(STATE_TOPIC) >= extra + self.state_listeners and self.count_subscribers('/clock') >= extra
+            ok = ok and self._state_pub.get_subscription_count() >= extra + self.state_listeners
+            ok = ok and self._clock_pub.get_subscription_count() >= extra
+            ok = ok and self._recorder_ready        # every topic the recorder was given has matched
             if self.wait_for_camera:
                 ok = ok and self.count_publishers('/camera/image_raw') >= 1
                 ok = ok and self.count_subscribers('/camera/image_raw') >= 1

@@ -31,6 +31,9 @@ def torque_topic(i: int) -> str:
 
 
 STATE_TOPIC = f'{NAMESPACE}/state'
+#: The recorder says here (std_msgs/Empty, latched) that every topic it was given has matched a
+#: publisher; a bridge with wait_for_recorder holds tick 0 until then. Outside the recorded prefixes.
+RECORDER_READY_TOPIC = '/oddchain/recorder_ready'
 KICK_SERVICE = f'{NAMESPACE}/kick'
 
 
@@ -45,3 +48,9 @@ def control_qos(clock: str) -> QoSProfile:
 def state_qos() -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos() -> QoSProfile:
+    """Reliable, transient local, depth 1: a late subscriber still gets the one message."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
