@@ -22,7 +22,7 @@ PY = sys.executable
 
 
 def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
-                 netns: Optional[dict[int, str]] = None, spin: str = 'waitset') -> list[NodeSpec]:
+                 netns: Optional[dict[int, str]] = None, spin: str = 'waitset', recorders: int = 0) -> list[NodeSpec]:
     hinged_idx, _ = _vertex_roles(scn)
     p = scn.chain
     hinged = [i in hinged_idx for i in range(p.n_vertices)]
@@ -33,7 +33,7 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
         args = {'index': i, 'n_vertices': p.n_vertices, 'ko': float(p.ko), 'tau_max': float(p.tau_max),
                 'digital_stiffness': float(p.digital_stiffness), 'enabled': enabled, 'has_hinge': hinged[i],
                 'control_rate': 1.0 / p.control_period, 'theta0': float(p.theta0), 'clock': clock,
-                'spin': spin}
+                'spin': spin, 'recorders': recorders}
         cmd = [PY, '-m', 'oddchain_nodes.vertex_node', '--ros-args', '-r', f'__node:=v{i:02d}',
                '-r', '__ns:=/chain']
         for k, v in args.items():
@@ -164,7 +164,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     result = work / 'result.json'
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
                          wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin)]
-    specs += vertex_specs(scn, clock, netns=netns, spin=spin) + list(extra_specs or [])
+    specs += vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None)) + list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)
     if record is not None:

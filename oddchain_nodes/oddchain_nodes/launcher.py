@@ -12,8 +12,8 @@
 * ``ready`` can lag: a second launch from the same process has been seen to find its nodes on the
   graph only ~3 s after they were up (a fresh observer participant each launch). Whoever needs to
   act at a point of the run should watch the run itself (e.g. the bridge's "tick loop started").
-* A node killed by a signal (SIGSEGV, SIGABRT, ...) *before the launch is ready* is started once
-  more, noted in ``events`` ("restarted ... at start-up"). Fast DDS 3.2 has been seen to segfault in
+* A node that crashes (SIGSEGV, SIGABRT, SIGBUS, SIGFPE, SIGILL; not SIGKILL, SIGTERM or SIGINT,
+  which are deliberate) *before the launch is ready* is started once more, noted in ``events`` ("restarted ... at start-up"). Fast DDS 3.2 has been seen to segfault in
   its type-lookup thread while 23 processes discover each other on two cores (dmesg:
   ``dds.tls.replies ... segfault at 0``, about once in a few hundred start-ups). Until then the
   bridge is normally still waiting for every vertex before tick 0 (ready can lag, see below), so
@@ -35,6 +35,8 @@ from pathlib import Path
 from typing import Callable, Optional
 
 PR_SET_PDEATHSIG = 1
+#: Signals of a crash (not of a deliberate kill: SIGKILL, SIGTERM and SIGINT are never restarted).
+CRASH_SIGNALS = frozenset({signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGFPE, signal.SIGILL})
 
 
 def _die_with_parent() -> None:          # runs in the child between fork and exec
@@ -164,7 +166,7 @@ class Launcher:
                 continue
             if pr.spec.main and rc == 0:      # finished its job (maybe before the graph poll saw everyone)
                 return name
-            if rc < 0 and self.ready_time is None and self._signal is None and pr.startup_restarts == 0:
+            if -rc in CRASH_SIGNALS and self.ready_time is None and self._signal is None and pr.startup_restarts == 0:
                 self.events.append(f'restarted {name} at start-up ({_describe(rc)})')
                 self.say(f'[launcher] {name} died with {_describe(rc)} before the launch was ready; '
                          f'starting it once more (log: {pr.log})')

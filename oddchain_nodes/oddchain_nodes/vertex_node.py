@@ -51,6 +51,8 @@ class VertexNode(Node):
         self.clock_mode = self.declare_parameter('clock', 'lockstep').value
         self.neighbor_timeout = self.declare_parameter('neighbor_timeout', 0.5).value
         self.spin_mode = self.declare_parameter('spin', 'waitset').value
+        # Recorders of the run: readers of this vertex's angle and torque besides the control loop's.
+        self.recorders = int(self.declare_parameter('recorders', 0).value)
         # Neighbours that share an angle (those with a hinge); [-1] = both adjacent indices.
         neighbors = list(self.declare_parameter('neighbors', [-1]).value)
         self._validate()
@@ -166,20 +168,29 @@ class VertexNode(Node):
         resent after the next heartbeat (seconds), which stalled tick 0 of a 23-process start. The
         bridge can check only its own side of each link; so the vertex waits until its readers
         (encoder, neighbours' angles) have matched their writers and its angle writer has matched
-        every neighbour, and only then creates its torque writer, which the bridge waits for before
-        tick 0. After ``timeout`` s (a neighbour is dead) it joins anyway and says so."""
+        every neighbour (and the run's ``recorders``), and only then creates its torque writer,
+        which the bridge waits for before tick 0. It then waits for that writer to match the
+        bridge's reader (and the recorders') from its own side too: a crawler run once lost vertex
+        4's tick-0 torque, sent before its writer knew the bridge. Tick 0's reading waits in the
+        encoder reader's queue meanwhile. After ``timeout`` s (a neighbour is dead) it joins anyway
+        and says so."""
         deadline = time.monotonic() + timeout
         ok = not self.has_hinge        # a vertex without a hinge gets no reading and never commands
         while not ok:
             ok = (self._enc_sub.get_publisher_count() >= 1
                   and all(s.get_publisher_count() >= 1 for s in self._nb_subs)
-                  and self._angle_pub.get_subscription_count() >= len(self._neighbors))
+                  and self._angle_pub.get_subscription_count() >= len(self._neighbors) + self.recorders)
             if ok or time.monotonic() >= deadline:
+                break
+            executor.spin_once(timeout_sec=0.02)
+        self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), self._qos)
+        while ok and self.enabled and self._torque_pub.get_subscription_count() < 1 + self.recorders:
+            if time.monotonic() >= deadline:
+                ok = False
                 break
             executor.spin_once(timeout_sec=0.02)
         if not ok:
             self.get_logger().warning(f'links not all matched after {timeout:g} s; joining anyway')
-        self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), self._qos)
         return ok
 
     def _command(self, tick: int, stamp, dev: float, nb: dict[int, float]) -> None:
