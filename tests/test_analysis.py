@@ -34,3 +34,17 @@ def test_drift_under_a_stroke_is_measured():
     # No oscillation at all: the plain fit.
     v = locomotion_observables(_sliding_chain(v=-1e-3, amp=0.0, freq=0.1), (1.0, 0.0), 0.0, [0, 1, 2])['velocity_m_s']
     assert abs(v + 1e-3) < 1e-9
+
+
+def test_robust_growth_counts_a_build_up_not_a_late_spike():
+    from oddchain_nodes.core.analysis import robust_growth
+    n = 200
+    ramp = 5.0 + 0.25 * np.arange(n)                    # a queue building up: +49.75 ms over the run
+    assert abs(robust_growth(ramp) - 0.25 * (n - 1)) < 1e-9
+    rng = np.random.default_rng(3)
+    flat = 5.0 + rng.normal(0.0, 1.0, n)
+    spiky = flat.copy()
+    spiky[-20:] += 40.0                                  # the last 10 % of frames late by 40 ms
+    assert abs(robust_growth(flat)) < 2.0
+    assert robust_growth(spiky) < 10.0                   # the quartile medians would read ~40 ms
+    assert robust_growth([1.0, 2.0]) == 0.0

@@ -117,8 +117,12 @@ def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp
     assert out['watchdog_events'] >= 1 and out['ticks'] == 400
     tq = np.load(out['trajectory_npz'])['torques']
     assert np.any(tq[:50, 1])                       # vertex 1 commanded before it was killed ...
-    assert not np.any(tq[-150:, 1])                 # ... and its motor is off for the last 1.5 s
-    assert np.all(np.any(tq[-150:, [0, 2, 3]], axis=0))      # the others go on commanding
+    # ... and from some tick on its motor is off to the end. The kill comes 1.5 s of wall time
+    # after the first tick; a loaded machine's realtime run can be ticks behind the wall clock
+    # then, so the tick it died at is read from the torques, and must leave >= 1 s of the run.
+    off = int(np.flatnonzero(tq[:, 1])[-1]) + 1
+    assert off <= len(tq) - 100, off
+    assert np.all(np.any(tq[off:, [0, 2, 3]], axis=0))       # the others go on commanding meanwhile
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 

@@ -7,8 +7,10 @@ next one and counted as dropped, from the gaps in the camera's publication seque
 stamp) with the hinge angles computed from the tracked positions.
 
 At exit it writes ``stats_path`` (JSON): frames processed, dropped, processing time and image age
-(now - stamp, meaningful in realtime runs) median / p99 / max, and whether the age grew over the run
-(first vs last quarter) -- the sign of a growing queue -- and the first 50 gaps in the camera's
+(now - stamp, meaningful in realtime runs) median / p99 / max, and how much the age grew over the run
+along its trend (``core.analysis.robust_growth``: Theil-Sen slope x span, robust to a few late
+outliers; the first-vs-last-quarter medians it replaced read 28 ms of "growth" in a CI run that
+processed 98 % of the frames) -- the sign of a growing queue -- and the first 50 gaps in the camera's
 sequence as (frames processed before, frames missed), to see when frames were lost.
 Parameters: n_markers, marker_radius_m (5 mm), stats_path.
 """
@@ -28,6 +30,7 @@ from oddchain_msgs.msg import TrackedMarkers
 from sim_bridge.stamps import seconds
 
 from .camera_node import CALIBRATION_TOPIC, IMAGE_TOPIC, calibration_qos, image_qos
+from .core.analysis import robust_growth
 from .core.camera import Calibration
 from .core.tracker import MarkerTracker, TrackerError, hinge_angles
 from .image_cdr import parse_mono8
@@ -105,8 +108,7 @@ class TrackerNode(Node):
         def summary(v):
             a = np.array(v) if v else np.zeros(1)
             return {'median': float(np.median(a)), 'p99': float(np.percentile(a, 99)), 'max': float(a.max())}
-        q = max(1, len(self.age_ms) // 4)
-        grew = (float(np.median(self.age_ms[-q:]) - np.median(self.age_ms[:q])) if len(self.age_ms) >= 8 else 0.0)
+        grew = robust_growth(self.age_ms)
         return {'frames_processed': self.processed, 'frames_dropped': self.dropped, 'tracker_errors': self.errors,
                 'processing_ms': summary(self.proc_ms), 'image_age_ms': summary(self.age_ms),
                 'image_age_growth_ms': grew, 'n_markers': self.n, 'first_frame_seq': self._first_seq,

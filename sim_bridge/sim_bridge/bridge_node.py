@@ -90,6 +90,7 @@ class BridgeNode(Node):
         self._state_pub = self.create_publisher(ChainState, STATE_TOPIC, state_qos())
         self._clock_pub = self.create_publisher(Clock, '/clock', state_qos())
         self._recorder_ready = not self.wait_for_recorder
+        self.waiting_for: list[str] = []         # what tick 0 still waits for (wait_for_graph)
         if self.wait_for_recorder:
             from std_msgs.msg import Empty
             self._ready_sub = self.create_subscription(Empty, RECORDER_READY_TOPIC, self._on_recorder_ready,
@@ -221,25 +222,9 @@ class BridgeNode(Node):
         reading sent then is lost (a 23-process start on 2 cores lost tick 0 that way). The links
         between other processes (angles, recorder, camera) can only be seen on the graph."""
         deadline = time.monotonic() + self.start_timeout
-        hinged = set(self.hinged)
-        extra = 1 if self.wait_for_recorder else 0
         while time.monotonic() < deadline:
-            ok = all(self._enc_pub[i].get_subscription_count() >= 1 + extra for i in self.hinged)
-            ok = ok and all(self._torque_sub[i].get_publisher_count() >= 1 for i in self.enabled)
-            ok = ok and all(self.count_subscribers(torque_topic(i)) >= 1 + extra for i in self.enabled)
-            ok = ok and self._state_pub.get_subscription_count() >= extra + self.state_listeners
-            ok = ok and self._clock_pub.get_subscription_count() >= extra
-            ok = ok and self._recorder_ready        # every topic the recorder was given has matched
-            if self.wait_for_camera:
-                ok = ok and self.count_publishers('/camera/image_raw') >= 1
-                ok = ok and self.count_subscribers('/camera/image_raw') >= 1
-                ok = ok and self.count_publishers('/chain/markers') >= 1
-                # a recorder finds /chain/markers by discovery, once the tracker has created it
-                ok = ok and self.count_subscribers('/chain/markers') >= extra
-            for i in self.hinged:
-                need = sum(1 for j in (i - 1, i + 1) if j in hinged) + extra
-                ok = ok and self.count_publishers(angle_topic(i)) >= 1 and self.count_subscribers(angle_topic(i)) >= need
-            if ok:
+            self.waiting_for = self._unmatched()
+            if not self.waiting_for:
                 t_end = time.monotonic() + 0.3        # let the matched endpoints finish their handshake
                 while time.monotonic() < t_end:
                     executor.spin_once(timeout_sec=0.05)
@@ -247,9 +232,34 @@ class BridgeNode(Node):
             executor.spin_once(timeout_sec=0.05)
         return False
 
+    def _unmatched(self) -> list[str]:
+        """What tick 0 still waits for (empty: nothing)."""
+        hinged = set(self.hinged)
+        extra = 1 if self.wait_for_recorder else 0
+        out = [f'{encoder_topic(i)} readers' for i in self.hinged if self._enc_pub[i].get_subscription_count() < 1 + extra]
+        out += [f'{torque_topic(i)} writer' for i in self.enabled if self._torque_sub[i].get_publisher_count() < 1]
+        out += [f'{torque_topic(i)} recorder' for i in self.enabled if self.count_subscribers(torque_topic(i)) < 1 + extra]
+        if self._state_pub.get_subscription_count() < extra + self.state_listeners:
+            out.append(f'{STATE_TOPIC} readers')
+        if self._clock_pub.get_subscription_count() < extra:
+            out.append('/clock recorder')
+        if not self._recorder_ready:            # every topic the recorder was given has matched
+            out.append(f'the recorder ({RECORDER_READY_TOPIC})')
+        if self.wait_for_camera:
+            for topic, pubs, subs in (('/camera/image_raw', 1, 1), ('/chain/markers', 1, extra)):
+                # a recorder finds /chain/markers by discovery, once the tracker has created it
+                if self.count_publishers(topic) < pubs or self.count_subscribers(topic) < subs:
+                    out.append(topic)
+        for i in self.hinged:
+            need = sum(1 for j in (i - 1, i + 1) if j in hinged) + extra
+            if self.count_publishers(angle_topic(i)) < 1 or self.count_subscribers(angle_topic(i)) < need:
+                out.append(f'{angle_topic(i)}')
+        return out
+
     def run(self, executor) -> dict:
         if not self.wait_for_graph(executor):
-            raise RuntimeError(f'vertices did not appear on the DDS graph within {self.start_timeout} s')
+            raise RuntimeError(f'tick 0 not started: after {self.start_timeout} s still waiting for '
+                               f'{", ".join(self.waiting_for[:6])}{" ..." if len(self.waiting_for) > 6 else ""}')
         if self.spin_mode == 'waitset':
             from oddchain_nodes.take_loop import TakeLoop
             take = TakeLoop(self, executor, list(self._torque_sub.values()))

@@ -42,6 +42,22 @@ class Trajectory:
         return slice(int(len(self.t) * fraction), len(self.t))
 
 
+def robust_growth(values) -> float:
+    """How much a series grew from its first to its last sample along its trend: the Theil-Sen slope
+    (median of the pairwise slopes) times the span. A steady build-up (a growing queue) counts in
+    full; a few late outliers (a load spike as a run shuts down) barely move it. 0 for < 8 samples."""
+    v = np.asarray(values, float)
+    if len(v) < 8:
+        return 0.0
+    if len(v) > 400:                      # O(n^2) pairs: thin long series evenly
+        idx = np.linspace(0, len(v) - 1, 400).round().astype(int)
+    else:
+        idx = np.arange(len(v))
+    i, j = np.triu_indices(len(idx), 1)
+    slopes = (v[idx[j]] - v[idx[i]]) / (idx[j] - idx[i])
+    return float(np.median(slopes) * (len(v) - 1))
+
+
 def dominant_frequency(signal: np.ndarray, dt: float) -> float:
     """Dominant frequency [Hz] of a uniformly sampled signal (Hann window, parabolic peak refinement)."""
     x = np.asarray(signal, float) - np.mean(signal)
