@@ -258,6 +258,8 @@ BACKEND_CASES = {
     'inertial clamped': (_inertial(), TOL_BACKENDS_SMOOTH),
     'brace': (_inertial(brace=True), TOL_BACKENDS_SMOOTH),
     'sliding clamp': (_inertial(slide_end='right'), TOL_BACKENDS_SMOOTH),
+    'sliding clamp with rail friction': (_inertial(slide_end='right', slide_friction=0.05, stick_velocity=1e-4),
+                                         TOL_BACKENDS_SMOOTH),
     'ground, gravity (inertial)': (_inertial(ground=True, ground_y=1e-3, gravity=9.81, left_end='free',
                                              right_end='free', strain=0.0), TOL_BACKENDS_CONTACT),
     'ground (overdamped)': (_inertial(ground=True, ground_y=1e-3, mass=0.0, substrate_friction=0.01,
@@ -447,7 +449,6 @@ def _rail_travel(push: float, slide_friction: float) -> float:
 
 
 def test_rail_friction_holds_the_clamp_below_its_force_and_lets_it_slide_above():
-    assert ChainEngine(_inertial(slide_end='right', slide_friction=0.1)).backend == 'numpy'
     free = _rail_travel(0.05, 0.0)
     held = _rail_travel(0.05, 0.1)            # push below the friction force: sticks
     sliding = _rail_travel(0.3, 0.1)          # 0.2 N net: slides

@@ -15,7 +15,7 @@ How the pieces fit
   (beta I + G^T Gamma G) x' = F_rest (DESIGN.md); plus gravity m g_eff, ground contact (one-sided
   penalty normal force, friction mu N tanh(v/v_stick)), circular obstacles and the friction of a
   sliding clamp on its rail (``slide_friction`` F_s: -F_s tanh(u/v_stick) on the rail coordinate u;
-  inertial runs, this reference path only).
+  inertial runs).
 * **Constraints.** Positions are x = P q + c: free nodes own two generalised coordinates, fixed nodes
   none (their position c is prescribed: clamps, compression), and a rigid group of fixed nodes
   (a brace, or a clamp on a rail) shares translation coordinates along given directions.
@@ -214,11 +214,11 @@ class ChainEngine:
             return 'numpy'
         nnz = np.count_nonzero(self.P, axis=1)
         rows_ok = bool(np.all(nnz <= 1)) and self.nq > 0
-        if self._law is not None or not rows_ok or self.p.follower_force or self.p.slide_friction:
+        if self._law is not None or not rows_ok or self.p.follower_force:
             if want == 'numba':
                 raise ValueError('backend = numba is not allowed here: it needs zero-order-hold torques '
-                                 '(no continuous motor law), no follower forces, no rail friction, and '
-                                 'clamps, braces or slides only')
+                                 '(no continuous motor law), no follower forces, and clamps, braces or '
+                                 'slides only')
             return 'numpy'
         try:
             from . import kernels
@@ -235,13 +235,14 @@ class ChainEngine:
         if pr.gravity > 0 and pr.mass > 0:
             gd = np.asarray(pr.gravity_direction, float)
             g = pr.mass * pr.gravity * gd / np.linalg.norm(gd)
-        fp = np.zeros(13)
+        fp = np.zeros(15)
         fp[[kernels.K_BOND, kernels.L0, kernels.C_BOND, kernels.BETA, kernels.OFFS]] = (
             self.k, self.l0, self.c_bond, self.beta, math.pi - self.theta0)
         fp[kernels.GFX], fp[kernels.GFY] = g
         fp[[kernels.GROUND, kernels.GROUND_Y, kernels.KC, kernels.MU, kernels.VS, kernels.INERTIAL]] = (
             1.0 if pr.ground else 0.0, self.ground_y, pr.contact_stiffness, pr.friction_coefficient,
             pr.stick_velocity, 1.0 if self.inertial else 0.0)
+        fp[kernels.RAIL_F], fp[kernels.RAIL_COL] = pr.slide_friction, max(self._slide_col, 0)
         self._k_fp = fp
         self._k_obst = np.array(pr.obstacles, float).reshape(-1, 3)
         self._k_motor = np.zeros(self.n_nodes)

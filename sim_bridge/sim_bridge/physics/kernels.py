@@ -28,7 +28,7 @@ from numba import njit
 from .engine import ROS4, ROS4_GAMMA
 
 # Float parameters, packed by ChainEngine._kernel_consts in this order.
-K_BOND, L0, C_BOND, BETA, OFFS, GFX, GFY, GROUND, GROUND_Y, KC, MU, VS, INERTIAL = range(13)
+K_BOND, L0, C_BOND, BETA, OFFS, GFX, GFY, GROUND, GROUND_Y, KC, MU, VS, INERTIAL, RAIL_F, RAIL_COL = range(15)
 
 # The engine's ROS4 tableau, written out here on purpose: numba compiles module constants into its
 # cache and only notices edits of this file, not of engine.py. The assertion keeps the two equal.
@@ -324,6 +324,12 @@ def _rhs(y, motor, B, Gam, fp, obst, fext, col, coef, c, minv, v_lag, want_jac, 
         r = f - D @ v
         ru = np.empty(nq)
         _reduce_vec(r, col, coef, ru)
+        rail_dv = 0.0
+        if fp[RAIL_F] > 0:                 # Coulomb friction of a sliding clamp, on its coordinate
+            s_col = int(fp[RAIL_COL])
+            th = math.tanh(y[nq + s_col] / fp[VS])
+            ru[s_col] -= fp[RAIL_F] * th
+            rail_dv = fp[RAIL_F] / fp[VS] * (1.0 - th * th)
         out[:nq] = y[nq:]
         out[nq:] = minv * ru
         if want_jac:
@@ -332,6 +338,9 @@ def _rhs(y, motor, B, Gam, fp, obst, fext, col, coef, c, minv, v_lag, want_jac, 
             for i in range(fdv.shape[0]):
                 D[i, i] += fdv[i]
             _reduce_mat(D, col, coef, Dq)
+            if rail_dv > 0:
+                s_col = int(fp[RAIL_COL])
+                Dq[s_col, s_col] += rail_dv
         return out, True
     _expand(y, col, coef, c, x)
     L, bx, by = _assemble(x, v_lag, motor, B, Gam, fp, obst, fext, want_jac, f, D, K, fdv, geo_p, geo_H)
