@@ -8,26 +8,23 @@ import subprocess
 import sys
 import time
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from conftest import assert_no_leftovers, oddchain, pid_alive, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
-from oddchain_nodes.dds_profile import fresh_domain_id
+from oddchain_nodes.dds_profile import fastdds_ports, fresh_domain_id, port_domain
 from oddchain_nodes.loadgen import expected, publishes_at, topics
 
 pytestmark = pytest.mark.integration
 N = 4
 
 
-def _start(module: str, *params: str, log, env: dict | None = None) -> subprocess.Popen:
+def _start(module: str, *params: str, log) -> subprocess.Popen:
     cmd = [sys.executable, '-m', module, '--ros-args']
     for p in params:
         cmd += ['-p', p]
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env=None if env is None else {**os.environ, **env})
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def _recorder(tmp_path, out, *extra, log):
@@ -174,15 +171,10 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
     assert_no_leftovers([rec2.pid])
 
 
-def _listening_ports(domain: int, shm=Path('/dev/shm')) -> dict[str, int]:
-    """Fast DDS SHM ports of ``domain`` that a live process listens on (their ``_el`` lock exists): name -> size."""
-    lo = 7400 + 250 * domain
-    out = {}
-    for f in shm.glob('fastdds_port*_el'):
-        port = f.name[len('fastdds_port'):-3]
-        if port.isdigit() and lo <= int(port) < lo + 250 and (shm / f'fastdds_port{port}').exists():
-            out[port] = (shm / f'fastdds_port{port}').stat().st_size
-    return out
+def _listening_ports(domain: int) -> dict[int, int]:
+    """Fast DDS SHM ports of ``domain`` that a live process listens on (their ``_el`` lock exists): port -> size."""
+    return {p: f.stat().st_size for p, f in fastdds_ports().items()
+            if port_domain(p) == domain and f.with_name(f.name + '_el').exists()}
 
 
 def test_recorder_listens_on_a_deep_shared_memory_port(tmp_path):

@@ -9,10 +9,10 @@ Fast DDS moves samples between processes on one host through its shared-memory (
 
 A best-effort sample is dropped when the receiver's port is full, and its buffer is reclaimed when
 the sender's segment runs out. At the N = 22 realtime load times 10 (67 500 msg/s) the recorder's
-port fills in under 10 ms of delay, and the load generator, one process that sends what 23 processes
+port fills in under 10 ms of delay, and the load generator, one process that sends what 24 processes
 send in a run, runs out of its one default segment. Measured (2-core VM, best-effort recorder):
 8-15 % of the samples lost with the defaults, none with a 65 536-descriptor port on the recorder and
-23 default segments' worth on the generator.
+24 default segments' worth on the generator.
 
 :func:`use_profile` writes such a profile to a temporary file and points
 ``FASTDDS_DEFAULT_PROFILES_FILE`` at it before ``rclpy.init``. The transports are set only on a
@@ -48,18 +48,28 @@ def single_host() -> bool:
             and not env.get('FASTDDS_BUILTIN_TRANSPORTS') and not env.get('ROS_STATIC_PEERS'))
 
 
-def fresh_domain_id(first: int = 160, last: int = 230, shm_dir: Path = Path('/dev/shm')) -> int:
-    """A ROS domain in [first, last] with no Fast DDS port of its own in ``shm_dir`` (none in use, none stale).
+SHM_DIR = Path('/dev/shm')
 
-    Domain d's ports are 7400 + 250 d + [0, 250) (the RTPS port mapping)."""
-    taken = set()
+
+def port_domain(port: int) -> int:
+    """The ROS domain of an RTPS port: domain d's ports are 7400 + 250 d + [0, 250)."""
+    return (port - 7400) // 250
+
+
+def fastdds_ports(shm_dir: Path = SHM_DIR) -> dict[int, Path]:
+    """Fast DDS SHM listening ports present in ``shm_dir`` (in use or left by a killed process): port -> file."""
+    out = {}
     if shm_dir.is_dir():
-        for f in shm_dir.iterdir():
-            name = f.name
-            if name.startswith('fastdds_port'):
-                digits = name[len('fastdds_port'):].split('_')[0]
-                if digits.isdigit():
-                    taken.add((int(digits) - 7400) // 250)
+        for f in shm_dir.glob('fastdds_port*'):
+            digits = f.name[len('fastdds_port'):]
+            if digits.isdigit():
+                out[int(digits)] = f
+    return out
+
+
+def fresh_domain_id(first: int = 160, last: int = 230, shm_dir: Path = SHM_DIR) -> int:
+    """A ROS domain in [first, last] with no Fast DDS port of its own in ``shm_dir`` (none in use, none stale)."""
+    taken = {port_domain(p) for p in fastdds_ports(shm_dir)}
     for d in range(first, last + 1):
         if d not in taken:
             return d

@@ -13,8 +13,8 @@
   graph only ~3 s after they were up (a fresh observer participant each launch). Whoever needs to
   act at a point of the run should watch the run itself (e.g. the bridge's "tick loop started").
 * A node that crashes (SIGSEGV, SIGABRT, SIGBUS, SIGFPE, SIGILL; not SIGKILL, SIGTERM or SIGINT,
-  which are deliberate) *before the launch is ready* is started once more, noted in ``events`` ("restarted ... at start-up"). Fast DDS 3.2 has been seen to segfault in
-  its type-lookup thread while 23 processes discover each other on two cores (dmesg:
+  which are deliberate) *before the launch is ready* is started once more, noted in ``events``
+  ("restarted ... at start-up"). Fast DDS 3.2 has been seen to segfault in its type-lookup thread while 23 processes discover each other on two cores (dmesg:
   ``dds.tls.replies ... segfault at 0``, about once in a few hundred start-ups). Until then the
   bridge is normally still waiting for every vertex before tick 0 (ready can lag, see below), so
   the restart leaves the run as it was. A second crash, a crash after ready, or an exit with an

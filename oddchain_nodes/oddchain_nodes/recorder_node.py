@@ -10,8 +10,8 @@ its subscriptions and, for each ready one, takes every queued message in a tight
 
 * Topics: ``topics`` (``/topic=pkg/msg/Type``) are subscribed at start; once each has matched a
   publisher the recorder publishes one latched message on ``/oddchain/recorder_ready``, which a
-  bridge with ``wait_for_recorder`` waits for before tick 0; with ``discover`` every new topic under ``prefixes`` is added as it
-  appears on the graph (tracked markers, camera calibration, parameter events; camera images too
+  bridge with ``wait_for_recorder`` waits for before tick 0; with ``discover`` every new topic
+  under ``prefixes`` is added as it appears on the graph (tracked markers, camera calibration, parameter events; camera images too
   with ``record_images``).
 * QoS: reliable, keep last ``depth`` (deep, to ride out bursts) where every publisher offers
   reliable and ``reliable`` is true (a lockstep run); best effort otherwise (a realtime run, whose
@@ -41,6 +41,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Empty
 
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import use_profile
@@ -94,10 +95,8 @@ class RecorderNode(Node):
         # Ready: every topic given at start has matched a publisher (their matched counts, not the
         # graph: a reader listed on the graph can still miss a writer's first samples, and one
         # vertex's topics were once not matched for the whole of a 2 s run).
-        from std_msgs.msg import Empty
-        self._ready_msg = Empty()
         self._ready_pub = self.create_publisher(Empty, RECORDER_READY_TOPIC, latched_qos())
-        self._given = [t for t in self.subs]
+        self._given = list(self.subs)
         self.ready = False
 
     def add_topic(self, topic: str, type_name: str, reliable: bool) -> None:
@@ -186,7 +185,7 @@ class RecorderNode(Node):
     def _check_ready(self) -> None:
         if all(self.subs[t].get_publisher_count() >= 1 for t in self._given):
             self.ready = True
-            self._ready_pub.publish(self._ready_msg)
+            self._ready_pub.publish(Empty())
             self.get_logger().info(f'ready: {len(self._given)} topics matched')
 
     def bridge_ticks(self) -> int | None:

@@ -218,9 +218,11 @@ class BridgeNode(Node):
         """Wait until every vertex's topics are matched, so no tick-0 message is lost.
 
         The bridge's own links (its encoder, state and clock writers, its torque readers) are checked
-        by their matched counts: the graph can list an endpoint before the writer and the reader have matched, and a
-        reading sent then is lost (a 23-process start on 2 cores lost tick 0 that way). The links
-        between other processes (angles, recorder, camera) can only be seen on the graph."""
+        by their matched counts: the graph can list an endpoint before the writer and the reader have
+        matched, and a reading sent then is lost (a 23-process start on 2 cores lost tick 0 that way).
+        The recorder's readers are covered by its ready message (their own matched counts); the
+        vertices' writers by their join (``VertexNode.join``). Links between other processes that
+        neither covers (angles to a disabled vertex's neighbours, the camera) are seen on the graph."""
         deadline = time.monotonic() + self.start_timeout
         while time.monotonic() < deadline:
             self.waiting_for = self._unmatched()
@@ -238,7 +240,6 @@ class BridgeNode(Node):
         extra = 1 if self.wait_for_recorder else 0
         out = [f'{encoder_topic(i)} readers' for i in self.hinged if self._enc_pub[i].get_subscription_count() < 1 + extra]
         out += [f'{torque_topic(i)} writer' for i in self.enabled if self._torque_sub[i].get_publisher_count() < 1]
-        out += [f'{torque_topic(i)} recorder' for i in self.enabled if self.count_subscribers(torque_topic(i)) < 1 + extra]
         if self._state_pub.get_subscription_count() < extra + self.state_listeners:
             out.append(f'{STATE_TOPIC} readers')
         if self._clock_pub.get_subscription_count() < extra:
@@ -251,7 +252,7 @@ class BridgeNode(Node):
                 if self.count_publishers(topic) < pubs or self.count_subscribers(topic) < subs:
                     out.append(topic)
         for i in self.hinged:
-            need = sum(1 for j in (i - 1, i + 1) if j in hinged) + extra
+            need = sum(1 for j in (i - 1, i + 1) if j in hinged)
             if self.count_publishers(angle_topic(i)) < 1 or self.count_subscribers(angle_topic(i)) < need:
                 out.append(f'{angle_topic(i)}')
         return out

@@ -44,18 +44,15 @@ class Trajectory:
 
 def robust_growth(values) -> float:
     """How much a series grew from its first to its last sample along its trend: the Theil-Sen slope
-    (median of the pairwise slopes) times the span. A steady build-up (a growing queue) counts in
-    full; a few late outliers (a load spike as a run shuts down) barely move it. 0 for < 8 samples."""
+    (median of the pairwise slopes, ``scipy.stats.theilslopes``) times the span. A steady build-up
+    (a growing queue) counts in full; a few outliers barely move it. 0 for < 8 samples."""
+    from scipy.stats import theilslopes
     v = np.asarray(values, float)
     if len(v) < 8:
         return 0.0
-    if len(v) > 400:                      # O(n^2) pairs: thin long series evenly
-        idx = np.linspace(0, len(v) - 1, 400).round().astype(int)
-    else:
-        idx = np.arange(len(v))
-    i, j = np.triu_indices(len(idx), 1)
-    slopes = (v[idx[j]] - v[idx[i]]) / (idx[j] - idx[i])
-    return float(np.median(slopes) * (len(v) - 1))
+    # O(n^2) pairs: a long series is thinned evenly to 400 samples.
+    idx = np.unique(np.linspace(0, len(v) - 1, min(len(v), 400)).round().astype(int))
+    return float(theilslopes(v[idx], idx)[0] * (len(v) - 1))
 
 
 def dominant_frequency(signal: np.ndarray, dt: float) -> float:
@@ -184,8 +181,8 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     velocity: slope of a linear fit of the centre of mass along ``axis`` (unit vector) [m/s], and in
     body lengths (N - 1 arms) per second; the centre of mass is first averaged over one period of
     its own dominant frequency (a moving average), so that a slow back-and-forth stroke with a
-    fraction of a cycle in the window does not pass for net motion; shape-wave direction: the phase of the transverse motion of
-    the last free vertex relative to the first, +1 when the wave runs toward vertex N-1 (the last lags);
+    fraction of a cycle in the window does not pass for net motion; shape-wave direction: the phase
+    of the transverse motion of the last free vertex relative to the first, +1 when the wave runs toward vertex N-1 (the last lags);
     airborne fraction: time with no vertex in contact (below the ground line) and the gait it implies;
     frequency: dominant frequency of the first free vertex's angle.
     """
