@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -18,6 +19,21 @@ ROOT = Path(__file__).resolve().parent.parent
 os.environ['ROS_DOMAIN_ID'] = str(10 + os.getpid() % 150)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+
+@pytest.fixture(scope='session', autouse=True)
+def session_temp_dir(tmp_path_factory):
+    """The temp dir of this session (pytest keeps the last 3 sessions'): runs' work dirs go there."""
+    d = tmp_path_factory.mktemp('tmp')
+    saved = tempfile.tempdir, os.environ.get('TMPDIR')
+    tempfile.tempdir = str(d)
+    os.environ['TMPDIR'] = str(d)            # and in the processes the tests start
+    yield d
+    tempfile.tempdir = saved[0]
+    if saved[1] is None:
+        os.environ.pop('TMPDIR', None)
+    else:
+        os.environ['TMPDIR'] = saved[1]
 
 
 def wait_for(condition, timeout: float, interval: float = 0.02, what: str = 'condition'):

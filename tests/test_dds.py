@@ -164,3 +164,31 @@ def test_no_dds_traffic_leaves_loopback():
         stop.set()
         t.join()
     assert not found, f'RTPS packets on non-loopback interfaces: {found[:5]}'
+
+
+def test_a_run_without_keep_files_removes_its_work_dir_but_a_failed_run_keeps_its_logs():
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from oddchain_nodes.launcher import NodeSpec
+
+    def run_dirs() -> set:
+        return set(Path(tempfile.gettempdir()).glob('oddchain-run-*'))
+
+    before = run_dirs()
+    ov = {'duration': '1.0'}
+    out = run_dds(load('truss', ov), ov, clock='lockstep', say=lambda s: None, keep_files=False)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert out['ticks'] == 100
+    assert 'trajectory_npz' not in out and 'work_dir' not in out and 'log_dir' not in out
+    assert run_dirs() == before
+    assert_no_leftovers(out['pids'].values())
+
+    broken = NodeSpec('/broken', [sys.executable, '-c', 'import sys; sys.exit(2)'])   # a required node that fails
+    out = run_dds(load('truss', ov), ov, clock='lockstep', say=lambda s: None, keep_files=False, extra_specs=[broken])
+    assert out['launcher_exit_code'] != 0 and out['failed_node'] == '/broken', out
+    kept = run_dirs() - before
+    assert kept == {Path(out['work_dir'])}
+    assert (Path(out['log_dir']) / 'broken.log').is_file(), sorted(Path(out['log_dir']).iterdir())
+    assert_no_leftovers(out['pids'].values())

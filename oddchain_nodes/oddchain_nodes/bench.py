@@ -133,7 +133,8 @@ def _dds_run(n: int, dur: float, clock: str, spin: str, rt_priority: int = 0) ->
         threading.Thread(target=watch, daemon=True).start()
 
     ov = dict(_overrides(n, dur), rt_priority=rt_priority)
-    out = run_dds(load(BENCH_SCENARIO, ov), ov, clock=clock, say=lambda s: None, spin=spin, on_start=on_start)
+    out = run_dds(load(BENCH_SCENARIO, ov), ov, clock=clock, say=lambda s: None, spin=spin, on_start=on_start,
+                  keep_files=False)
     ticks, wall = out.get('ticks', 0), out.get('wall_time_s') or 0.0
     loop_cpu = cpu['end'] - cpu['start'] if 'start' in cpu and 'end' in cpu else None
     r = {'n_vertices': n, 'spin': spin, 'clock': clock, 'rt_priority': out.get('rt_priority', 0), 'ticks': ticks, 'wall_time_s': wall,
@@ -170,6 +171,7 @@ def _proc_cpu_s(pid: int) -> float:
 
 def _pingpong(count: int) -> dict:
     """The cost of one DDS message between two processes, and of publish + take in one process."""
+    import shutil
     import subprocess
     import tempfile
     from pathlib import Path
@@ -188,6 +190,7 @@ def _pingpong(count: int) -> dict:
             p.wait()
     res = {role: json.loads((tmp / f'{role}.json').read_text()) for role in ('ping', 'pong')
            if (tmp / f'{role}.json').is_file()}
+    shutil.rmtree(tmp, ignore_errors=True)
     if len(res) == 2:
         per_rt = sum(r['user_us_per_round_trip'] + r['sys_us_per_round_trip'] for r in res.values())
         res['cpu_us_per_message'] = per_rt / 2          # a round trip is two messages

@@ -66,7 +66,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .dds_run import run_dds
         summary = run_dds(scn, overrides, clock=args.clock,
                           say=(lambda s: None) if args.json else None, record=record,
-                          record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds})
+                          record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds},
+                          keep_files=False)
         summary.pop('pids', None)
     if record and not args.json:
         r = summary.get('recording', {})

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -148,7 +149,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             on_start: Callable[[Launcher], None] | None = None,
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
-            netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset') -> dict:
+            netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset',
+            keep_files: bool = True) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -158,6 +160,11 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     discovery between them (see tests/test_multihost.py).
     ``spin``: how the bridge and the vertices wait for messages: ``waitset`` (their own wait set,
     :mod:`oddchain_nodes.take_loop`) or ``executor`` (a SingleThreadedExecutor: the naive design).
+    The run's files (the bridge's result and trajectory ``trajectory_npz``, the nodes' logs unless
+    ``log_dir`` is given) live in a new ``oddchain-run-*`` directory under the temp dir (``work_dir``
+    in the summary). ``keep_files=False``: a run that succeeded removes it before returning (the
+    summary then has no ``trajectory_npz``, ``work_dir`` or ``log_dir`` inside it); a failed run
+    always keeps it, so that its logs are not lost.
     """
     work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
@@ -190,7 +197,12 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     out['launcher_exit_code'] = rc
     out['launcher_events'] = launcher.events
     out['log_dir'] = str(log_dir)
+    out['work_dir'] = str(work)
     if rc != 0:
         out['error'] = out.get('error') or f'launch failed (exit {rc}); node: {launcher.failed_node}'
         out['failed_node'] = launcher.failed_node
+    if not keep_files and not out.get('error'):
+        shutil.rmtree(work, ignore_errors=True)
+        for key in ('trajectory_npz', 'work_dir') + (('log_dir',) if log_dir.is_relative_to(work) else ()):
+            out.pop(key, None)
     return out
