@@ -36,6 +36,19 @@ def test_drift_under_a_stroke_is_measured():
     assert abs(v + 1e-3) < 1e-9
 
 
+def test_stroke_and_ground_slip_tell_stepping_in_place_from_sliding():
+    # A swing of +-5 cm in place: a stroke of ~10 cm (5th-95th percentile of a sine: 2 x 0.988 amp).
+    obs = locomotion_observables(_sliding_chain(v=0.0, amp=0.05, freq=0.5), (1.0, 0.0), 0.0, [0, 1, 2])
+    assert abs(obs['com_stroke_m'] - 2 * 0.05 * math.sin(0.45 * math.pi)) < 2e-3
+    # No vertex below the ground line (y = 0.05 > 0): nothing slid on the ground, however it moved.
+    assert obs['ground_slip_m'] == 0.0
+    # On the ground (ground line above the vertices), drifting 1 mm/s over the analysed 15 s, no swing:
+    # 3 vertices x 15 mm of slip, no stroke.
+    obs = locomotion_observables(_sliding_chain(v=1e-3, amp=0.0, freq=0.5), (1.0, 0.0), 0.1, [0, 1, 2])
+    assert obs['com_stroke_m'] < 1e-9
+    assert abs(obs['ground_slip_m'] - 3 * 15e-3) < 1e-4
+
+
 def test_robust_growth_counts_a_build_up_not_a_late_spike():
     from oddchain_nodes.core.analysis import robust_growth
     n = 200

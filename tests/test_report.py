@@ -19,7 +19,7 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     md = (out / 'report.md').read_text()
     for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
                 'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
-                'walker_velocity_vs_tilt.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
+                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
         assert (out / fig).stat().st_size > 10_000, fig
         assert fig in md or fig.split('/')[-1] in md, fig
     for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger'):
@@ -37,6 +37,10 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     assert crawl[0.012]['velocity_m_s'] == pytest.approx(-crawl[-0.012]['velocity_m_s'], rel=0.05)
     assert crawl[0.006]['gait'] == 'crawling' and crawl[0.060]['gait'] == 'bouncing'
     assert isinstance(res['walker']['increasing_with_phi'], bool)
+    rg = res['walker']['regimes']
+    assert len(rg['free_rail']) == 18 and len(rg['held_rail']) == 4
+    assert all(not r.get('error') and r['com_stroke_m'] >= 0 and r['ground_slip_m'] >= 0
+               for r in rg['free_rail'] + rg['held_rail'])
     assert res['kicks']['summary']['all_recovered']
     dig = res['digger']
     assert set(dig) == {'+0.0423', '-0.0423', '+0.0000'}

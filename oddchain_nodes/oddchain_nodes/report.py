@@ -12,7 +12,11 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
 * crawler (Fig. 4a-d): velocity, snapping frequency and gait (crawling / bouncing) on a ko grid, and
   the direction of motion against the direction of the shape wave for both signs of ko.
 * walker (Fig. 4g-h): walking velocity on a grid of tilts phi, each from both signs of the initial
-  kick (at phi = 0 the two are mirror images).
+  kick (at phi = 0 the two are mirror images); and why it differs from the paper: on the free rail,
+  the stroke and speed on a ko grid at phi = 0 and 0.2 (from which ko the chain moves at all), and
+  at the paper's ko on a rail that holds (rail friction), the speed, stroke and foot slip vs phi.
+  These runs use a stick velocity of 1e-4 m/s, so that creep of the regularised friction cannot
+  pass for walking.
 * recovery after kicks (Fig. S-Robustness): the crawler kicked three times.
 * follower forces (SI Sec. 5): the pinned truss driven by follower forces instead of odd torques.
 * digger (Fig. 4f): the hole left in a granular bed for both signs of ko and without motors, over
@@ -46,6 +50,13 @@ STRAINS = (0.01, 0.02, 0.04, 0.06, 0.08)
 WAVE_KO = 0.034                                 # [N m/rad], paper Methods "Unbuckled chain"
 CRAWLER_KO = (0.006, 0.008, 0.010, 0.012, 0.015, 0.020, 0.030, 0.040, 0.060)   # [N m/rad]
 WALKER_TILT = (-0.2, -0.1, 0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)               # phi [rad]
+PAPER_WALKER_KO = 0.00846                       # [N m/rad], paper Methods "Walking experiments"
+WALKER_REGIME_KO = (0.00846, 0.012, 0.015, 0.017, 0.019, 0.022, 0.025, 0.030, 0.042)   # [N m/rad]
+WALKER_REGIME_TILT = (0.0, 0.2)                 # phi [rad]
+WALKER_HELD_RAIL = 0.1                          # [N] rail friction at which the rail holds (README)
+WALKER_HELD_TILT = (0.0, 0.1, 0.2, 0.3)         # phi [rad]
+WALKER_REGIME_RUN = {'stick_velocity': '1e-4', 'duration': '120'}
+WALKER_MOVES_STROKE = 5e-3                      # [m]: a centre-of-mass stroke above this is motion
 FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
 DIGGER_KO = (0.0423, -0.0423, 0.0)            # [N m/rad]: saturated, both signs, and passive
 DIGGER_SEEDS = (0, 1, 2, 3)                     # initial packings of the bed
@@ -136,7 +147,7 @@ def _keep(summary: dict, *keys: str) -> dict:
 
 
 LOCOMOTION_KEYS = ('velocity_m_s', 'velocity_bl_s', 'airborne_fraction', 'gait', 'frequency_hz',
-                   'shape_wave_direction', 'shape_wave_phase_rad', 'error')
+                   'shape_wave_direction', 'shape_wave_phase_rad', 'com_stroke_m', 'ground_slip_m', 'error')
 
 
 def crawler(tick: Callable[[], None]) -> dict:
@@ -163,7 +174,25 @@ def walker(tick: Callable[[], None]) -> dict:
     # Toward the lean: phi > 0 puts the foot at +x of the clamp, so the chain leans toward -x.
     toward = [-x for x in v]
     return {'grid': grid, 'ko_nm_per_rad': float(load('walker', {}).chain.ko),
-            'increasing_with_phi': bool(all(b > a for a, b in zip(toward, toward[1:])))}
+            'increasing_with_phi': bool(all(b > a for a, b in zip(toward, toward[1:]))),
+            'regimes': walker_regimes(tick)}
+
+
+def walker_regimes(tick: Callable[[], None]) -> dict:
+    """Free rail: stroke and speed vs ko; held rail at the paper's ko: speed, stroke, foot slip vs phi."""
+    def one(**ov) -> dict:
+        tick()
+        ov = dict(WALKER_REGIME_RUN, **{k: str(v) for k, v in ov.items()})
+        return _keep(run_local(load('walker', ov)).summary, *LOCOMOTION_KEYS)
+    free = [dict(ko_nm_per_rad=ko, tilt_rad=phi, **one(ko=ko, tilt=phi))
+            for phi in WALKER_REGIME_TILT for ko in WALKER_REGIME_KO]
+    held = [dict(tilt_rad=phi, **one(ko=PAPER_WALKER_KO, tilt=phi, slide_friction=WALKER_HELD_RAIL))
+            for phi in WALKER_HELD_TILT]
+    moving = [r['ko_nm_per_rad'] for r in free if r['tilt_rad'] == 0 and r['com_stroke_m'] > WALKER_MOVES_STROKE]
+    return {'free_rail': free, 'held_rail': held, 'held_rail_friction_n': WALKER_HELD_RAIL,
+            'paper_ko_nm_per_rad': PAPER_WALKER_KO, 'run': WALKER_REGIME_RUN,
+            'free_rail_moves_from_ko': min(moving) if moving else None,
+            'held_rail_max_slip_m': max(r['ground_slip_m'] for r in held)}
 
 
 def kicks(tick: Callable[[], None]) -> dict:
@@ -304,6 +333,36 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
     ax.legend(fontsize=8)
     save(fig, 'walker_velocity_vs_tilt.png')
 
+    rg = results['walker'].get('regimes')
+    if rg:
+        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+        for phi, style in zip(WALKER_REGIME_TILT, ('o-', 's--')):
+            rows = [r for r in rg['free_rail'] if r['tilt_rad'] == phi]
+            ko = [r['ko_nm_per_rad'] * 1e3 for r in rows]
+            ax1.plot(ko, [r['com_stroke_m'] * 1e3 for r in rows], style, color='tab:blue',
+                     label=f'stroke of the centre of mass, phi = {phi:g}')
+            ax1.plot(ko, [abs(r['velocity_m_s']) * 1e3 * 10 for r in rows], style, color='tab:red',
+                     label=f'|velocity| x 10 [mm/s], phi = {phi:g}')
+        ax1.axvline(rg['paper_ko_nm_per_rad'] * 1e3, color='k', ls=':', label="paper's ko")
+        ax1.set_xlabel('non-reciprocity ko [mN m/rad]')
+        ax1.set_ylabel('stroke [mm]; |velocity| x 10 [mm/s]')
+        ko_m = rg.get('free_rail_moves_from_ko')
+        ax1.set_title('walker, free rail: ' + (f'static lean below ko = {ko_m * 1e3:g} mN m/rad' if ko_m
+                                               else 'static lean at every ko'), fontsize=10)
+        ax1.legend(fontsize=7)
+        hr = rg['held_rail']
+        phi = [r['tilt_rad'] for r in hr]
+        ax2.plot(phi, [r['com_stroke_m'] * 1e3 for r in hr], 'o-', color='tab:blue', label='stroke [mm]')
+        ax2.plot(phi, [r['ground_slip_m'] * 1e3 for r in hr], 's-', color='tab:green',
+                 label='slip of the foot on the ground [mm]')
+        ax2.plot(phi, [r['velocity_m_s'] * 1e3 * 100 for r in hr], '^-', color='tab:red', label='velocity x 100 [mm/s]')
+        ax2.axhline(0, color='grey', lw=0.5)
+        ax2.set_xlabel('tilt phi [rad]')
+        ax2.set_title(f"walker at the paper's ko, rail friction {rg['held_rail_friction_n']:g} N: "
+                      f"foot slip <= {rg['held_rail_max_slip_m'] * 1e3:.1f} mm", fontsize=10)
+        ax2.legend(fontsize=7)
+        save(fig, 'walker_regimes.png')
+
     kc = results['kicks']
     fig, ax = plt.subplots(figsize=(8, 3.5))
     t = np.asarray(kc['t'])
@@ -426,6 +485,35 @@ def _digger_markdown(results: dict) -> list[str]:
     return L
 
 
+def _walker_regimes_markdown(rg: dict) -> list[str]:
+    run = rg['run']
+    L = ['### Why the walker differs from the paper', '',
+         f"Runs of {run['duration']} s with stick velocity {run['stick_velocity']} m/s (creep of the "
+         'regularised friction cannot pass for walking). Stroke: 5th-95th percentile of the centre of mass '
+         'about its trend; slip: distance the vertices on the ground slid.', '',
+         '| rail | ko [mN m/rad] | phi [rad] | velocity [mm/s] | stroke [mm] | ground slip [mm] |',
+         '|---|---|---|---|---|---|']
+    for r in rg['free_rail']:
+        L.append(f"| free | {r['ko_nm_per_rad'] * 1e3:g} | {r['tilt_rad']:g} | {r['velocity_m_s'] * 1e3:+.2f} | "
+                 f"{r['com_stroke_m'] * 1e3:.1f} | {r['ground_slip_m'] * 1e3:.1f} |")
+    for r in rg['held_rail']:
+        L.append(f"| friction {rg['held_rail_friction_n']:g} N | {rg['paper_ko_nm_per_rad'] * 1e3:g} | "
+                 f"{r['tilt_rad']:g} | {r['velocity_m_s'] * 1e3:+.2f} | {r['com_stroke_m'] * 1e3:.1f} | "
+                 f"{r['ground_slip_m'] * 1e3:.1f} |")
+    ko_m = rg.get('free_rail_moves_from_ko')
+    held0 = next((r for r in rg['held_rail'] if r['tilt_rad'] == 0), None)
+    L += ['', f"Free rail: the centre of mass moves (stroke > {WALKER_MOVES_STROKE * 1e3:g} mm at phi = 0) from ko = "
+          + (f"{ko_m * 1e3:g} mN m/rad" if ko_m else 'none of these ko')
+          + f" on; the paper's ko is {rg['paper_ko_nm_per_rad'] * 1e3:g}. Where it walks, it walks at phi = 0 too "
+          '(a symmetry-broken cycle). Rail friction '
+          f"{rg['held_rail_friction_n']:g} N at the paper's ko: stroke at phi = 0 "
+          + (f"{held0['com_stroke_m'] * 1e3:.0f} mm" if held0 else 'n/a')
+          + f", foot slip <= {rg['held_rail_max_slip_m'] * 1e3:.1f} mm at every phi: a chain stepping back and forth in "
+          'place (the paper\'s "step forward, equal step back") with nothing to walk with. See the README, Known '
+          'gaps.', '', '![walker regimes](walker_regimes.png)', '']
+    return L
+
+
 def _locomotion_markdown(results: dict) -> list[str]:
     cr = results['crawler']['grid']
     L = ['## Crawler (Fig. 4a-d)', '',
@@ -456,6 +544,9 @@ def _locomotion_markdown(results: dict) -> list[str]:
           f'phi >= 0: **{"yes" if wk["increasing_with_phi"] else "no"}**. At phi = 0 a single run walks in the '
           'direction its initial kick breaks the mirror symmetry (the two kicks give mirror images, mean 0); '
           'see the README for what differs from the paper.', '', '![walker](walker_velocity_vs_tilt.png)', '']
+    rg = wk.get('regimes')
+    if rg:
+        L += _walker_regimes_markdown(rg)
     kc = results['kicks']['summary']
     L += ['## Recovery after kicks (Fig. S-Robustness)', '',
           '| kick at [s] | largest hinge jump [rad] | amplitude before [rad] | amplitude after recovery [rad] | '

@@ -184,7 +184,11 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     fraction of a cycle in the window does not pass for net motion; shape-wave direction: the phase
     of the transverse motion of the last free vertex relative to the first, +1 when the wave runs toward vertex N-1 (the last lags);
     airborne fraction: time with no vertex in contact (below the ground line) and the gait it implies;
-    frequency: dominant frequency of the first free vertex's angle.
+    frequency: dominant frequency of the first free vertex's angle;
+    com_stroke_m: the back-and-forth of the centre of mass along ``axis`` about its linear trend (5th
+    to 95th percentile) [m]: a chain that steps forward and back by the same amount has a stroke and
+    no velocity; ground_slip_m: the distance the vertices on the ground slid along ``axis``, summed
+    over the window and the vertices [m]: net motion needs some slip (or a lift-off).
     """
     w = tr.window()
     t = tr.t[w]
@@ -198,7 +202,12 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     body = float(np.sum(np.linalg.norm(np.diff(tr.positions[0], axis=0), axis=1)))
     out.update({'velocity_m_s': v, 'velocity_bl_s': v / body if body > 0 else 0.0,
                 'displacement_m': float(com[-1] - com[0])})
+    swing = com - np.polyval(np.polyfit(t, com, 1), t)
     contact = tr.positions[w, :, 1] < ground_y
+    step = np.abs(np.diff(tr.positions[w] @ axis, axis=0))          # per sample and vertex [m]
+    both = contact[1:] & contact[:-1]                                 # on the ground at both ends of the step
+    out.update({'com_stroke_m': float(np.percentile(swing, 95) - np.percentile(swing, 5)),
+                'ground_slip_m': float(step[both].sum())})
     airborne = float(np.mean(~contact.any(axis=1)))
     out.update({'airborne_fraction': airborne,
                 'gait': 'bouncing' if airborne > BOUNCING_AIRBORNE_FRACTION else 'crawling',
