@@ -124,7 +124,7 @@ def test_sigkill_loses_at_most_the_last_chunk(tmp_path):
 def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
     """A real truss run over DDS with --record, then the recording replayed into a second recorder."""
     first = tmp_path / 'truss.mcap'
-    r = oddchain('run', 'truss', '--duration', '2', '--json', '--record', str(first))
+    r = oddchain('run', 'truss', '--duration', '2', '--json', '--record', str(first), '--work-dir', str(tmp_path / 'run'))
     assert r.returncode == 0, r.stderr
     run = json.loads(r.stdout)
     rec = run['recording']

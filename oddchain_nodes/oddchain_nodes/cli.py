@@ -51,6 +51,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     scn = load(args.scenario, overrides)
     record = _record_path(args.record) if args.record else None
     if args.transport == 'local':
+        if args.work_dir:
+            raise ParameterError(f'--work-dir = {args.work_dir!r} is not allowed with --transport local: '
+                                 'a local run starts no processes and writes no run files')
         if args.clock == 'realtime':
             raise ParameterError("--clock = 'realtime' is not allowed with --transport local: "
                                  'the local transport has no wall clock (use lockstep)')
@@ -67,7 +70,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         summary = run_dds(scn, overrides, clock=args.clock,
                           say=(lambda s: None) if args.json else None, record=record,
                           record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds},
-                          keep_files=False)
+                          keep_files=False, work_dir=args.work_dir)
         summary.pop('pids', None)
     if record and not args.json:
         r = summary.get('recording', {})
@@ -170,6 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help='chunk compression of the recording (default zstd)')
     run.add_argument('--chunk-seconds', type=float, default=1.0,
                      help='close a chunk every this many seconds: at most this much is lost on SIGKILL (default 1)')
+    run.add_argument('--work-dir', metavar='DIR',
+                     help='dds: keep the run\'s files here (the bridge\'s result, its trajectory .npz, every '
+                     'node\'s log). Without it they go to a temp dir that a successful run removes '
+                     '(a failed run keeps it and prints log_dir)')
     run.set_defaults(func=cmd_run)
 
     an = sub.add_parser('analyze', help='analyse a recording (MCAP) like a lab recording',

@@ -150,7 +150,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
             netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset',
-            keep_files: bool = True) -> dict:
+            keep_files: bool = True, work_dir: Optional[Path] = None) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -161,12 +161,18 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     ``spin``: how the bridge and the vertices wait for messages: ``waitset`` (their own wait set,
     :mod:`oddchain_nodes.take_loop`) or ``executor`` (a SingleThreadedExecutor: the naive design).
     The run's files (the bridge's result and trajectory ``trajectory_npz``, the nodes' logs unless
-    ``log_dir`` is given) live in a new ``oddchain-run-*`` directory under the temp dir (``work_dir``
-    in the summary). ``keep_files=False``: a run that succeeded removes it before returning (the
+    ``log_dir`` is given) live in ``work_dir`` (created; kept) or else in a new ``oddchain-run-*``
+    directory under the temp dir (``work_dir`` in the summary). ``keep_files=False`` and no
+    ``work_dir``: a run that succeeded removes that directory before returning (the
     summary then has no ``trajectory_npz``, ``work_dir`` or ``log_dir`` inside it); a failed run
     always keeps it, so that its logs are not lost.
     """
-    work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
+    if work_dir is not None:
+        work = Path(work_dir).resolve()
+        work.mkdir(parents=True, exist_ok=True)
+        keep_files = True
+    else:
+        work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
     result = work / 'result.json'
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
