@@ -4,6 +4,8 @@
   (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), set before anything imports rclpy.
 * ``wait_for(cond, timeout)`` polls on a steady clock: no bare sleeps in tests.
 * Integration tests are marked ``integration`` and start real processes through the launcher.
+* The session's temp files go to its own pytest dir; at its end, the Fast DDS SHM files that no
+  process uses any more (left by the processes the tests kill) are removed.
 """
 from __future__ import annotations
 
@@ -23,12 +25,16 @@ os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 
 @pytest.fixture(scope='session', autouse=True)
 def session_temp_dir(tmp_path_factory):
-    """The temp dir of this session (pytest keeps the last 3 sessions'): runs' work dirs go there."""
+    """The temp dir of this session (pytest keeps the last 3 sessions'): runs' work dirs go there.
+    At the end, the Fast DDS SHM files no process uses any more are removed (SIGKILL tests leave them)."""
     d = tmp_path_factory.mktemp('tmp')
     saved = tempfile.tempdir, os.environ.get('TMPDIR')
     tempfile.tempdir = str(d)
     os.environ['TMPDIR'] = str(d)            # and in the processes the tests start
     yield d
+    # Fast DDS files that the session's SIGKILLed processes left in /dev/shm (ports, segments)
+    from oddchain_nodes.dds_profile import remove_stale_shm
+    remove_stale_shm()
     tempfile.tempdir = saved[0]
     if saved[1] is None:
         os.environ.pop('TMPDIR', None)

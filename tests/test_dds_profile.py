@@ -54,3 +54,57 @@ def test_fresh_domain_skips_domains_with_ports_in_use_or_left_behind(tmp_path):
     assert fresh_domain_id(160, 170, shm_dir=tmp_path) == 162
     with pytest.raises(RuntimeError, match='no ROS domain in 160..161'):
         fresh_domain_id(160, 161, shm_dir=tmp_path)
+
+
+def test_stale_shm_files_are_those_no_process_maps_or_locks(tmp_path):
+    import fcntl
+    import mmap
+
+    from oddchain_nodes.dds_profile import remove_stale_shm, stale_shm_files
+
+    def group(base, port=False):
+        names = [base, base + '_el'] + ([f'sem.{base}_mutex'] if port else [])
+        for n in names:
+            (tmp_path / n).write_bytes(b'\0' * 4096)
+        return names
+    stale = group('fastdds_port12345', port=True) + group('fastdds_0123456789abcdef')
+    stale += ['fastdds_port12347']                        # a port whose listener left no lock file
+    (tmp_path / 'fastdds_port12347').write_bytes(b'\0' * 100)
+    locked = group('fastdds_port12349', port=True)        # a live listener holds its lock
+    mapped = group('fastdds_fedcba9876543210')            # a live participant maps its segment
+    (tmp_path / 'other_file').write_bytes(b'x')           # not Fast DDS's
+    with open(tmp_path / 'fastdds_port12349_el', 'ab') as lock_fh, open(tmp_path / 'fastdds_fedcba9876543210', 'r+b') as seg:
+        fcntl.flock(lock_fh, fcntl.LOCK_EX)
+        mm = mmap.mmap(seg.fileno(), 4096)
+        try:
+            assert [f.name for f in stale_shm_files(tmp_path)] == sorted(stale)
+            r = remove_stale_shm(tmp_path)
+        finally:
+            mm.close()
+    assert r['files'] == len(stale) and r['ports'] == 2 and r['segments'] == 1 and r['bytes'] == 5 * 4096 + 100
+    assert sorted(f.name for f in tmp_path.iterdir()) == sorted(locked + mapped + ['other_file'])
+
+
+@pytest.mark.integration
+def test_a_live_participants_shm_files_are_not_stale():
+    import subprocess
+    import sys
+
+    from conftest import wait_for
+    from oddchain_nodes.dds_profile import SHM_DIR, stale_shm_files
+
+    before = {f.name for f in SHM_DIR.iterdir()}
+    node = subprocess.Popen([sys.executable, '-c', 'import rclpy, time; rclpy.init(); '
+                             'n = rclpy.create_node("shm_probe"); print("up", flush=True); time.sleep(60)'],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert node.stdout.readline().strip() == 'up'
+        new = wait_for(lambda: {f.name for f in SHM_DIR.iterdir()} - before, 10, what='the participant\'s SHM files')
+        assert any(n.startswith('fastdds_port') for n in new) and any(n.endswith('_el') for n in new), new
+        assert not new & {f.name for f in stale_shm_files()}
+    finally:
+        node.kill()
+        node.wait()
+    # Killed with SIGKILL: its files are left behind, and now stale.
+    left = {f.name for f in SHM_DIR.iterdir()} & new
+    assert left and left <= {f.name for f in stale_shm_files()}, left

@@ -246,13 +246,33 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser('report', help='rerun the paper\'s experiments and write a Markdown report with figures',
                         description='Runs the truss (onset, frequencies, exponent, collapse, phase diagram), the '
                         'buckled chain (analysed from its MCAP recording), the one-way waves, the crawler (speed, '
-                        'gait vs ko), the walker (velocity vs tilt), kick recovery and the follower-force truss, '
-                        'and writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s. The '
-                        'digger is not built yet (the report lists it).')
+                        'gait vs ko), the walker (velocity vs tilt, and its regimes vs ko and rail friction), kick '
+                        'recovery, the follower-force truss and the digger (hole width for both signs of ko), and '
+                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~2 min).')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
     rp.set_defaults(func=lambda a: __import__('oddchain_nodes.report', fromlist=['main_args']).main_args(a))
+
+    cl = sub.add_parser('clean-shm', help='remove the Fast DDS shared-memory files that no process uses',
+                        description='Remove the Fast DDS ports and segments in /dev/shm that processes killed with '
+                        'SIGKILL left behind: those that no running process has mapped and whose locks no '
+                        'process holds (a new listener on a stale port would reuse its old capacity).')
+    cl.add_argument('--dry-run', action='store_true', help='only count what would be removed')
+    cl.add_argument('--json', action='store_true', help='print one JSON object with the counts')
+    cl.set_defaults(func=cmd_clean_shm)
     return ap
+
+
+def cmd_clean_shm(args: argparse.Namespace) -> int:
+    from .dds_profile import SHM_DIR, remove_stale_shm
+    r = remove_stale_shm(dry_run=args.dry_run)
+    if args.json:
+        print(json.dumps(r))
+    else:
+        verb = 'would remove' if args.dry_run else 'removed'
+        print(f'{verb} {r["files"]} files in {SHM_DIR} ({r["ports"]} ports, {r["segments"]} segments, '
+              f'{r["bytes"] / 1e6:.1f} MB) that no process uses')
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

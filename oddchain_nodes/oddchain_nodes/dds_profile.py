@@ -25,12 +25,16 @@ Fast DDS keeps a listening port in ``/dev/shm/fastdds_port<P>``; a process kille
 leaves it behind, and the next process that listens on port P reuses it *with its old capacity*
 (measured: a 10x recorder run on domain 0, whose ports a killed run had left, lost 7 % of its
 samples; the same run on an unused domain lost none). :func:`fresh_domain_id` finds a domain none
-of whose ports exists, for a closed experiment such as the recorder bench.
+of whose ports exists, for a closed experiment such as the recorder bench, and
+:func:`remove_stale_shm` (``./oddchain clean-shm``, and the test session when it ends) removes the
+ports and segments that no process uses any more.
 """
 from __future__ import annotations
 
 import atexit
+import fcntl
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -65,6 +69,78 @@ def fastdds_ports(shm_dir: Path = SHM_DIR) -> dict[int, Path]:
             if digits.isdigit():
                 out[int(digits)] = f
     return out
+
+
+#: A Fast DDS SHM object: a segment (``fastdds_`` + 16 characters) or a port (``fastdds_port<P>``), with its
+#: lock files (``_el``, ``_sl``: flock-held while the owner lives) and, for a port, its mutex.
+_SHM_OBJECT = re.compile(r'(?:sem\.)?(fastdds_(?:port\d{1,5}|[0-9a-z]{16}))(?:_el|_sl|_mutex)?')
+
+
+def _mapped_shm_files(shm_dir: Path) -> set[str]:
+    """Names of the files in ``shm_dir`` that some process we can inspect has mapped."""
+    prefix = str(shm_dir).rstrip('/') + '/'
+    names = set()
+    for maps in Path('/proc').glob('[0-9]*/maps'):
+        try:
+            text = maps.read_text()
+        except OSError:                       # gone, or not ours to read
+            continue
+        for line in text.splitlines():
+            i = line.find(prefix)
+            if i >= 0:
+                names.add(line[i + len(prefix):].split(' ')[0])
+    return names
+
+
+def _lock_held(path: Path) -> bool:
+    try:
+        with open(path, 'ab') as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fh, fcntl.LOCK_UN)
+        return False
+    except OSError:
+        return True
+
+
+def stale_shm_files(shm_dir: Path = SHM_DIR) -> list[Path]:
+    """The Fast DDS SHM files in ``shm_dir`` that no process uses: for each port or segment, all its
+    files, when none of them is mapped by a process and none of its lock files is held. Processes
+    killed with SIGKILL leave such files behind (a port's capacity is then reused, see above)."""
+    if not shm_dir.is_dir():
+        return []
+    groups: dict[str, list[Path]] = {}
+    for f in shm_dir.iterdir():
+        m = _SHM_OBJECT.fullmatch(f.name)
+        if m:
+            groups.setdefault(m.group(1), []).append(f)
+    mapped = _mapped_shm_files(shm_dir)
+    stale = []
+    for files in groups.values():
+        if any(f.name in mapped for f in files):
+            continue
+        if any(f.name.endswith(('_el', '_sl')) and _lock_held(f) for f in files):
+            continue
+        stale += files
+    return sorted(stale)
+
+
+def remove_stale_shm(shm_dir: Path = SHM_DIR, dry_run: bool = False) -> dict:
+    """Remove :func:`stale_shm_files` (or only list them); returns counts and bytes."""
+    stale = stale_shm_files(shm_dir)
+    size = 0
+    removed = 0
+    for f in stale:
+        try:
+            size += f.stat().st_size
+            if not dry_run:
+                f.unlink()
+            removed += 1
+        except FileNotFoundError:
+            pass
+    objects = {_SHM_OBJECT.fullmatch(f.name).group(1) for f in stale}
+    return {'files': removed, 'ports': sum(1 for o in objects if o.startswith('fastdds_port')),
+            'segments': sum(1 for o in objects if not o.startswith('fastdds_port')), 'bytes': size,
+            'dry_run': dry_run}
 
 
 def fresh_domain_id(first: int = 160, last: int = 230, shm_dir: Path = SHM_DIR) -> int:
