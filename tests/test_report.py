@@ -19,7 +19,7 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     md = (out / 'report.md').read_text()
     for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
                 'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
-                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
+                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
         assert (out / fig).stat().st_size > 10_000, fig
         assert fig in md or fig.split('/')[-1] in md, fig
     for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger'):
@@ -41,6 +41,8 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     assert len(rg['free_rail']) == 18 and len(rg['held_rail']) == 4
     assert all(not r.get('error') and r['com_stroke_m'] >= 0 and r['ground_slip_m'] >= 0
                for r in rg['free_rail'] + rg['held_rail'])
+    wn = res['walker']['window']['rows']
+    assert len(wn) == 4 and all(len(r['grid']) == 7 and math.isfinite(r['at_zero_tilt_m_s']) for r in wn)
     assert res['kicks']['summary']['all_recovered']
     dig = res['digger']
     assert set(dig) == {'+0.0423', '-0.0423', '+0.0000'}

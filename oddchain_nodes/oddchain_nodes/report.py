@@ -57,6 +57,11 @@ WALKER_HELD_RAIL = 0.1                          # [N] rail friction at which the
 WALKER_HELD_TILT = (0.0, 0.1, 0.2, 0.3)         # phi [rad]
 WALKER_REGIME_RUN = {'stick_velocity': '1e-4', 'duration': '120'}
 WALKER_MOVES_STROKE = 5e-3                      # [m]: a centre-of-mass stroke above this is motion
+# The window where our walker has the paper's gait (README, Known gaps): just above the onset of the
+# stepping cycle, with a slippery foot; (ko [N m/rad], mu) and the contrast with the scenario's mu = 1.
+WALKER_WINDOW = ((0.0185, 0.15), (0.019, 0.15), (0.0195, 0.15), (0.019, 1.0))
+WALKER_WINDOW_TILT = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)    # phi [rad]
+WALKER_WINDOW_RUN = {'stick_velocity': '1e-4', 'duration': '150'}
 FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
 DIGGER_KO = (0.0423, -0.0423, 0.0)            # [N m/rad]: saturated, both signs, and passive
 DIGGER_SEEDS = (0, 1, 2, 3)                     # initial packings of the bed
@@ -175,7 +180,37 @@ def walker(tick: Callable[[], None]) -> dict:
     toward = [-x for x in v]
     return {'grid': grid, 'ko_nm_per_rad': float(load('walker', {}).chain.ko),
             'increasing_with_phi': bool(all(b > a for a, b in zip(toward, toward[1:]))),
-            'regimes': walker_regimes(tick)}
+            'regimes': walker_regimes(tick), 'window': walker_window(tick)}
+
+
+def _increasing_up_to(phis: list[float], toward: list[float]) -> float:
+    """The largest phi up to which the speed toward the lean grows at every step of the grid."""
+    up_to = phis[0]
+    for i in range(1, len(phis)):
+        if toward[i] <= toward[i - 1]:
+            break
+        up_to = phis[i]
+    return up_to
+
+
+def walker_window(tick: Callable[[], None]) -> dict:
+    """v(phi) at the (ko, mu) of WALKER_WINDOW, both kicks, stick velocity 1e-4 m/s."""
+    rows = []
+    for ko, mu in WALKER_WINDOW:
+        grid = []
+        for phi in WALKER_WINDOW_TILT:
+            v = []
+            for sign in (1, -1):
+                tick()
+                ov = dict(WALKER_WINDOW_RUN, ko=str(ko), friction_coefficient=str(mu), tilt=str(phi),
+                          initial_kick=str(sign * 1e-3))
+                v.append(run_local(load('walker', ov)).summary.get('velocity_m_s', float('nan')))
+            grid.append({'tilt_rad': phi, 'velocity_kicks_m_s': v, 'velocity_mean_m_s': 0.5 * (v[0] + v[1])})
+        toward = [-g['velocity_mean_m_s'] for g in grid]
+        rows.append({'ko_nm_per_rad': ko, 'friction_coefficient': mu, 'grid': grid,
+                     'at_zero_tilt_m_s': max(abs(x) for x in grid[0]['velocity_kicks_m_s']),
+                     'increasing_up_to_rad': _increasing_up_to(list(WALKER_WINDOW_TILT), toward)})
+    return {'rows': rows, 'run': WALKER_WINDOW_RUN}
 
 
 def walker_regimes(tick: Callable[[], None]) -> dict:
@@ -363,6 +398,20 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
         ax2.legend(fontsize=7)
         save(fig, 'walker_regimes.png')
 
+    wn = results['walker'].get('window')
+    if wn:
+        fig, ax = plt.subplots(figsize=(6.5, 4))
+        for r, style in zip(wn['rows'], ('v--', 'o-', '^--', 'x:')):
+            phi = [g['tilt_rad'] for g in r['grid']]
+            ax.plot(phi, [-g['velocity_mean_m_s'] * 1e3 for g in r['grid']], style,
+                    label=f"ko = {r['ko_nm_per_rad'] * 1e3:g} mN m/rad, mu = {r['friction_coefficient']:g}")
+        ax.axhline(0, color='grey', lw=0.5)
+        ax.set_xlabel('tilt phi [rad]')
+        ax.set_ylabel('speed toward the lean [mm/s] (mean of both kicks)')
+        ax.set_title('walker: the window with the paper\'s gait (Fig. 4h)', fontsize=10)
+        ax.legend(fontsize=8)
+        save(fig, 'walker_window.png')
+
     kc = results['kicks']
     fig, ax = plt.subplots(figsize=(8, 3.5))
     t = np.asarray(kc['t'])
@@ -514,6 +563,26 @@ def _walker_regimes_markdown(rg: dict) -> list[str]:
     return L
 
 
+def _walker_window_markdown(wn: dict) -> list[str]:
+    phis = [g['tilt_rad'] for g in wn['rows'][0]['grid']]
+    L = ['### The window where our walker has the paper\'s gait', '',
+         f"Both kicks, {wn['run']['duration']} s, stick velocity {wn['run']['stick_velocity']} m/s; speed toward "
+         'the lean (mean of the kicks) [mm/s]. ko and mu are our choices, found in a map (README, Known gaps), '
+         'not the paper\'s values.', '',
+         '| ko [mN m/rad] | mu | ' + ' | '.join(f'phi = {p:g}' for p in phis) + ' | largest |v| at phi = 0 | '
+         'grows with phi up to [rad] |', '|---|---|' + '---|' * len(phis) + '---|---|']
+    for r in wn['rows']:
+        L.append(f"| {r['ko_nm_per_rad'] * 1e3:g} | {r['friction_coefficient']:g} | "
+                 + ' | '.join(f"{-g['velocity_mean_m_s'] * 1e3:+.2f}" for g in r['grid'])
+                 + f" | {r['at_zero_tilt_m_s'] * 1e3:.2f} | {r['increasing_up_to_rad']:g} |")
+    L += ['', 'Paper: no net motion at phi = 0, a walking speed toward the tilt that grows with phi, at '
+          'ko = 8.46 mN m/rad. Ours: that gait appears only just above the onset of the stepping cycle '
+          '(ko ~ 19 mN m/rad, 2.2x the paper\'s) and with a slippery foot (mu <= 0.2; a silicone foot would '
+          'grip harder); a little above, the cycle walks at phi = 0 too; with mu = 1 the foot does not slip. '
+          'See the README, Known gaps.', '', '![walker window](walker_window.png)', '']
+    return L
+
+
 def _locomotion_markdown(results: dict) -> list[str]:
     cr = results['crawler']['grid']
     L = ['## Crawler (Fig. 4a-d)', '',
@@ -547,6 +616,9 @@ def _locomotion_markdown(results: dict) -> list[str]:
     rg = wk.get('regimes')
     if rg:
         L += _walker_regimes_markdown(rg)
+    wn = wk.get('window')
+    if wn:
+        L += _walker_window_markdown(wn)
     kc = results['kicks']['summary']
     L += ['## Recovery after kicks (Fig. S-Robustness)', '',
           '| kick at [s] | largest hinge jump [rad] | amplitude before [rad] | amplitude after recovery [rad] | '
@@ -615,6 +687,10 @@ def main_args(args) -> int:
     wk = results['walker']
     print(f'walker (ko = {wk["ko_nm_per_rad"] * 1e3:g} mN m/rad): velocity toward the lean increasing with phi: '
           f'{"yes" if wk["increasing_with_phi"] else "no"} (paper: yes)')
+    for r in wk.get('window', {}).get('rows', []):
+        print(f'walker window (ko = {r["ko_nm_per_rad"] * 1e3:g} mN m/rad, mu = {r["friction_coefficient"]:g}): '
+              f'|v| at phi = 0 <= {r["at_zero_tilt_m_s"] * 1e3:.3f} mm/s, speed toward the lean growing with phi '
+              f'up to {r["increasing_up_to_rad"]:g} rad (grid to {WALKER_WINDOW_TILT[-1]:g})')
     print(f'kick recovery within 5 %: {"yes" if results["kicks"]["summary"]["all_recovered"] else "no"}')
     dg = results['digger']
     print('digger hole width: ' + ', '.join(f'ko = {d["ko_nm_per_rad"] * 1e3:+.1f} mN m/rad: '
