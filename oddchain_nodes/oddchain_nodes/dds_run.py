@@ -171,6 +171,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         work = Path(work_dir).resolve()
         work.mkdir(parents=True, exist_ok=True)
         keep_files = True
+        for name in ('result.json', 'result.json.npz', 'recording.json', 'tracker.json'):   # an earlier run's
+            (work / name).unlink(missing_ok=True)
     else:
         work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
