@@ -248,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
                         'buckled chain (analysed from its MCAP recording), the one-way waves, the crawler (speed, '
                         'gait vs ko), the walker (velocity vs tilt, and its regimes vs ko and rail friction), kick '
                         'recovery, the follower-force truss and the digger (hole width for both signs of ko), and '
-                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~2 min).')
+                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~3 min).')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
     rp.set_defaults(func=lambda a: __import__('oddchain_nodes.report', fromlist=['main_args']).main_args(a))

@@ -13,7 +13,10 @@ sent at wall time start + (log_time_k - log_time_first) / rate.
   nodes with ``use_sim_time`` (e.g. the tracker) follow the replay; a recorded ``/clock`` is then
   not republished.
 
-QoS: reliable, keep last 100, volatile (what the recorder and the analysis tools subscribe with).
+QoS: reliable, keep last REPLAY_DEPTH, volatile (what the recorder and the analysis tools subscribe
+with). A reliable writer drops its oldest sample that a reader has not acknowledged yet once its
+history is full, so the depth is the recorder's (1000 samples, 5 s of a topic at 2x): a reader that
+stalls for a moment on a loaded machine still gets every message.
 """
 from __future__ import annotations
 
@@ -23,6 +26,9 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from .core.mcap_io import RecordingContents, read_recording
+
+#: History depth of the replay's writers [samples]: the recorder's reader depth (recorder_node ``depth``).
+REPLAY_DEPTH = 1000
 
 
 def plan(contents: RecordingContents, topics: Optional[list[str]], start: float, clock: bool):
@@ -70,7 +76,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     t_wall0 = time.monotonic()
     try:
         node = rclpy.create_node('replay', namespace='/oddchain', start_parameter_services=False)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPLAY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
         used = sorted({m.topic for _o, m in schedule})
         pubs = {t: node.create_publisher(msg_class(contents.topics[t]), t, qos) for t in used}

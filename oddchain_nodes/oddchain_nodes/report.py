@@ -15,8 +15,8 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
   kick (at phi = 0 the two are mirror images); and why it differs from the paper: on the free rail,
   the stroke and speed on a ko grid at phi = 0 and 0.2 (from which ko the chain moves at all), and
   at the paper's ko on a rail that holds (rail friction), the speed, stroke and foot slip vs phi.
-  These runs use a stick velocity of 1e-4 m/s, so that creep of the regularised friction cannot
-  pass for walking.
+  All walker runs use the scenario's stick velocity of 1e-4 m/s, so that creep of the regularised
+  friction cannot pass for walking.
 * recovery after kicks (Fig. S-Robustness): the crawler kicked three times.
 * follower forces (SI Sec. 5): the pinned truss driven by follower forces instead of odd torques.
 * digger (Fig. 4f): the hole left in a granular bed for both signs of ko and without motors, over
@@ -55,13 +55,13 @@ WALKER_REGIME_KO = (0.00846, 0.012, 0.015, 0.017, 0.019, 0.022, 0.025, 0.030, 0.
 WALKER_REGIME_TILT = (0.0, 0.2)                 # phi [rad]
 WALKER_HELD_RAIL = 0.1                          # [N] rail friction at which the rail holds (README)
 WALKER_HELD_TILT = (0.0, 0.1, 0.2, 0.3)         # phi [rad]
-WALKER_REGIME_RUN = {'stick_velocity': '1e-4', 'duration': '120'}
+WALKER_REGIME_RUN = {'duration': '120'}
 WALKER_MOVES_STROKE = 5e-3                      # [m]: a centre-of-mass stroke above this is motion
 # The window where our walker has the paper's gait (README, Known gaps): just above the onset of the
 # stepping cycle, with a slippery foot; (ko [N m/rad], mu) and the contrast with the scenario's mu = 1.
 WALKER_WINDOW = ((0.0185, 0.15), (0.019, 0.15), (0.0195, 0.15), (0.019, 1.0))
 WALKER_WINDOW_TILT = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)    # phi [rad]
-WALKER_WINDOW_RUN = {'stick_velocity': '1e-4', 'duration': '150'}
+WALKER_WINDOW_RUN = {'duration': '150'}
 FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
 DIGGER_KO = (0.0423, -0.0423, 0.0)            # [N m/rad]: saturated, both signs, and passive
 DIGGER_SEEDS = (0, 1, 2, 3)                     # initial packings of the bed
@@ -164,52 +164,49 @@ def crawler(tick: Callable[[], None]) -> dict:
     return {'grid': grid}
 
 
-def walker(tick: Callable[[], None]) -> dict:
+def _tilt_grid(tick: Callable[[], None], tilts, **overrides) -> list[dict]:
+    """The walker at each tilt from both initial kicks; each row has the two summaries and their mean
+    velocity (at phi = 0 the kicks are mirror images)."""
     grid = []
-    for phi in WALKER_TILT:
+    for phi in tilts:
         row = {'tilt_rad': phi}
         for sign in (1, -1):
             tick()
-            s = run_local(load('walker', {'tilt': str(phi), 'initial_kick': str(sign * 1e-3)})).summary
-            row[f'kick{sign:+d}'] = _keep(s, *LOCOMOTION_KEYS)
+            ov = dict({k: str(v) for k, v in overrides.items()}, tilt=str(phi), initial_kick=str(sign * 1e-3))
+            row[f'kick{sign:+d}'] = _keep(run_local(load('walker', ov)).summary, *LOCOMOTION_KEYS)
         row['velocity_mean_m_s'] = 0.5 * (row['kick+1']['velocity_m_s'] + row['kick-1']['velocity_m_s'])
         grid.append(row)
+    return grid
+
+
+def _increasing_up_to(grid: list[dict]) -> float:
+    """The largest phi >= 0 up to which the mean speed toward the lean grows at every step of the grid.
+    Toward the lean: phi > 0 puts the foot at +x of the clamp, so the chain leans toward -x."""
     pos = [r for r in grid if r['tilt_rad'] >= 0]
-    v = [r['velocity_mean_m_s'] for r in pos]
-    # Toward the lean: phi > 0 puts the foot at +x of the clamp, so the chain leans toward -x.
-    toward = [-x for x in v]
-    return {'grid': grid, 'ko_nm_per_rad': float(load('walker', {}).chain.ko),
-            'increasing_with_phi': bool(all(b > a for a, b in zip(toward, toward[1:]))),
-            'regimes': walker_regimes(tick), 'window': walker_window(tick)}
-
-
-def _increasing_up_to(phis: list[float], toward: list[float]) -> float:
-    """The largest phi up to which the speed toward the lean grows at every step of the grid."""
-    up_to = phis[0]
-    for i in range(1, len(phis)):
-        if toward[i] <= toward[i - 1]:
+    up_to = pos[0]['tilt_rad']
+    for a, b in zip(pos, pos[1:]):
+        if -b['velocity_mean_m_s'] <= -a['velocity_mean_m_s']:
             break
-        up_to = phis[i]
+        up_to = b['tilt_rad']
     return up_to
 
 
+def walker(tick: Callable[[], None]) -> dict:
+    grid = _tilt_grid(tick, WALKER_TILT)
+    scn = load('walker', {})
+    return {'grid': grid, 'ko_nm_per_rad': float(scn.chain.ko), 'stick_velocity_m_s': float(scn.chain.stick_velocity),
+            'increasing_with_phi': _increasing_up_to(grid) == WALKER_TILT[-1],
+            'regimes': walker_regimes(tick), 'window': walker_window(tick)}
+
+
 def walker_window(tick: Callable[[], None]) -> dict:
-    """v(phi) at the (ko, mu) of WALKER_WINDOW, both kicks, stick velocity 1e-4 m/s."""
+    """v(phi) at the (ko, mu) of WALKER_WINDOW, both kicks."""
     rows = []
     for ko, mu in WALKER_WINDOW:
-        grid = []
-        for phi in WALKER_WINDOW_TILT:
-            v = []
-            for sign in (1, -1):
-                tick()
-                ov = dict(WALKER_WINDOW_RUN, ko=str(ko), friction_coefficient=str(mu), tilt=str(phi),
-                          initial_kick=str(sign * 1e-3))
-                v.append(run_local(load('walker', ov)).summary.get('velocity_m_s', float('nan')))
-            grid.append({'tilt_rad': phi, 'velocity_kicks_m_s': v, 'velocity_mean_m_s': 0.5 * (v[0] + v[1])})
-        toward = [-g['velocity_mean_m_s'] for g in grid]
+        grid = _tilt_grid(tick, WALKER_WINDOW_TILT, ko=ko, friction_coefficient=mu, **WALKER_WINDOW_RUN)
         rows.append({'ko_nm_per_rad': ko, 'friction_coefficient': mu, 'grid': grid,
-                     'at_zero_tilt_m_s': max(abs(x) for x in grid[0]['velocity_kicks_m_s']),
-                     'increasing_up_to_rad': _increasing_up_to(list(WALKER_WINDOW_TILT), toward)})
+                     'at_zero_tilt_m_s': max(abs(grid[0][k]['velocity_m_s']) for k in ('kick+1', 'kick-1')),
+                     'increasing_up_to_rad': _increasing_up_to(grid)})
     return {'rows': rows, 'run': WALKER_WINDOW_RUN}
 
 
@@ -534,10 +531,10 @@ def _digger_markdown(results: dict) -> list[str]:
     return L
 
 
-def _walker_regimes_markdown(rg: dict) -> list[str]:
+def _walker_regimes_markdown(rg: dict, stick_velocity: float) -> list[str]:
     run = rg['run']
     L = ['### Why the walker differs from the paper', '',
-         f"Runs of {run['duration']} s with stick velocity {run['stick_velocity']} m/s (creep of the "
+         f"Runs of {run['duration']} s with stick velocity {stick_velocity:g} m/s (creep of the "
          'regularised friction cannot pass for walking). Stroke: 5th-95th percentile of the centre of mass '
          'about its trend; slip: distance the vertices on the ground slid.', '',
          '| rail | ko [mN m/rad] | phi [rad] | velocity [mm/s] | stroke [mm] | ground slip [mm] |',
@@ -563,10 +560,10 @@ def _walker_regimes_markdown(rg: dict) -> list[str]:
     return L
 
 
-def _walker_window_markdown(wn: dict) -> list[str]:
+def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
     phis = [g['tilt_rad'] for g in wn['rows'][0]['grid']]
     L = ['### The window where our walker has the paper\'s gait', '',
-         f"Both kicks, {wn['run']['duration']} s, stick velocity {wn['run']['stick_velocity']} m/s; speed toward "
+         f"Both kicks, {wn['run']['duration']} s, stick velocity {stick_velocity:g} m/s; speed toward "
          'the lean (mean of the kicks) [mm/s]. ko and mu are our choices, found in a map (README, Known gaps), '
          'not the paper\'s values.', '',
          '| ko [mN m/rad] | mu | ' + ' | '.join(f'phi = {p:g}' for p in phis) + ' | largest |v| at phi = 0 | '
@@ -613,12 +610,11 @@ def _locomotion_markdown(results: dict) -> list[str]:
           f'phi >= 0: **{"yes" if wk["increasing_with_phi"] else "no"}**. At phi = 0 a single run walks in the '
           'direction its initial kick breaks the mirror symmetry (the two kicks give mirror images, mean 0); '
           'see the README for what differs from the paper.', '', '![walker](walker_velocity_vs_tilt.png)', '']
-    rg = wk.get('regimes')
-    if rg:
-        L += _walker_regimes_markdown(rg)
-    wn = wk.get('window')
-    if wn:
-        L += _walker_window_markdown(wn)
+    vs = wk.get('stick_velocity_m_s', 1e-4)
+    if wk.get('regimes'):
+        L += _walker_regimes_markdown(wk['regimes'], vs)
+    if wk.get('window'):
+        L += _walker_window_markdown(wk['window'], vs)
     kc = results['kicks']['summary']
     L += ['## Recovery after kicks (Fig. S-Robustness)', '',
           '| kick at [s] | largest hinge jump [rad] | amplitude before [rad] | amplitude after recovery [rad] | '

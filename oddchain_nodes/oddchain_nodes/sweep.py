@@ -54,8 +54,8 @@ def _run_point(scenario: str, overrides: dict[str, str], transport: str) -> dict
     if transport == 'local':
         return run_local(scn).summary
     from .dds_run import run_dds
-    out = run_dds(scn, overrides, say=lambda s: None, keep_files=False)
-    for k in ('pids', 'launcher_events', 'trajectory_npz', 'log_dir', 'work_dir'):
+    out = run_dds(scn, overrides, say=lambda s: None, keep_files=False)   # a failed point keeps its log_dir
+    for k in ('pids', 'launcher_events'):
         out.pop(k, None)
     return out
 

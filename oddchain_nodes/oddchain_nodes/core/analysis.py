@@ -163,10 +163,11 @@ def phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[float, float]:
     return float(k / (len(a) * dt)), float(np.angle(fb[k] / fa[k])) if fa[k] != 0 else 0.0
 
 
-def _cycle_averaged(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """x averaged over one period of its dominant oscillation (moving average), with the times of the
-    averages; unchanged where the period leaves fewer than a quarter of the samples to fit."""
-    f = dominant_frequency(x - np.polyval(np.polyfit(t, x, 1), t), dt)
+def _cycle_averaged(t: np.ndarray, x: np.ndarray, swing: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """x averaged over one period of the dominant oscillation of ``swing`` (x about its linear trend) by
+    a moving average, with the times of the averages; unchanged where the period leaves fewer than a
+    quarter of the samples to fit."""
+    f = dominant_frequency(swing, dt)
     n = int(round(1.0 / (f * dt))) if f > 0 else 0
     if n < 2 or n > 0.75 * len(x):
         return t, x
@@ -198,11 +199,11 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
         return out
     dt = float(np.median(np.diff(t)))
     com = tr.positions[w].mean(axis=1) @ axis
-    v = float(np.polyfit(*_cycle_averaged(t, com, dt), 1)[0])
+    swing = com - np.polyval(np.polyfit(t, com, 1), t)
+    v = float(np.polyfit(*_cycle_averaged(t, com, swing, dt), 1)[0])
     body = float(np.sum(np.linalg.norm(np.diff(tr.positions[0], axis=0), axis=1)))
     out.update({'velocity_m_s': v, 'velocity_bl_s': v / body if body > 0 else 0.0,
                 'displacement_m': float(com[-1] - com[0])})
-    swing = com - np.polyval(np.polyfit(t, com, 1), t)
     contact = tr.positions[w, :, 1] < ground_y
     step = np.abs(np.diff(tr.positions[w] @ axis, axis=0))          # per sample and vertex [m]
     both = contact[1:] & contact[:-1]                                 # on the ground at both ends of the step
