@@ -108,3 +108,34 @@ def test_a_live_participants_shm_files_are_not_stale():
     # Killed with SIGKILL: its files are left behind, and now stale.
     left = {f.name for f in SHM_DIR.iterdir()} & new
     assert left and left <= {f.name for f in stale_shm_files()}, left
+
+
+def test_profile_files_of_processes_that_are_gone_are_stale(tmp_path):
+    """A process removes its own profile at exit; one killed with SIGKILL leaves it, and only then is it
+    stale (its pid is in the file's name)."""
+    import os
+    import subprocess
+    import sys
+
+    from oddchain_nodes.dds_profile import remove_stale_profiles, stale_profiles
+
+    env = {k: v for k, v in os.environ.items() if k != 'FASTDDS_DEFAULT_PROFILES_FILE'}
+    env['TMPDIR'] = str(tmp_path)
+    code = ('import sys, time; from oddchain_nodes.dds_profile import use_profile; '
+            'print(use_profile(64), flush=True); time.sleep(float(sys.argv[1]))')
+    done = subprocess.run([sys.executable, '-c', code, '0'], env=env, capture_output=True, text=True, check=True)
+    assert done.stdout.strip().startswith(str(tmp_path)) and not list(tmp_path.iterdir())   # removed at exit
+    proc = subprocess.Popen([sys.executable, '-c', code, '60'], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        path = proc.stdout.readline().strip()
+        assert f'-{proc.pid}-' in path and os.path.exists(path)
+        assert stale_profiles(tmp_path) == []                 # its process still runs
+    finally:
+        proc.kill()
+        proc.wait()
+    other = tmp_path / 'oddchain-fastdds-notapid.xml'          # not one of ours by name: left alone
+    other.write_text('')
+    assert [str(p) for p in stale_profiles(tmp_path)] == [path]
+    assert remove_stale_profiles(tmp_path, dry_run=True) == 1 and os.path.exists(path)
+    assert remove_stale_profiles(tmp_path) == 1
+    assert sorted(tmp_path.iterdir()) == [other]

@@ -256,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
     cl = sub.add_parser('clean-shm', help='remove the Fast DDS shared-memory files that no process uses',
                         description='Remove the Fast DDS ports and segments in /dev/shm that processes killed with '
                         'SIGKILL left behind: those that no running process has mapped and whose locks no '
-                        'process holds (a new listener on a stale port would reuse its old capacity).')
+                        'process holds (a new listener on a stale port would reuse its old capacity); also '
+                        'our Fast DDS profile files in the temp dir whose process no longer runs.')
     cl.add_argument('--dry-run', action='store_true', help='only count what would be removed')
     cl.add_argument('--json', action='store_true', help='print one JSON object with the counts')
     cl.set_defaults(func=cmd_clean_shm)
@@ -264,14 +265,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_clean_shm(args: argparse.Namespace) -> int:
-    from .dds_profile import SHM_DIR, remove_stale_shm
+    from .dds_profile import SHM_DIR, remove_stale_profiles, remove_stale_shm
     r = remove_stale_shm(dry_run=args.dry_run)
+    r['profiles'] = remove_stale_profiles(dry_run=args.dry_run)
     if args.json:
         print(json.dumps(r))
     else:
         verb = 'would remove' if args.dry_run else 'removed'
         print(f'{verb} {r["files"]} files in {SHM_DIR} ({r["ports"]} ports, {r["segments"]} segments, '
-              f'{r["bytes"] / 1e6:.1f} MB) that no process uses')
+              f'{r["bytes"] / 1e6:.1f} MB) that no process uses, and {r["profiles"]} profile files of '
+              'processes that are gone')
     return 0
 
 

@@ -27,7 +27,10 @@ leaves it behind, and the next process that listens on port P reuses it *with it
 samples; the same run on an unused domain lost none). :func:`fresh_domain_id` finds a domain none
 of whose ports exists, for a closed experiment such as the recorder bench, and
 :func:`remove_stale_shm` (``./oddchain clean-shm``, and the test session when it ends) removes the
-ports and segments that no process uses any more.
+ports and segments that no process uses any more. The profile files carry their process's id in
+their name (``oddchain-fastdds-<pid>-*.xml``): a process removes its own at exit, and
+:func:`remove_stale_profiles` (also run by ``clean-shm``) removes those whose process is gone
+(SIGKILL skips the exit handler).
 """
 from __future__ import annotations
 
@@ -150,7 +153,43 @@ def fresh_domain_id(first: int = 160, last: int = 230, shm_dir: Path = SHM_DIR) 
         if d not in taken:
             return d
     raise RuntimeError(f'no ROS domain in {first}..{last} without Fast DDS ports in {shm_dir}: '
-                       'remove stale ones with `fastdds shm clean`')
+                       'remove stale ones with `./oddchain clean-shm`')
+
+
+PROFILE_PREFIX = 'oddchain-fastdds-'
+_PROFILE_NAME = re.compile(re.escape(PROFILE_PREFIX) + r'(\d+)-\w+\.xml')
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:         # someone else's process: alive
+        return True
+    return True
+
+
+def stale_profiles(directory: Path | None = None) -> list[Path]:
+    """Our profile files in ``directory`` (default: the temp dir) whose process no longer runs."""
+    d = Path(directory or tempfile.gettempdir())
+    if not d.is_dir():
+        return []
+    return sorted(f for f in d.iterdir()
+                  if (m := _PROFILE_NAME.fullmatch(f.name)) and not _alive(int(m.group(1))))
+
+
+def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) -> int:
+    """Remove :func:`stale_profiles` (or only count them); returns how many."""
+    n = 0
+    for f in stale_profiles(directory):
+        try:
+            if not dry_run:
+                f.unlink()
+            n += 1
+        except FileNotFoundError:
+            pass
+    return n
 
 
 def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
@@ -191,7 +230,7 @@ def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
     if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
         return ''
     xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host())
-    fd, path = tempfile.mkstemp(prefix='oddchain-fastdds-', suffix='.xml')
+    fd, path = tempfile.mkstemp(prefix=f'{PROFILE_PREFIX}{os.getpid()}-', suffix='.xml')
     with os.fdopen(fd, 'w') as fh:
         fh.write(xml)
     os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
