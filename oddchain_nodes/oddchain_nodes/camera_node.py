@@ -31,6 +31,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from oddchain_msgs.msg import ChainState
+from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import STATE_TOPIC, state_qos
 
 from .core.camera import Calibration, CameraModel, Renderer
@@ -56,13 +57,15 @@ class CameraNode(Node):
     def __init__(self) -> None:
         super().__init__('camera', namespace='/camera')
         d = self.declare_parameter
+        def num(name, default):
+            return declare_number(self, name, default)
         self.width, self.height = int(d('width', 1920).value), int(d('height', 1080).value)
-        self.fps = float(d('fps', 50.0).value)
-        self.mpp = float(d('metres_per_pixel', 1.0e-3).value)
-        self.origin = (float(d('origin_x', math.nan).value), float(d('origin_y', math.nan).value))
-        self.model_kw = dict(fps=self.fps, noise=float(d('noise', 2.0).value), blur_px=float(d('blur_px', 0.8).value),
-                             gradient=float(d('gradient', 0.2).value),
-                             marker_radius_m=float(d('marker_radius_m', 5.0e-3).value), seed=int(d('seed', 0).value))
+        self.fps = num('fps', 50.0)
+        self.mpp = num('metres_per_pixel', 1.0e-3)
+        self.origin = (num('origin_x', math.nan), num('origin_y', math.nan))
+        self.model_kw = dict(fps=self.fps, noise=num('noise', 2.0), blur_px=num('blur_px', 0.8),
+                             gradient=num('gradient', 0.2),
+                             marker_radius_m=num('marker_radius_m', 5.0e-3), seed=int(d('seed', 0).value))
         self.renderer = None
         self.next_t = 0.0
         self.frames = 0

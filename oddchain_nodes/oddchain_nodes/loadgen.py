@@ -30,6 +30,7 @@ from rclpy.serialization import serialize_message
 from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand, TrackedMarkers, VertexAngle
 from oddchain_nodes.dds_profile import DEFAULT_SEGMENT_BYTES, use_profile
 from oddchain_nodes.node_main import run_node, wait_for_subscribers
+from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
 
 MARKER_TOPIC = '/chain/markers'
@@ -102,11 +103,11 @@ class LoadGen(Node):
     def __init__(self) -> None:
         super().__init__('loadgen', namespace='/bench', start_parameter_services=False)
         self.n = int(self.declare_parameter('n_vertices', 22).value)
-        self.scale = float(self.declare_parameter('scale', 1.0).value)
-        self.duration = float(self.declare_parameter('duration', 2.0).value)
+        self.scale = declare_number(self, 'scale', 1.0)
+        self.duration = declare_number(self, 'duration', 2.0)
         self.ring = int(self.declare_parameter('ring_ticks', 400).value)
         self.result_path = self.declare_parameter('result_path', '').value
-        self.wait_s = float(self.declare_parameter('wait_subscribers_s', 20.0).value)
+        self.wait_s = declare_number(self, 'wait_subscribers_s', 20.0)
         reliable = bool(self.declare_parameter('reliable', True).value)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(self.declare_parameter('depth', 1000).value),
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,

@@ -1,7 +1,8 @@
 """The ``main()`` every oddchain node process shares: init, build the node, run it, tidy up; and the
 small ROS helpers the nodes share (waiting for matched subscribers, real-time scheduling).
 
-Ctrl-C / SIGTERM (rclpy's handlers) end the run quietly; ``on_exit`` runs before the node is
+A node whose parameters are refused at construction (a ValueError naming the parameter) prints that
+one line on stderr and exits with status 2. Ctrl-C / SIGTERM (rclpy's handlers) end the run quietly; ``on_exit`` runs before the node is
 destroyed (e.g. the tracker writes its stats), also after an interrupt.
 
 Real-time scheduling: with ``ODDCHAIN_RT_PRIORITY=P`` (1-99) in its environment (the launcher sets it
@@ -17,9 +18,11 @@ from __future__ import annotations
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Callable, Optional
 
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException
 
 
@@ -60,7 +63,12 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
     rclpy.init(args=args)
     node = None
     try:
-        node = factory()
+        try:
+            node = factory()
+        except (ValueError, InvalidParameterTypeException) as exc:    # a bad parameter: say which, no traceback
+            print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)
+            rclpy.try_shutdown()
+            sys.exit(2)
         (body or rclpy.spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

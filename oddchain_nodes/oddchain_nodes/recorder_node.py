@@ -46,6 +46,7 @@ from std_msgs.msg import Empty
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import use_profile
 from oddchain_nodes.node_main import use_rt_priority
+from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
 
 DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
@@ -75,13 +76,13 @@ class RecorderNode(Node):
             self.prefixes.append(IMAGE_PREFIX)
         self.reliable = bool(self.declare_parameter('reliable', True).value)
         self.depth = int(self.declare_parameter('depth', 1000).value)
-        self.drain_s = float(self.declare_parameter('drain_s', 0.3).value)
-        self.batch_s = float(self.declare_parameter('batch_s', 0.002).value)
+        self.drain_s = declare_number(self, 'drain_s', 0.3)
+        self.batch_s = declare_number(self, 'batch_s', 0.002)
         self.stats_path = self.declare_parameter('stats_path', '').value
         self.per_tick = [t for t in self.declare_parameter('per_tick_topics', ['']).value if t]
         meta_file = self.declare_parameter('metadata_file', '').value
         self.rec = McapRecorder(out, compression=self.declare_parameter('compression', 'zstd').value,
-                                chunk_seconds=float(self.declare_parameter('chunk_seconds', 1.0).value))
+                                chunk_seconds=declare_number(self, 'chunk_seconds', 1.0))
         if meta_file:
             self.rec.add_metadata('oddchain_run', json.loads(Path(meta_file).read_text()))
         self.subs: dict[str, object] = {}

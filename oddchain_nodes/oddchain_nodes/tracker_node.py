@@ -28,6 +28,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from oddchain_msgs.msg import TrackedMarkers
+from sim_bridge.ros_params import declare_number
 from sim_bridge.stamps import seconds
 
 from .camera_node import CALIBRATION_TOPIC, IMAGE_TOPIC, calibration_qos, image_qos
@@ -44,7 +45,7 @@ class TrackerNode(Node):
     def __init__(self) -> None:
         super().__init__('tracker', namespace='/camera')
         self.n = int(self.declare_parameter('n_markers', 4).value)
-        self.marker_radius_m = float(self.declare_parameter('marker_radius_m', 5.0e-3).value)
+        self.marker_radius_m = declare_number(self, 'marker_radius_m', 5.0e-3)
         self.stats_path = self.declare_parameter('stats_path', '').value
         self.cal = None
         self.tracker = None

@@ -32,24 +32,25 @@ from rcl_interfaces.msg import SetParametersResult
 from oddchain_msgs.msg import EncoderReading, TorqueCommand, VertexAngle
 from oddchain_nodes.node_main import run_node
 from oddchain_nodes.take_loop import TakeLoop
+from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.torque_law import odd_torque
 from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
 
 
 class VertexNode(Node):
-    def __init__(self) -> None:
-        super().__init__('vertex')
+    def __init__(self, **node_kwargs) -> None:       # node_kwargs: rclpy Node options (context, overrides)
+        super().__init__('vertex', **node_kwargs)
         self.index = self.declare_parameter('index', 0).value
         self.n_vertices = self.declare_parameter('n_vertices', 2).value
-        self.ko = self.declare_parameter('ko', 0.0).value
-        self.tau_max = self.declare_parameter('tau_max', 0.012).value
-        self.digital_stiffness = self.declare_parameter('digital_stiffness', 0.0).value
+        self.ko = declare_number(self, 'ko', 0.0)
+        self.tau_max = declare_number(self, 'tau_max', 0.012)
+        self.digital_stiffness = declare_number(self, 'digital_stiffness', 0.0)
         self.enabled = self.declare_parameter('enabled', True).value
         self.has_hinge = self.declare_parameter('has_hinge', True).value
-        self.control_rate = self.declare_parameter('control_rate', 100.0).value
-        self.theta0 = self.declare_parameter('theta0', math.pi).value
+        self.control_rate = declare_number(self, 'control_rate', 100.0)
+        self.theta0 = declare_number(self, 'theta0', math.pi)
         self.clock_mode = self.declare_parameter('clock', 'lockstep').value
-        self.neighbor_timeout = self.declare_parameter('neighbor_timeout', 0.5).value
+        self.neighbor_timeout = declare_number(self, 'neighbor_timeout', 0.5)
         self.spin_mode = self.declare_parameter('spin', 'waitset').value
         # Recorders of the run: readers of this vertex's angle and torque besides the control loop's.
         self.recorders = int(self.declare_parameter('recorders', 0).value)
@@ -95,7 +96,10 @@ class VertexNode(Node):
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
             if p.name in ('ko', 'tau_max', 'digital_stiffness', 'theta0', 'control_rate', 'neighbor_timeout'):
-                v = float(p.value)
+                v = number_or_none(p.value)
+                if v is None:
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} = {p.value!r} is not allowed: must be a number')
                 if not math.isfinite(v) or (p.name in ('tau_max', 'control_rate') and v <= 0):
                     return SetParametersResult(successful=False, reason=f'{p.name} = {v} is not allowed')
                 setattr(self, p.name, v)

@@ -45,6 +45,7 @@ from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand
 from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import SimulationDiverged
+from sim_bridge.ros_params import declare_number
 from sim_bridge.stamps import seconds, time_msg
 from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, STATE_TOPIC, angle_topic, control_qos,
                                encoder_topic, latched_qos, state_qos, torque_topic, vertex_name)
@@ -62,7 +63,7 @@ class BridgeNode(Node):
         overrides = json.loads(Path(ov_file).read_text()) if ov_file else {}
         self.clock_mode = self.declare_parameter('clock', 'lockstep').value
         self.result_path = self.declare_parameter('result_path', '').value
-        self.start_timeout = self.declare_parameter('start_timeout', 60.0).value
+        self.start_timeout = declare_number(self, 'start_timeout', 60.0)
         # With a recorder, tick 0 waits until it too has subscribed to every topic (nothing unrecorded).
         self.wait_for_recorder = bool(self.declare_parameter('wait_for_recorder', False).value)
         # With the camera, tick 0 also waits for the camera and the tracker (a cold start of OpenCV
