@@ -15,6 +15,16 @@ frame travels in many fragments, and best effort loses the whole frame with any 
 (measured, realtime truss with recorder on 2 cores: best effort depth 1 lost 105 of 180 frames;
 reliable depth 1 lost 72; depth 4 with the fast serializer below lost 1 to 30 from run to run;
 depth 8 lost 2 in each of 3 runs -- the whole emulation shares two cores and delivers in bursts).
+
+SHM segment: Fast DDS sends a 2 MB frame as ~32 fragments, each held in the *writer's* shared-memory
+segment until the reader has taken it. In the default 512 KiB segment only a quarter of one frame
+fits, so the camera waits on the tracker fragment by fragment, and a frame reached the tracker
+33-67 ms (median; p99 150-210 ms) after its first fragment (realtime truss with camera, 2-core VM,
+the tracker's ``queue_wait_ms``), although the tracker needs ~1 ms a frame and a 480x270 frame
+waited ~1 ms. The camera therefore runs with a profile (``dds_profile.use_profile``) whose segment
+holds ``IMAGE_SEGMENT_BYTES`` (64 MiB, 32 frames; pages are only allocated as they are used):
+median image age 46-58 -> 11-13 ms, p99 180-200 -> 69-80 ms in the same runs (24 MiB: 17-20 ms,
+p99 up to 330 ms).
 Parameters: width, height, fps, metres_per_pixel, origin_x, origin_y (NaN = auto), noise, blur_px,
 gradient, marker_radius_m, seed.
 """
@@ -35,12 +45,14 @@ from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import STATE_TOPIC, state_qos
 
 from .core.camera import Calibration, CameraModel, Renderer
+from .dds_profile import use_profile
 from .node_main import run_node
 from .image_cdr import serialize_mono8
 
 IMAGE_TOPIC = '/camera/image_raw'
 CALIBRATION_TOPIC = '/camera/calibration'
 IMAGE_DEPTH = 8          # frames a subscriber may fall behind (160 ms at 50 fps) before frames are dropped
+IMAGE_SEGMENT_BYTES = 64 * 1024 * 1024   # the camera's Fast DDS SHM segment: 32 frames of 2 Mpx (see above)
 
 
 def image_qos() -> QoSProfile:
@@ -101,6 +113,7 @@ class CameraNode(Node):
 
 
 def main(args=None) -> None:
+    use_profile(segment_bytes=IMAGE_SEGMENT_BYTES)
     run_node(CameraNode, args=args)
 
 

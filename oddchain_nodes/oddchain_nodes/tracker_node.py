@@ -8,7 +8,13 @@ from the gaps in the camera's publication sequence numbers) and
 stamp) with the hinge angles computed from the tracked positions.
 
 At exit it writes ``stats_path`` (JSON): frames processed, dropped, processing time and image age
-(now - stamp, meaningful in realtime runs) median / p99 / max, and how much the age grew over the run
+(now - stamp, meaningful in realtime runs) median / p99 / max, split into its three stages from the
+DDS sample's timestamps: ``render_ms`` (the camera's publication - the state's stamp: the bridge's
+lag plus rendering), ``transport_ms`` (reception - publication; Fast DDS stamps the reception of a
+fragmented sample at its first fragment) and ``delivery_ms`` (processing - reception: the rest of
+the ~32 fragments of a 2 MB frame, then the wait in the tracker's own queue; ~1 ms for a 480x270
+frame). ``delivery_growth_ms`` is how much that part grew over the run, and ``image_age_growth_ms``
+how much the whole age grew
 along its trend (``core.analysis.robust_growth``: Theil-Sen slope x span, robust to a few late
 outliers; the first-vs-last-quarter medians it replaced read 28 ms of "growth" in a CI run that
 processed 98 % of the frames) -- the sign of a growing queue -- and the first 50 gaps in the camera's
@@ -57,6 +63,9 @@ class TrackerNode(Node):
         self.gaps: list[tuple[int, int]] = []       # (frames processed before, frames missed)
         self.proc_ms: list[float] = []
         self.age_ms: list[float] = []
+        self.render_ms: list[float] = []
+        self.transport_ms: list[float] = []
+        self.delivery_ms: list[float] = []
         # /chain/markers appears once the calibration is in and the tracker is built: the bridge
         # waits for that publisher before tick 0, so the first frames meet a ready tracker.
         self._pub = None
@@ -84,6 +93,7 @@ class TrackerNode(Node):
             self.dropped += 1                       # no calibration yet: cannot map pixels to metres
             return
         t0 = time.perf_counter()
+        now_ns = time.time_ns()
         sec, nanosec, _enc, frame = parse_mono8(raw)     # serialized Image: no 2 MB conversion
         stamp = Time(sec=sec, nanosec=nanosec)
         try:
@@ -105,6 +115,11 @@ class TrackerNode(Node):
         self.processed += 1
         self.proc_ms.append((time.perf_counter() - t0) * 1e3)
         self.age_ms.append((time.time() - seconds(stamp)) * 1e3)
+        src, rcv = info.get('source_timestamp') or 0, info.get('received_timestamp') or 0
+        if src and rcv:
+            self.render_ms.append(src * 1e-6 - seconds(stamp) * 1e3)
+            self.transport_ms.append((rcv - src) * 1e-6)
+            self.delivery_ms.append((now_ns - rcv) * 1e-6)
 
     def stats(self) -> dict:
         def summary(v):
@@ -113,7 +128,9 @@ class TrackerNode(Node):
         grew = robust_growth(self.age_ms)
         return {'frames_processed': self.processed, 'frames_dropped': self.dropped, 'tracker_errors': self.errors,
                 'processing_ms': summary(self.proc_ms), 'image_age_ms': summary(self.age_ms),
-                'image_age_growth_ms': grew, 'n_markers': self.n, 'first_frame_seq': self._first_seq,
+                'image_age_growth_ms': grew, 'render_ms': summary(self.render_ms),
+                'transport_ms': summary(self.transport_ms), 'delivery_ms': summary(self.delivery_ms),
+                'delivery_growth_ms': robust_growth(self.delivery_ms), 'n_markers': self.n, 'first_frame_seq': self._first_seq,
                 'gaps': self.gaps[:50]}
 
     def write_stats(self) -> None:
