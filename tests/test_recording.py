@@ -155,6 +155,7 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
         try:
             rp = oddchain('replay', str(first), '--rate', '2', '--wait', '30', '--json')
             assert rp.returncode == 0, rp.stderr
+            assert json.loads(rp.stdout)['unacknowledged_topics'] == [], rp.stderr   # all delivered before it exits
             rec2.send_signal(signal.SIGINT)
             assert rec2.wait(timeout=20) == 0
         finally:

@@ -16,7 +16,9 @@ sent at wall time start + (log_time_k - log_time_first) / rate.
 QoS: reliable, keep last REPLAY_DEPTH, volatile (what the recorder and the analysis tools subscribe
 with). A reliable writer drops its oldest sample that a reader has not acknowledged yet once its
 history is full, so the depth is the recorder's (1000 samples, 5 s of a topic at 2x): a reader that
-stalls for a moment on a loaded machine still gets every message.
+stalls for a moment on a loaded machine still gets every message. At the end the replay waits (at most
+ACK_TIMEOUT_S) until the subscribers have acknowledged every message before it exits, and names the
+topics where they did not (``unacknowledged_topics`` in ``--json``).
 """
 from __future__ import annotations
 
@@ -29,6 +31,8 @@ from .core.mcap_io import RecordingContents, read_recording
 
 #: History depth of the replay's writers [samples]: the recorder's reader depth (recorder_node ``depth``).
 REPLAY_DEPTH = 1000
+#: At the end, how long to wait for the subscribers to acknowledge the last messages [s].
+ACK_TIMEOUT_S = 10.0
 
 
 def plan(contents: RecordingContents, topics: Optional[list[str]], start: float, clock: bool):
@@ -53,6 +57,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
            say: Callable[[str], None] | None = None) -> dict:
     import rclpy
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.duration import Duration
     from rosgraph_msgs.msg import Clock
 
     from sim_bridge.stamps import time_msg
@@ -73,6 +78,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     sent = 0
     used: list[str] = []
+    unacked: list[str] = []
     t_wall0 = time.monotonic()
     try:
         node = rclpy.create_node('replay', namespace='/oddchain', start_parameter_services=False)
@@ -108,11 +114,20 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
                 sent += 1
             if not loop:
                 break
-        time.sleep(0.3)                               # reliable delivery of the tail
+        # Reliable delivery of the tail: a writer's samples die with its process, so wait until every
+        # matched reader has acknowledged them (a fixed 0.3 s lost 100 of 200 states on a loaded VM).
+        deadline = time.monotonic() + ACK_TIMEOUT_S
+        for t, p in sorted(pubs.items()) + ([('/clock', clock_pub)] if clock_pub else []):
+            left = max(0.0, deadline - time.monotonic())
+            if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                unacked.append(t)
+        if unacked:
+            say(f'oddchain replay: warning: after {ACK_TIMEOUT_S:g} s, not every subscriber has acknowledged '
+                f'the last messages on {", ".join(unacked)}')
     except KeyboardInterrupt:
         say('oddchain replay: interrupted')
     finally:
         rclpy.try_shutdown()
     wall = time.monotonic() - t_wall0
     return {'recording': str(path), 'messages_sent': sent, 'topics': len(used),
-            'recording_span_s': schedule[-1][0], 'rate': rate, 'wall_time_s': wall}
+            'recording_span_s': schedule[-1][0], 'rate': rate, 'wall_time_s': wall, 'unacknowledged_topics': unacked}
