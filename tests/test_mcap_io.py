@@ -115,3 +115,27 @@ def test_local_run_recording_analyses_like_the_run(tmp_path):
     assert {'com_spectrum.png', 'modes.png', 'phase_portrait.png', 'kymograph_angles.png',
             'kymograph_torques.png', 'locomotion.png'} <= names
     assert np.isfinite(res['velocity_body_lengths_per_s'])
+
+
+@pytest.mark.parametrize('scenario, overrides, keys', [
+    ('walker', ['tilt=0.1', 'duration=20'], ('velocity_m_s', 'com_stroke_m', 'ground_slip_m', 'frequency_hz')),
+    ('wave', [], ('wave_travel_vertices', 'wave_speed_vertices_per_s')),
+])
+def test_a_recording_gets_its_scenarios_observables(tmp_path, scenario, overrides, keys):
+    """analyze rebuilds the scenario from the recorded parameters and computes what the run reported
+    (the walker's velocity along its rail, the wave's direction), not only the generic figures."""
+    import json
+    path = tmp_path / f'{scenario}.mcap'
+    sets = [a for o in overrides for a in ('--set', o)]
+    r = oddchain('run', scenario, '--transport', 'local', '--json', '--record', str(path), *sets)
+    assert r.returncode == 0, r.stderr
+    run = json.loads(r.stdout)
+    a = oddchain('analyze', str(path), '--json')
+    assert a.returncode == 0, a.stderr
+    res = json.loads(a.stdout)
+    for k in keys:   # one sample apart (see above): equal to within 2 %
+        assert res[k] == pytest.approx(run[k], rel=0.02), k
+    direction = 'shape_wave_direction' if scenario == 'walker' else 'wave_direction'
+    assert res[direction] == run[direction] != 0
+    if scenario == 'walker':
+        assert run['velocity_m_s'] < 0 and abs(res['velocity_m_s']) > 1e-4     # walks toward the lean

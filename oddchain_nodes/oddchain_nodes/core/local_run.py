@@ -58,7 +58,7 @@ class TickLoop:
         self.kicks_applied = 0
         eng = self.engine
         # The vertex initial_kick moves (-1: none is free).
-        self.kick_vertex = self._middle_free_vertex() if scn.run['kick_vertex'] < 0 else int(scn.run['kick_vertex'])
+        self.kick_vertex = middle_free_vertex(eng) if scn.run['kick_vertex'] < 0 else int(scn.run['kick_vertex'])
         if scn.run['initial_kick'] and self.kick_vertex >= 0:
             if eng.fixed[eng.vertex_node[self.kick_vertex]]:
                 raise ParameterError(f'kick_vertex = {self.kick_vertex} is not allowed: that vertex is clamped')
@@ -68,11 +68,6 @@ class TickLoop:
         self.ko = scn.chain.ko
         self.tau_max = scn.chain.tau_max
         self.digital_stiffness = scn.chain.digital_stiffness
-
-    def _middle_free_vertex(self) -> int:
-        eng = self.engine
-        free = [i for i in range(self.params.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
-        return free[len(free) // 2] if free else -1
 
     def apply_schedule(self, on_set: Callable[[dict], None] | None = None) -> None:
         """Apply every scheduled event due at the current tick's start time."""
@@ -120,8 +115,20 @@ def observables(loop: 'TickLoop') -> dict:
     scn, rec = loop.scn, loop.rec
     if not rec.t:
         return {}
-    tr = rec.trajectory(scn.chain.direction())
-    eng = loop.engine
+    return scenario_observables(scn, rec.trajectory(scn.chain.direction()), loop.engine, loop.kick_vertex,
+                                loop.engine.bed)
+
+
+def middle_free_vertex(eng: ChainEngine) -> int:
+    """The free vertex in the middle of the chain (where ``kick_vertex: -1`` kicks); -1 if none."""
+    free = [i for i in range(eng.p.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
+    return free[len(free) // 2] if free else -1
+
+
+def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_vertex: int, bed=None) -> dict:
+    """The observables of ``scn.analysis`` from a trajectory: a run's own (:func:`observables`) or a
+    recording's (``recording_analysis.analyze``). ``eng`` supplies the chain's set-up (hinges, fixed
+    vertices, ground line: a fresh engine of the scenario will do); ``bed`` the final granular bed."""
     hinges = [i for i, h in enumerate(eng.has_hinge) if h]
     free = [i for i in range(scn.chain.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
     if scn.analysis == 'truss':
@@ -129,7 +136,7 @@ def observables(loop: 'TickLoop') -> dict:
                                  scn.chain.ko, (hinges[0], hinges[-1]))
     out = generic_observables(tr)
     if scn.analysis == 'wave':
-        out.update(wave_observables(tr, loop.kick_vertex))
+        out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
         axis = scn.chain.slide_direction if scn.chain.slide_end else scn.chain.direction()
         out.update(locomotion_observables(tr, axis, eng.ground_y, free))
@@ -137,8 +144,8 @@ def observables(loop: 'TickLoop') -> dict:
     if scn.analysis == 'digger':
         loco = locomotion_observables(tr, scn.chain.direction(), eng.ground_y, free)
         out.update({k: loco[k] for k in ('shape_wave_direction', 'shape_wave_phase_rad', 'frequency_hz') if k in loco})
-        if eng.bed is not None:
-            out.update(digger_observables(eng.bed))
+        if bed is not None:
+            out.update(digger_observables(bed))
     if scn.analysis == 'response_time':
         kick = next((e for e in scn.schedule if e.kind == 'kick'), None)
         if kick is not None:

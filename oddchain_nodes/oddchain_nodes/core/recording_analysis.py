@@ -151,6 +151,32 @@ def shape_modes(tr: Trajectory, n_modes: int = 4) -> np.ndarray:
     return np.divide(a, norm, out=np.zeros_like(a), where=norm > 0)
 
 
+#: Analyses whose observables a recording gets from the same code as the run (local_run.scenario_observables).
+SCENARIO_ANALYSES = ('wave', 'locomotion', 'kick_recovery', 'digger', 'response_time')
+
+
+def _scenario_observables(meta: dict[str, Any], tr: Trajectory) -> dict[str, Any]:
+    """The observables the run itself reported (walking velocity, wave direction, recovery, ...), from the
+    recorded trajectory: the scenario is rebuilt from the recorded parameters and schedule, and a fresh
+    engine of it supplies the set-up (hinges, fixed vertices, ground line). Not from a recording: the
+    digger's final bed (the beads are not recorded), so no hole width."""
+    from sim_bridge.physics import ChainEngine
+
+    from .local_run import middle_free_vertex, scenario_observables
+    from .scenario import ParameterError, build
+    params = dict(meta.get('parameters', {}))
+    params['bed_beads'] = 0                       # the set-up only: no bed to settle
+    try:
+        scn = build(meta.get('scenario') or 'recording', '', params, meta.get('schedule') or [])
+    except (ParameterError, TypeError, ValueError) as exc:
+        raise AnalysisError(f'the recording\'s parameters do not make a scenario ({exc}); '
+                            'its scenario observables cannot be computed') from None
+    eng = ChainEngine(scn.chain)
+    kick_vertex = middle_free_vertex(eng) if scn.run['kick_vertex'] < 0 else int(scn.run['kick_vertex'])
+    along = Trajectory(tr.t, tr.positions, tr.dtheta, tr.torques, scn.chain.direction(), tr.source)
+    return scenario_observables(scn, along, eng, kick_vertex)
+
+
 def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4) -> dict[str, Any]:
     tr = trajectory(contents, source)
     meta = contents.run_metadata()
@@ -198,6 +224,8 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         left, right = tr.dtheta[:, hinged[0]], tr.dtheta[:, hinged[-1]]
         out['theta_s_peak_to_peak_rad'] = float(np.ptp(0.5 * (left + right)[w]))
         out['theta_a_peak_to_peak_rad'] = float(np.ptp((left - right)[w]))
+    if params.get('analysis') in SCENARIO_ANALYSES:
+        out.update(_scenario_observables(meta, tr))
     out['_trajectory'] = tr
     out['_modes'] = modes
     out['_hinged'] = hinged
