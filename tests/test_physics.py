@@ -422,6 +422,63 @@ def test_chain_pushed_into_the_bed_digs_a_hole_and_feels_the_beads():
     assert bed.hole_width(np.array([0.5 * surface])) > 2 * p.chain_radius   # at least the arm's thickness
 
 
+@pytest.mark.parametrize('surface', ['ground', 'arm'])
+@pytest.mark.parametrize('mu', [0.0, 0.25, 0.5])
+def test_a_bead_sliding_on_a_frictional_surface_stops_after_v0_squared_over_2_mu_g(mu, surface):
+    """bead_friction: Coulomb friction mu m g on the ground, or on a chain arm (which then feels it);
+    no table drag here. Frictionless, the bead slides on."""
+    from sim_bridge.physics.granular import GranularBed
+    g, v0, m, tick = 0.5, 0.05, 1.5e-3, 0.01
+    bed = GranularBed(beads=1, radius=4e-3, mass=m, stiffness=200.0, drag=0.0, width=0.6, centre_x=0.0,
+                      ground_y=0.0, gravity=(0.0, -g), chain_radius=0.01, substeps=20, friction=mu)
+    if surface == 'ground':
+        arm = np.array([[-5.0, 10.0], [-5.0, 10.1]])          # far away
+    else:
+        arm = np.array([[-0.25, 0.1], [0.25, 0.1]])           # a still arm 10 cm above the ground
+        bed.pos[0] = (0.0, 0.1 + bed.r + bed.rc)
+    still = np.zeros_like(arm)
+    for _ in range(100):                                       # settle on it, 1 s
+        bed.step(arm, still, tick)
+    x0 = float(bed.pos[0, 0])
+    bed.vel[0] = (v0, 0.0)
+    impulse = np.zeros(2)
+    for _ in range(100):                                       # 1 s
+        impulse += bed.step(arm, still, tick).sum(axis=0) * tick
+    travel = float(bed.pos[0, 0]) - x0
+    if mu == 0:
+        assert travel == pytest.approx(v0 * 1.0, rel=1e-3)    # nothing slows it
+    else:
+        assert travel == pytest.approx(v0 ** 2 / (2 * mu * g), rel=0.05)
+        assert abs(bed.vel[0, 0]) < 1e-4
+    if surface == 'arm':                                       # the arm took the bead's momentum along it
+        assert impulse[0] == pytest.approx(m * (v0 - bed.vel[0, 0]), rel=1e-6, abs=1e-12)
+
+
+def test_frictional_beads_conserve_momentum_and_lose_sliding_speed_in_an_oblique_hit():
+    """Bead-bead friction: equal and opposite (momentum kept), and it slows the sliding at the contact
+    (the frictionless hit keeps the tangential relative speed)."""
+    from sim_bridge.physics.granular import GranularBed
+
+    def hit(mu):
+        bed = GranularBed(beads=2, radius=4e-3, mass=1.5e-3, stiffness=200.0, drag=0.0, width=0.6, centre_x=0.0,
+                          ground_y=0.0, gravity=(0.0, 0.0), chain_radius=0.01, substeps=20, friction=mu)
+        bed.pos[:] = [(0.0, 0.1), (-0.03, 0.1 + 0.8 * 2 * bed.r)]    # bead 1 comes in from the left, offset
+        bed.vel[:] = [(0.0, 0.0), (0.2, 0.0)]
+        far = np.array([[-5.0, 10.0], [-5.0, 10.1]])
+        for _ in range(40):
+            bed.step(far, np.zeros_like(far), 0.005)
+        tangent = np.array([-0.8, -0.6])        # at the impact the normal is (-0.6, 0.8): offset 0.8 diameters
+        return bed.vel.sum(axis=0), abs((bed.vel[1] - bed.vel[0]) @ tangent)
+    p0, slide0 = hit(0.0)
+    p1, slide1 = hit(0.5)
+    for p in (p0, p1):
+        assert p == pytest.approx([0.2, 0.0], abs=1e-12)        # total momentum / m
+    assert slide0 == pytest.approx(0.2 * 0.8, rel=0.05)         # frictionless: the sliding speed is kept
+    assert slide1 < 0.7 * slide0
+
+
+
+
 def test_granular_bed_parameters_are_checked():
     base = dict(n_vertices=6, left_end='clamped', right_end='free', chain_direction=(0.0, -1.0), ground=True,
                 bed_beads=10)
@@ -431,6 +488,8 @@ def test_granular_bed_parameters_are_checked():
         ChainParams(**dict(base, bed_substeps=1)).validate()
     with pytest.raises(ParameterError, match='bead_radius'):
         ChainParams(**dict(base, bead_radius=-1.0)).validate()
+    with pytest.raises(ParameterError, match='bead_friction = -0.1 is not allowed: must be >= 0'):
+        ChainParams(**dict(base, bead_friction=-0.1)).validate()
 
 
 def _rail_travel(push: float, slide_friction: float) -> float:

@@ -287,7 +287,8 @@ class ChainEngine:
         bed = GranularBed(beads=pr.bed_beads, radius=pr.bead_radius, mass=pr.bead_mass, stiffness=pr.bead_stiffness,
                           drag=pr.bead_drag, width=pr.bed_width, centre_x=self.node_positions()[self.fixed][:, 0].mean()
                           if self.fixed.any() else float(pr.origin[0]), ground_y=self.ground_y, gravity=tuple(g),
-                          chain_radius=pr.chain_radius, substeps=pr.bed_substeps, seed=pr.bed_seed)
+                          chain_radius=pr.chain_radius, substeps=pr.bed_substeps, seed=pr.bed_seed,
+                          friction=pr.bead_friction)
         bed.settle(pr.bed_settle, np.array([bed.xmin - 1.0, self.ground_y + 10.0]), pr.control_period)
         return bed
 

@@ -6,7 +6,10 @@ How it fits
   line y = ground_y at the bottom and two walls at x = centre -+ width/2 (the paper's pile is "bound
   on three sides by the constraints of the table itself"). Forces: linear repulsion k * overlap with
   a normal dashpot between beads, with the walls and with the chain; effective gravity m g_eff;
-  a viscous drag on the table (the beads roll on the air table, they do not float).
+  a viscous drag on the table (the beads roll on the air table, they do not float). With ``friction``
+  mu > 0 (``bead_friction``), every contact also has a tangential force: a dashpot of the normal
+  one's coefficient on the sliding velocity, capped at mu times the normal force (regularised Coulomb).
+  The beads do not rotate, so it also stands for the resistance to rolling past each other.
 * **The chain** is seen by the beads as capsules: every arm is a segment of radius ``chain_radius``
   between two nodes. A bead pressed by an arm pushes back on the arm's two nodes (split by where it
   touches), equal and opposite.
@@ -31,7 +34,15 @@ except ImportError:            # pragma: no cover - numba is in requirements.txt
 
 
 @njit(cache=True)
-def _bead_forces(pos, vel, r, k, c_n, mass, drag, gx, gy, xmin, xmax, ymin, nodes, node_vel, rc,
+def _friction(vt, f, mu, ct):
+    """Tangential force on a body sliding at vt against its contact (normal force f): a dashpot ct,
+    capped at Coulomb's mu f."""
+    m = min(ct * abs(vt), mu * f)
+    return -m if vt > 0 else m
+
+
+@njit(cache=True)
+def _bead_forces(pos, vel, r, k, c_n, mu, mass, drag, gx, gy, xmin, xmax, ymin, nodes, node_vel, rc,
                  cell, head, nxt, F, Fc):
     """Forces on beads (F) and reactions on chain nodes (Fc, accumulated) for one substep."""
     nb = pos.shape[0]
@@ -67,17 +78,33 @@ def _bead_forces(pos, vel, r, k, c_n, mass, drag, gx, gy, xmin, xmax, ymin, node
                             F[i, 1] -= f * ny
                             F[j, 0] += f * nx
                             F[j, 1] += f * ny
+                            if mu > 0 and f > 0:      # tangent (-ny, nx); j slides at vt relative to i
+                                vt = -(vel[j, 0] - vel[i, 0]) * ny + (vel[j, 1] - vel[i, 1]) * nx
+                                ft = _friction(vt, f, mu, c_n)
+                                F[j, 0] -= ft * ny
+                                F[j, 1] += ft * nx
+                                F[i, 0] += ft * ny
+                                F[i, 1] -= ft * nx
                     j = nxt[j]
     for i in range(nb):
         ov = r - (pos[i, 1] - ymin)                   # bottom (the ground line)
         if ov > 0:
-            F[i, 1] += max(k * ov - c_n * vel[i, 1], 0.0)
+            f = max(k * ov - c_n * vel[i, 1], 0.0)
+            F[i, 1] += f
+            if mu > 0:
+                F[i, 0] += _friction(vel[i, 0], f, mu, c_n)
         ov = r - (pos[i, 0] - xmin)                   # left wall
         if ov > 0:
-            F[i, 0] += max(k * ov - c_n * vel[i, 0], 0.0)
+            f = max(k * ov - c_n * vel[i, 0], 0.0)
+            F[i, 0] += f
+            if mu > 0:
+                F[i, 1] += _friction(vel[i, 1], f, mu, c_n)
         ov = r - (xmax - pos[i, 0])                   # right wall
         if ov > 0:
-            F[i, 0] -= max(k * ov + c_n * vel[i, 0], 0.0)
+            f = max(k * ov + c_n * vel[i, 0], 0.0)
+            F[i, 0] -= f
+            if mu > 0:
+                F[i, 1] += _friction(vel[i, 1], f, mu, c_n)
         for a in range(nodes.shape[0] - 1):           # the chain's arms, as capsules
             ax_, ay_ = nodes[a, 0], nodes[a, 1]
             sx, sy = nodes[a + 1, 0] - ax_, nodes[a + 1, 1] - ay_
@@ -101,10 +128,19 @@ def _bead_forces(pos, vel, r, k, c_n, mass, drag, gx, gy, xmin, xmax, ymin, node
                 Fc[a, 1] -= (1 - u) * f * ny
                 Fc[a + 1, 0] -= u * f * nx
                 Fc[a + 1, 1] -= u * f * ny
+                if mu > 0 and f > 0:                  # the bead slides along the arm at vt
+                    vt = -(vel[i, 0] - wvx) * ny + (vel[i, 1] - wvy) * nx
+                    ft = _friction(vt, f, mu, c_n)
+                    F[i, 0] -= ft * ny
+                    F[i, 1] += ft * nx
+                    Fc[a, 0] += (1 - u) * ft * ny
+                    Fc[a, 1] -= (1 - u) * ft * nx
+                    Fc[a + 1, 0] += u * ft * ny
+                    Fc[a + 1, 1] -= u * ft * nx
 
 
 @njit(cache=True)
-def _substeps(pos, vel, nsub, dt, r, k, c_n, mass, drag, gx, gy, xmin, xmax, ymin, nodes0, node_vel, rc,
+def _substeps(pos, vel, nsub, dt, r, k, c_n, mu, mass, drag, gx, gy, xmin, xmax, ymin, nodes0, node_vel, rc,
               cell, head, nxt, Fc):
     nb = pos.shape[0]
     F = np.zeros((nb, 2))
@@ -113,7 +149,7 @@ def _substeps(pos, vel, nsub, dt, r, k, c_n, mass, drag, gx, gy, xmin, xmax, ymi
     for s in range(nsub):
         nodes[:, 0] = nodes0[:, 0] + node_vel[:, 0] * (s * dt)
         nodes[:, 1] = nodes0[:, 1] + node_vel[:, 1] * (s * dt)
-        _bead_forces(pos, vel, r, k, c_n, mass, drag, gx, gy, xmin, xmax, ymin, nodes, node_vel, rc,
+        _bead_forces(pos, vel, r, k, c_n, mu, mass, drag, gx, gy, xmin, xmax, ymin, nodes, node_vel, rc,
                      cell, head, nxt, F, Fc)
         for i in range(nb):
             vel[i, 0] += dt * F[i, 0] / mass
@@ -128,8 +164,9 @@ class GranularBed:
 
     def __init__(self, *, beads: int, radius: float, mass: float, stiffness: float, drag: float, width: float,
                  centre_x: float, ground_y: float, gravity: tuple[float, float], chain_radius: float,
-                 substeps: int, seed: int = 0):
+                 substeps: int, seed: int = 0, friction: float = 0.0):
         self.r, self.m, self.k, self.drag = radius, mass, stiffness, drag
+        self.mu = float(friction)
         self.c_n = 2.0 * math.sqrt(stiffness * mass / 2) * 0.3      # 30 % of critical (reduced mass m/2)
         self.xmin, self.xmax, self.ymin = centre_x - width / 2, centre_x + width / 2, ground_y
         self.g = (float(gravity[0]), float(gravity[1]))
@@ -171,7 +208,7 @@ class GranularBed:
         mean force of the beads on every node over that time, (n, 2) [N]."""
         self._dt = duration / self.substeps
         Fc = np.zeros((nodes.shape[0], 2))
-        _substeps(self.pos, self.vel, self.substeps, self._dt, self.r, self.k, self.c_n, self.m, self.drag,
+        _substeps(self.pos, self.vel, self.substeps, self._dt, self.r, self.k, self.c_n, self.mu, self.m, self.drag,
                   self.g[0], self.g[1], self.xmin, self.xmax, self.ymin, np.ascontiguousarray(nodes, float),
                   np.ascontiguousarray(node_vel, float), self.rc, self._cell, self._head, self._next, Fc)
         return Fc

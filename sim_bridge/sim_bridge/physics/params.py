@@ -108,6 +108,7 @@ class ChainParams:
     bead_mass: float = 1.5e-3                 # [kg] (paper: steel bearings of 1.5 g)
     bead_stiffness: float = 200.0             # [N/m], contact repulsion (beads, walls, chain)
     bead_drag: float = 0.02                   # [N s/m], rolling drag on the table
+    bead_friction: float = 0.0                # mu of the beads' contacts (beads, walls, ground, chain); 0 = frictionless
     chain_radius: float = 0.01                # [m], half the thickness of the arms as the beads see them
     bed_substeps: int = 20                    # explicit bead steps per control tick
     bed_settle: float = 5.0                   # [s] the beads settle before the run (the loose lattice slides to a wall)
@@ -227,8 +228,9 @@ class ChainParams:
             for name in ('bed_width', 'bead_radius', 'bead_mass', 'bead_stiffness', 'chain_radius'):
                 v = _finite(name, getattr(self, name))
                 _check(name, v, v > 0, 'must be > 0')
-            v = _finite('bead_drag', self.bead_drag)
-            _check('bead_drag', v, v >= 0, 'must be >= 0')
+            for name in ('bead_drag', 'bead_friction'):
+                v = _finite(name, getattr(self, name))
+                _check(name, v, v >= 0, 'must be >= 0')
             _check('bed_substeps', self.bed_substeps, isinstance(self.bed_substeps, int) and self.bed_substeps >= 1,
                    'an integer >= 1')
             v = _finite('bed_settle', self.bed_settle)
