@@ -17,14 +17,13 @@ reliable depth 1 lost 72; depth 4 with the fast serializer below lost 1 to 30 fr
 depth 8 lost 2 in each of 3 runs -- the whole emulation shares two cores and delivers in bursts).
 
 SHM segment: Fast DDS sends a 2 MB frame as ~32 fragments, each held in the *writer's* shared-memory
-segment until the reader has taken it. In the default 512 KiB segment only a quarter of one frame
-fits, so the camera waits on the tracker fragment by fragment, and a frame reached the tracker
+segment until the reader has taken it. The default 512 KiB segment holds a quarter of one frame
+(presumably the camera then waits on the tracker fragment by fragment): a frame reached the tracker
 33-67 ms (median; p99 150-210 ms) after its first fragment (realtime truss with camera, 2-core VM,
-the tracker's ``queue_wait_ms``), although the tracker needs ~1 ms a frame and a 480x270 frame
-waited ~1 ms. The camera therefore runs with a profile (``dds_profile.use_profile``) whose segment
-holds ``IMAGE_SEGMENT_BYTES`` (64 MiB, 32 frames; pages are only allocated as they are used):
-median image age 46-58 -> 11-13 ms, p99 180-200 -> 69-80 ms in the same runs (24 MiB: 17-20 ms,
-p99 up to 330 ms).
+the tracker's ``delivery_ms``), although the tracker needs ~1 ms a frame and a 480x270 frame took
+~1 ms. The camera therefore runs with a profile (``dds_profile.use_profile``) whose segment holds
+``IMAGE_SEGMENT_BYTES`` (64 MiB, 32 frames; pages are only allocated as they are used): median image
+age 46-58 -> 11-25 ms, p99 180-200 -> 63-150 ms over 7 runs (24 MiB: 17-20 ms, p99 up to 330 ms).
 Parameters: width, height, fps, metres_per_pixel, origin_x, origin_y (NaN = auto), noise, blur_px,
 gradient, marker_radius_m, seed.
 """

@@ -2,8 +2,9 @@
 small ROS helpers the nodes share (waiting for matched subscribers, real-time scheduling).
 
 A node whose parameters are refused at construction (a ValueError naming the parameter) prints that
-one line on stderr and exits with status 2. Ctrl-C / SIGTERM (rclpy's handlers) end the run quietly; ``on_exit`` runs before the node is
-destroyed (e.g. the tracker writes its stats), also after an interrupt.
+one line on stderr and exits with status 2. Ctrl-C / SIGTERM (rclpy's handlers) end the run
+quietly; ``on_exit`` runs before the node is destroyed (e.g. the tracker writes its stats), also
+after an interrupt.
 
 Real-time scheduling: with ``ODDCHAIN_RT_PRIORITY=P`` (1-99) in its environment (the launcher sets it
 for the bridge and the vertices when a run has ``rt_priority``), the process switches itself to
