@@ -93,3 +93,26 @@ def test_response_time_of_two_units_within_the_hardware_bound_over_dds_realtime(
     # The neighbour's command changes after the kick, not before, and within the paper's 50 ms bound.
     assert out['response_time_s'] is not None and 0 <= out['response_time_s'], out
     assert out['response_within_paper_bound'], out
+
+
+def test_walker_window_has_the_papers_gait_locally():
+    """The narrow window of README "Known gaps" / the report's walker_window.png (ko = 19 mN m/rad, foot
+    mu = 0.15; chosen from a map, not the scenario's default): no net motion at phi = 0 for either
+    kick, walking toward the lean at phi > 0, faster at the larger tilt. Local transport (the DDS
+    lockstep run is the same run, tested above); pins the window so that a physics change that loses
+    it is seen."""
+    from oddchain_nodes.core.local_run import run_local
+    from oddchain_nodes.core.scenario import load
+    from oddchain_nodes.report import WALKER_WINDOW, WALKER_WINDOW_RUN
+
+    assert (0.019, 0.15) in WALKER_WINDOW
+
+    def v(tilt, kick):
+        s = run_local(load('walker', dict(WALKER_WINDOW_RUN, ko='0.019', friction_coefficient='0.15',
+                                          tilt=str(tilt), initial_kick=kick))).summary
+        assert not s.get('error'), s
+        return s['velocity_m_s']
+    for kick in ('1e-3', '-1e-3'):
+        assert abs(v(0.0, kick)) < 5e-5                    # < 0.05 mm/s: a step forward, an equal step back
+        v1, v2 = v(0.1, kick), v(0.2, kick)
+        assert v1 < -1e-4 and v2 < v1 - 1e-4, (v1, v2)     # toward the lean (-x), faster with phi
