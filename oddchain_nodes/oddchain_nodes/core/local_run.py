@@ -58,7 +58,7 @@ class TickLoop:
         self.kicks_applied = 0
         eng = self.engine
         # The vertex initial_kick moves (-1: none is free).
-        self.kick_vertex = middle_free_vertex(eng) if scn.run['kick_vertex'] < 0 else int(scn.run['kick_vertex'])
+        self.kick_vertex = kick_vertex(scn, eng)
         if scn.run['initial_kick'] and self.kick_vertex >= 0:
             if eng.fixed[eng.vertex_node[self.kick_vertex]]:
                 raise ParameterError(f'kick_vertex = {self.kick_vertex} is not allowed: that vertex is clamped')
@@ -119,8 +119,11 @@ def observables(loop: 'TickLoop') -> dict:
                                 loop.engine.bed)
 
 
-def middle_free_vertex(eng: ChainEngine) -> int:
-    """The free vertex in the middle of the chain (where ``kick_vertex: -1`` kicks); -1 if none."""
+def kick_vertex(scn: Scenario, eng: ChainEngine) -> int:
+    """The vertex ``initial_kick`` moves: ``kick_vertex``, or for -1 the free vertex in the middle of the
+    chain (-1 if none is free)."""
+    if scn.run['kick_vertex'] >= 0:
+        return int(scn.run['kick_vertex'])
     free = [i for i in range(eng.p.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
     return free[len(free) // 2] if free else -1
 

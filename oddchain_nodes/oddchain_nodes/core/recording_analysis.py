@@ -30,6 +30,8 @@ from typing import Any, Optional
 
 import numpy as np
 
+from sim_bridge.physics.params import rest_direction
+
 from .analysis import TRANSIENT_FRACTION, Trajectory, dominant_frequency, truss_observables, turning_angles
 from .mcap_io import RecordingContents
 
@@ -55,8 +57,8 @@ def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
         raise AnalysisError(f'{contents.path}: no messages on {what[source]}; nothing to analyse')
     params = contents.run_metadata().get('parameters', {})
     theta0 = float(params.get('theta0', math.pi))
-    direction = np.asarray(params.get('chain_direction', (1.0, 0.0)), float)
-    direction = direction / np.linalg.norm(direction)
+    direction = np.asarray(rest_direction(params.get('chain_direction', (1.0, 0.0)),
+                                          float(params.get('tilt', 0.0))))
     if source == 'state':
         msgs = [m for _r, m in contents.decoded(STATE_TOPIC)]
         t = np.array([m.sim_time for m in msgs])
@@ -162,7 +164,7 @@ def _scenario_observables(meta: dict[str, Any], tr: Trajectory) -> dict[str, Any
     digger's final bed (the beads are not recorded), so no hole width."""
     from sim_bridge.physics import ChainEngine
 
-    from .local_run import middle_free_vertex, scenario_observables
+    from .local_run import kick_vertex, scenario_observables
     from .scenario import ParameterError, build
     params = dict(meta.get('parameters', {}))
     params['bed_beads'] = 0                       # the set-up only: no bed to settle
@@ -172,9 +174,7 @@ def _scenario_observables(meta: dict[str, Any], tr: Trajectory) -> dict[str, Any
         raise AnalysisError(f'the recording\'s parameters do not make a scenario ({exc}); '
                             'its scenario observables cannot be computed') from None
     eng = ChainEngine(scn.chain)
-    kick_vertex = middle_free_vertex(eng) if scn.run['kick_vertex'] < 0 else int(scn.run['kick_vertex'])
-    along = Trajectory(tr.t, tr.positions, tr.dtheta, tr.torques, scn.chain.direction(), tr.source)
-    return scenario_observables(scn, along, eng, kick_vertex)
+    return scenario_observables(scn, tr, eng, kick_vertex(scn, eng))
 
 
 def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4) -> dict[str, Any]:

@@ -44,6 +44,15 @@ def _finite(name: str, value: Any) -> float:
     return v
 
 
+def rest_direction(chain_direction, tilt: float = 0.0) -> tuple[float, float]:
+    """Unit vector from vertex 0 to vertex N-1 at rest: ``chain_direction`` rotated by ``tilt`` [rad]
+    counter-clockwise (also for a recording's parameters, which carry both)."""
+    dx, dy = (float(c) for c in chain_direction)
+    n = math.hypot(dx, dy)
+    c, s = math.cos(tilt), math.sin(tilt)
+    return ((c * dx - s * dy) / n, (s * dx + c * dy) / n)
+
+
 @dataclass
 class ChainParams:
     """Physical parameters of one chain (SI units).
@@ -263,10 +272,7 @@ class ChainParams:
 
     def direction(self) -> tuple[float, float]:
         """Unit vector from vertex 0 to vertex N-1 at rest: chain_direction rotated by tilt."""
-        dx, dy = (float(c) for c in self.chain_direction)
-        n = math.hypot(dx, dy)
-        c, s = math.cos(self.tilt), math.sin(self.tilt)
-        return ((c * dx - s * dy) / n, (s * dx + c * dy) / n)
+        return rest_direction(self.chain_direction, self.tilt)
 
     def foot_direction(self) -> tuple[float, float]:
         """Unit vector from the fixed end toward the free end (the foot) of a standing chain."""
