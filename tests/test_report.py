@@ -19,7 +19,7 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     md = (out / 'report.md').read_text()
     for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
                 'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
-                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
+                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'walker_lean_stability.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
         assert (out / fig).stat().st_size > 10_000, fig
         assert fig in md or fig.split('/')[-1] in md, fig
     for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger'):
@@ -43,6 +43,9 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
                for r in rg['free_rail'] + rg['held_rail'])
     wn = res['walker']['window']['rows']
     assert len(wn) == 4 and all(len(r['grid']) == 7 and math.isfinite(r['at_zero_tilt_m_s']) for r in wn)
+    st = res['walker']['stability']
+    assert st['base']['converged'] and len(st['gamma']) == 10 and len(st['variants']) == 11
+    assert st['base']['leading_at_paper_ko_per_s'] < 0               # the lean is stable at the paper's ko
     assert res['kicks']['summary']['all_recovered']
     dig = res['digger']
     assert set(dig) == {'+0.0423', '-0.0423', '+0.0000'}

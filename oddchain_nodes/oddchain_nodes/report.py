@@ -17,6 +17,10 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
   at the paper's ko on a rail that holds (rail friction), the speed, stroke and foot slip vs phi.
   All walker runs use the scenario's stick velocity of 1e-4 m/s, so that creep of the regularised
   friction cannot pass for walking.
+  And the linear stability of the static lean the free-rail chain settles into, in the second,
+  rigid-arm model of ``sim_bridge/physics/standing.py`` (started from the engine's lean): its leading
+  eigenvalue on a ko grid, the ko at which it turns unstable vs the hinge damping and for single
+  changes of the other parameters.
 * recovery after kicks (Fig. S-Robustness): the crawler kicked three times.
 * follower forces (SI Sec. 5): the pinned truss driven by follower forces instead of odd torques.
 * digger (Fig. 4f): the hole left in a granular bed for both signs of ko and without motors, over
@@ -62,6 +66,16 @@ WALKER_MOVES_STROKE = 5e-3                      # [m]: a centre-of-mass stroke a
 WALKER_WINDOW = ((0.0185, 0.15), (0.019, 0.15), (0.0195, 0.15), (0.019, 1.0))
 WALKER_WINDOW_TILT = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)    # phi [rad]
 WALKER_WINDOW_RUN = {'duration': '150'}
+# Linear stability of the walker's lean in the rigid-arm model (sim_bridge/physics/standing.py): on a ko
+# grid at phi = 0.1, for the scenario's hinge damping and others, and the onset for single-parameter changes.
+WALKER_STABILITY_TILT = 0.1                     # phi [rad]
+WALKER_STABILITY_KO = tuple(round(0.0005 * i, 4) for i in range(1, 81))       # 0.5 ... 40 mN m/rad
+WALKER_STABILITY_GAMMA = (1.5e-3, 2e-3, 2.5e-3, 3e-3, 4e-3, 5e-3, 6e-3, 7.38e-3, 9e-3, 11e-3)  # [N m s/rad]
+WALKER_STABILITY_VARIANTS = (('friction_coefficient', 0.0), ('friction_coefficient', 0.15), ('gravity', 0.1),
+                             ('gravity', 0.25), ('mass', 0.1), ('mass', 0.3), ('contact_stiffness', 100.0),
+                             ('contact_stiffness', 1000.0), ('ground_strain', 0.15), ('ground_strain', 0.3),
+                             ('clamp_anchor', False))
+WALKER_STABILITY_SETTLE = {'duration': '60'}    # engine run whose final shape starts the continuation
 FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
 DIGGER_KO = (0.0423, -0.0423, 0.0)            # [N m/rad]: saturated, both signs, and passive
 DIGGER_SEEDS = (0, 1, 2, 3)                     # initial packings of the bed
@@ -196,7 +210,7 @@ def walker(tick: Callable[[], None]) -> dict:
     scn = load('walker', {})
     return {'grid': grid, 'ko_nm_per_rad': float(scn.chain.ko), 'stick_velocity_m_s': float(scn.chain.stick_velocity),
             'increasing_with_phi': _increasing_up_to(grid) == WALKER_TILT[-1],
-            'regimes': walker_regimes(tick), 'window': walker_window(tick)}
+            'regimes': walker_regimes(tick), 'window': walker_window(tick), 'stability': walker_stability(tick)}
 
 
 def walker_window(tick: Callable[[], None]) -> dict:
@@ -225,6 +239,48 @@ def walker_regimes(tick: Callable[[], None]) -> dict:
             'paper_ko_nm_per_rad': PAPER_WALKER_KO, 'run': WALKER_REGIME_RUN,
             'free_rail_moves_from_ko': min(moving) if moving else None,
             'held_rail_max_slip_m': max(r['ground_slip_m'] for r in held)}
+
+
+def walker_stability(tick: Callable[[], None]) -> dict:
+    """The lean's leading eigenvalue vs ko (rigid-arm model, started from the engine's lean at the
+    paper's ko), the onset of its instability vs the hinge damping, and for single-parameter changes."""
+    from sim_bridge.physics.standing import onset, stability_scan
+    from .core.local_run import final_angles
+
+    def scan(**ov) -> tuple[list, float]:
+        tick()
+        ov = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in ov.items()}
+        scn = load('walker', dict(WALKER_STABILITY_SETTLE, ko=str(PAPER_WALKER_KO), tilt=str(WALKER_STABILITY_TILT),
+                                  **ov))
+        guess = final_angles(run_local(scn).recording)
+        up = [k for k in WALKER_STABILITY_KO if k >= PAPER_WALKER_KO]
+        down = [k for k in WALKER_STABILITY_KO if k < PAPER_WALKER_KO][::-1]
+        rows = stability_scan(scn.chain, [PAPER_WALKER_KO] + up, guess)
+        rows = stability_scan(scn.chain, down, rows[0].dtheta)[::-1] + rows
+        return rows, scn.chain.hinge_damping
+
+    def on(rows) -> dict:
+        o = onset(rows)
+        at = next(r for r in rows if r.ko == PAPER_WALKER_KO)
+        return {'onset_ko_nm_per_rad': o[0] if o else None, 'onset_omega_per_s': o[1] if o else None,
+                'leading_at_paper_ko_per_s': at.leading.real if at.converged else None,
+                'converged': all(r.converged for r in rows)}
+    rows, gamma0 = scan()
+    base = dict(on(rows), hinge_damping=gamma0,
+                rows=[{'ko_nm_per_rad': r.ko, 're_per_s': r.leading.real, 'im_per_s': abs(r.leading.imag),
+                       'dtheta_rad': [float(x) for x in r.dtheta], 'converged': r.converged} for r in rows])
+    gammas = [dict(on(scan(hinge_damping=g)[0]), hinge_damping=g) for g in WALKER_STABILITY_GAMMA]
+    variants = [dict(on(scan(**{name: value})[0]), parameter=name, value=value)
+                for name, value in WALKER_STABILITY_VARIANTS]
+    # The hinge damping at which the onset comes down to the paper's ko (first crossing on the grid).
+    g_paper = None
+    pts = [(g['hinge_damping'], g['onset_ko_nm_per_rad']) for g in gammas if g['onset_ko_nm_per_rad']]
+    for (g1, k1), (g2, k2) in zip(pts, pts[1:]):
+        if k1 <= PAPER_WALKER_KO < k2:
+            g_paper = g1 + (PAPER_WALKER_KO - k1) / (k2 - k1) * (g2 - g1)
+            break
+    return {'tilt_rad': WALKER_STABILITY_TILT, 'paper_ko_nm_per_rad': PAPER_WALKER_KO, 'base': base,
+            'gamma': gammas, 'variants': variants, 'gamma_for_paper_onset': g_paper}
 
 
 def kicks(tick: Callable[[], None]) -> dict:
@@ -409,6 +465,34 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
         ax.legend(fontsize=8)
         save(fig, 'walker_window.png')
 
+    st = results['walker'].get('stability')
+    if st:
+        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+        b = st['base']
+        rows = [r for r in b['rows'] if r['converged']]
+        ko = [r['ko_nm_per_rad'] * 1e3 for r in rows]
+        ax1.plot(ko, [r['re_per_s'] for r in rows], '-', color='tab:red', label='Re lambda (growth rate)')
+        ax1.plot(ko, [r['im_per_s'] for r in rows], '--', color='tab:blue', label='|Im lambda| (angular frequency)')
+        ax1.axhline(0, color='grey', lw=0.5)
+        ax1.axvline(st['paper_ko_nm_per_rad'] * 1e3, color='k', ls=':', label="paper's ko")
+        if b['onset_ko_nm_per_rad']:
+            ax1.axvline(b['onset_ko_nm_per_rad'] * 1e3, color='tab:red', ls=':',
+                        label=f"onset {b['onset_ko_nm_per_rad'] * 1e3:.1f} mN m/rad")
+        ax1.set_xlabel('non-reciprocity ko [mN m/rad]')
+        ax1.set_ylabel('leading eigenvalue of the lean [1/s]')
+        ax1.set_title(f"walker's static lean, rigid-arm model, phi = {st['tilt_rad']:g} rad", fontsize=10)
+        ax1.legend(fontsize=7)
+        gs = [g for g in st['gamma'] if g['onset_ko_nm_per_rad']]
+        ax2.plot([g['hinge_damping'] * 1e3 for g in gs], [g['onset_ko_nm_per_rad'] * 1e3 for g in gs], 'o-',
+                 color='tab:red', label='onset of the instability of the lean')
+        ax2.axhline(st['paper_ko_nm_per_rad'] * 1e3, color='k', ls=':', label="paper's ko")
+        ax2.axvline(b['hinge_damping'] * 1e3, color='tab:green', ls=':', label='Agilus 3 mm (calibrated)')
+        ax2.set_xlabel('hinge damping Gamma [mN m s/rad]')
+        ax2.set_ylabel('ko at the onset [mN m/rad]')
+        ax2.set_title('below the curve the lean is linearly stable', fontsize=10)
+        ax2.legend(fontsize=7)
+        save(fig, 'walker_lean_stability.png')
+
     kc = results['kicks']
     fig, ax = plt.subplots(figsize=(8, 3.5))
     t = np.asarray(kc['t'])
@@ -580,6 +664,40 @@ def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
     return L
 
 
+def _walker_stability_markdown(st: dict) -> list[str]:
+    b, paper = st['base'], st['paper_ko_nm_per_rad']
+
+    def ko(x):
+        return f'{x * 1e3:.1f}' if x else 'none up to 40'
+    L = ['### Why the lean: its linear stability in a second model', '',
+         'A second implementation of the same physics (`sim_bridge/physics/standing.py`: rigid arms in reduced '
+         'coordinates, continuous torques, equilibria by a root solve, stability from the eigenvalues; tests '
+         'check it against the engine), started from the engine\'s lean at the paper\'s ko and followed in ko. '
+         f"phi = {st['tilt_rad']:g} rad.", '',
+         f"The lean is stable up to ko = {ko(b['onset_ko_nm_per_rad'])} mN m/rad "
+         + (f"({b['onset_ko_nm_per_rad'] / paper:.1f}x the paper's {paper * 1e3:g}, at which the paper's chain steps), "
+            f"where it loses its stability to an oscillation of {b['onset_omega_per_s'] / (2 * math.pi):.2f} Hz (a Hopf "
+            'bifurcation). ' if b['onset_ko_nm_per_rad'] else '. ')
+         + (f"At the paper's ko its slowest mode decays at {-b['leading_at_paper_ko_per_s']:.2f} /s. "
+            if b['leading_at_paper_ko_per_s'] is not None else ''), '',
+         '| changed from the scenario | onset ko [mN m/rad] |', '|---|---|',
+         f"| nothing (Gamma = {b['hinge_damping'] * 1e3:g} mN m s/rad) | {ko(b['onset_ko_nm_per_rad'])} |"]
+    for v in st['variants']:
+        val = str(v['value']).lower() if isinstance(v['value'], bool) else f"{v['value']:g}"
+        L.append(f"| {v['parameter']} = {val} | {ko(v['onset_ko_nm_per_rad'])} |")
+    for g in st['gamma']:
+        L.append(f"| hinge_damping = {g['hinge_damping'] * 1e3:g} mN m s/rad | {ko(g['onset_ko_nm_per_rad'])} |")
+    gp = st.get('gamma_for_paper_onset')
+    L += ['', 'Only the hinge damping brings the onset down to the paper\'s ko'
+          + (f": at Gamma ~ {gp * 1e3:.1f} mN m s/rad, {gp / b['hinge_damping']:.2f}x the calibrated Agilus 3 mm value. "
+             if gp else '. ')
+          + 'The onset is the first crossing of zero; the leading mode changes where a vertex touches or leaves the '
+          'ground, so the growth rate is not monotonic in ko. With the damping lowered that far the engine\'s chain '
+          'does not take up the paper\'s gait either (README, Known gaps).', '',
+          '![walker lean stability](walker_lean_stability.png)', '']
+    return L
+
+
 def _locomotion_markdown(results: dict) -> list[str]:
     cr = results['crawler']['grid']
     L = ['## Crawler (Fig. 4a-d)', '',
@@ -615,6 +733,8 @@ def _locomotion_markdown(results: dict) -> list[str]:
         L += _walker_regimes_markdown(wk['regimes'], vs)
     if wk.get('window'):
         L += _walker_window_markdown(wk['window'], vs)
+    if wk.get('stability'):
+        L += _walker_stability_markdown(wk['stability'])
     kc = results['kicks']['summary']
     L += ['## Recovery after kicks (Fig. S-Robustness)', '',
           '| kick at [s] | largest hinge jump [rad] | amplitude before [rad] | amplitude after recovery [rad] | '
@@ -687,6 +807,14 @@ def main_args(args) -> int:
         print(f'walker window (ko = {r["ko_nm_per_rad"] * 1e3:g} mN m/rad, mu = {r["friction_coefficient"]:g}): '
               f'|v| at phi = 0 <= {r["at_zero_tilt_m_s"] * 1e3:.3f} mm/s, speed toward the lean growing with phi '
               f'up to {r["increasing_up_to_rad"]:g} rad (grid to {WALKER_WINDOW_TILT[-1]:g})')
+    st = wk.get('stability')
+    if st:
+        b, gp = st['base'], st.get('gamma_for_paper_onset')
+        print('walker lean (rigid-arm model, phi = %g rad): unstable from ko = %s mN m/rad (paper walks at %g)%s' % (
+            st['tilt_rad'], f"{b['onset_ko_nm_per_rad'] * 1e3:.1f}" if b['onset_ko_nm_per_rad'] else '> 40',
+            st['paper_ko_nm_per_rad'] * 1e3,
+            f"; onset at the paper's ko needs Gamma ~ {gp * 1e3:.1f} mN m s/rad (scenario {b['hinge_damping'] * 1e3:g})"
+            if gp else ''))
     print(f'kick recovery within 5 %: {"yes" if results["kicks"]["summary"]["all_recovered"] else "no"}')
     dg = results['digger']
     print('digger hole width: ' + ', '.join(f'ko = {d["ko_nm_per_rad"] * 1e3:+.1f} mN m/rad: '
