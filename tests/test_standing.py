@@ -107,3 +107,28 @@ def test_the_lean_turns_unstable_where_the_engine_stops_resting():
 def test_setups_outside_its_scope_are_refused_by_field(name, overrides, field):
     with pytest.raises(ParameterError, match=field):
         StandingChain(load(name, overrides).chain)
+
+
+def test_stability_command_finds_the_lean_and_its_onset(tmp_path):
+    from conftest import oddchain
+    import json
+    png = tmp_path / 'lean.png'
+    r = oddchain('stability', 'walker', '--set', f'ko={PAPER_KO}', '--ko-range', '0.008', '0.025', '0.001',
+                 '--plot', str(png), '--json', timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out['equilibrium_found'] and out['stable'] and abs(out['start']['dtheta_rad'][4]) > 1.0
+    assert len(out['rows']) == 18 + 1 and all(row['converged'] for row in out['rows'])   # grid + start
+    assert 0.016 < out['onset_ko_nm_per_rad'] < 0.021
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize('args, words', [
+    (('crawler',), 'left_end/right_end'),
+    (('walker', '--ko-range', '0.01', '0.005', '0.001'), '--ko-range'),
+    (('walker', '--settle', '0'), '--settle'),
+])
+def test_stability_command_refuses_bad_input_by_name(args, words):
+    from conftest import oddchain
+    r = oddchain('stability', *args, timeout=120)
+    assert r.returncode == 1 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr

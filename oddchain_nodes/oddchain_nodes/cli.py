@@ -1,6 +1,6 @@
 """``oddchain``: the command line of the emulation (one console entry point).
 
-Subcommands: run, analyze, replay, track, sweep, bench, report. Each has ``--help``. Errors in the
+Subcommands: run, analyze, replay, track, sweep, bench, report, stability, clean-shm. Each has ``--help``. Errors in the
 input (a scenario field, a value out of range) give one line naming the field, the value and the
 allowed range, and exit code 1; a command-line usage error exits 2 (argparse).
 """
@@ -252,6 +252,22 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
     rp.set_defaults(func=lambda a: __import__('oddchain_nodes.report', fromlist=['main_args']).main_args(a))
+
+    st = sub.add_parser('stability', help='linear stability of the rest state of a standing chain on a rail (walker)',
+                        description='Run the scenario locally for --settle s at --from-ko, find the equilibrium '
+                        'near its final shape in the rigid-arm model (sim_bridge/physics/standing.py) and print '
+                        'its leading eigenvalue; with --ko-range, follow it in ko and print where it turns '
+                        'unstable. Scheduled events are not applied. Needs a clamped end on a sideways rail '
+                        'along x and a free foot on the ground (the walker).')
+    st.add_argument('scenario', help='scenario name or YAML path (e.g. walker)')
+    st.add_argument('--set', action='append', metavar='KEY=VALUE', help='override a scenario parameter, SI units')
+    st.add_argument('--from-ko', type=float, metavar='KO', help='ko [N m/rad] of the settling run (default: the scenario\'s)')
+    st.add_argument('--settle', type=float, default=60.0, help='simulated time of the settling run [s] (default 60)')
+    st.add_argument('--ko-range', nargs=3, type=float, metavar=('A', 'B', 'STEP'),
+                    help='follow the equilibrium over ko = A to B by STEP [N m/rad]')
+    st.add_argument('--plot', metavar='PNG', help='with --ko-range: draw the leading eigenvalue vs ko here')
+    st.add_argument('--json', action='store_true', help='print one JSON object with the results')
+    st.set_defaults(func=lambda a: __import__('oddchain_nodes.stability', fromlist=['main_args']).main_args(a))
 
     cl = sub.add_parser('clean-shm', help='remove the Fast DDS shared-memory files that no process uses',
                         description='Remove the Fast DDS ports and segments in /dev/shm that processes killed with '

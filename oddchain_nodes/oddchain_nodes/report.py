@@ -75,7 +75,7 @@ WALKER_STABILITY_VARIANTS = (('friction_coefficient', 0.0), ('friction_coefficie
                              ('gravity', 0.25), ('mass', 0.1), ('mass', 0.3), ('contact_stiffness', 100.0),
                              ('contact_stiffness', 1000.0), ('ground_strain', 0.15), ('ground_strain', 0.3),
                              ('clamp_anchor', False))
-WALKER_STABILITY_SETTLE = {'duration': '60'}    # engine run whose final shape starts the continuation
+WALKER_STABILITY_SETTLE_S = 60.0               # [s] engine run whose final shape starts the continuation
 FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
 DIGGER_KO = (0.0423, -0.0423, 0.0)            # [N m/rad]: saturated, both signs, and passive
 DIGGER_SEEDS = (0, 1, 2, 3)                     # initial packings of the bed
@@ -244,19 +244,14 @@ def walker_regimes(tick: Callable[[], None]) -> dict:
 def walker_stability(tick: Callable[[], None]) -> dict:
     """The lean's leading eigenvalue vs ko (rigid-arm model, started from the engine's lean at the
     paper's ko), the onset of its instability vs the hinge damping, and for single-parameter changes."""
-    from sim_bridge.physics.standing import onset, stability_scan
-    from .core.local_run import final_angles
+    from sim_bridge.physics.standing import onset
+    from .stability import settle_and_scan
 
     def scan(**ov) -> tuple[list, float]:
         tick()
         ov = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in ov.items()}
-        scn = load('walker', dict(WALKER_STABILITY_SETTLE, ko=str(PAPER_WALKER_KO), tilt=str(WALKER_STABILITY_TILT),
-                                  **ov))
-        guess = final_angles(run_local(scn).recording)
-        up = [k for k in WALKER_STABILITY_KO if k >= PAPER_WALKER_KO]
-        down = [k for k in WALKER_STABILITY_KO if k < PAPER_WALKER_KO][::-1]
-        rows = stability_scan(scn.chain, [PAPER_WALKER_KO] + up, guess)
-        rows = stability_scan(scn.chain, down, rows[0].dtheta)[::-1] + rows
+        scn = load('walker', dict(tilt=str(WALKER_STABILITY_TILT), **ov))
+        rows, _ = settle_and_scan(scn, PAPER_WALKER_KO, WALKER_STABILITY_KO, WALKER_STABILITY_SETTLE_S)
         return rows, scn.chain.hinge_damping
 
     def on(rows) -> dict:
