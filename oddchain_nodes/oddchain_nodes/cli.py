@@ -262,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument('scenario', help='scenario name or YAML path (e.g. walker)')
     st.add_argument('--set', action='append', metavar='KEY=VALUE', help='override a scenario parameter, SI units')
     st.add_argument('--from-ko', type=float, metavar='KO', help='ko [N m/rad] of the settling run (default: the scenario\'s)')
-    st.add_argument('--settle', type=float, default=60.0, help='simulated time of the settling run [s] (default 60)')
+    st.add_argument('--settle', type=float, default=60.0, metavar='S', help='simulated time of the settling run [s] (default 60)')
     st.add_argument('--ko-range', nargs=3, type=float, metavar=('A', 'B', 'STEP'),
                     help='follow the equilibrium over ko = A to B by STEP [N m/rad]')
     st.add_argument('--plot', metavar='PNG', help='with --ko-range: draw the leading eigenvalue vs ko here')
