@@ -246,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser('report', help='rerun the paper\'s experiments and write a Markdown report with figures',
                         description='Runs the truss (onset, frequencies, exponent, collapse, phase diagram), the '
                         'buckled chain (analysed from its MCAP recording), the one-way waves, the crawler (speed, '
-                        'gait vs ko), the walker (velocity vs tilt, and its regimes vs ko and rail friction), kick '
+                        'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, the stability of its lean), kick '
                         'recovery, the follower-force truss and the digger (hole width for both signs of ko), and '
                         'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~3 min).')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
@@ -262,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument('scenario', help='scenario name or YAML path (e.g. walker)')
     st.add_argument('--set', action='append', metavar='KEY=VALUE', help='override a scenario parameter, SI units')
     st.add_argument('--from-ko', type=float, metavar='KO', help='ko [N m/rad] of the settling run (default: the scenario\'s)')
-    st.add_argument('--settle', type=float, default=60.0, metavar='S', help='simulated time of the settling run [s] (default 60)')
+    st.add_argument('--settle', type=float, metavar='S', help='simulated time of the settling run [s] (default 60)')
     st.add_argument('--ko-range', nargs=3, type=float, metavar=('A', 'B', 'STEP'),
                     help='follow the equilibrium over ko = A to B by STEP [N m/rad]')
     st.add_argument('--plot', metavar='PNG', help='with --ko-range: draw the leading eigenvalue vs ko here')

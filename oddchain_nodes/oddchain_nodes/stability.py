@@ -75,14 +75,15 @@ def main_args(args) -> int:
     from_ko = scn.chain.ko if args.from_ko is None else float(args.from_ko)
     if not math.isfinite(from_ko):
         raise ParameterError(f'--from-ko = {from_ko!r} is not allowed: must be finite [N m/rad]')
-    if not (math.isfinite(args.settle) and args.settle > 0):
-        raise ParameterError(f'--settle = {args.settle!r} is not allowed: must be > 0 [s]')
+    settle = DEFAULT_SETTLE if args.settle is None else float(args.settle)
+    if not (math.isfinite(settle) and settle > 0):
+        raise ParameterError(f'--settle = {settle!r} is not allowed: must be > 0 [s]')
     grid = _ko_grid(args.ko_range)
     if not args.json:
-        print(f'settling {scn.name} for {args.settle:g} s at ko = {from_ko * 1e3:g} mN m/rad, then '
+        print(f'settling {scn.name} for {settle:g} s at ko = {from_ko * 1e3:g} mN m/rad, then '
               f'{len(grid)} ko values', file=sys.stderr)
-    rows, start = settle_and_scan(scn, from_ko, grid, args.settle)
-    out = {'scenario': scn.name, 'from_ko_nm_per_rad': from_ko, 'settle_s': args.settle,
+    rows, start = settle_and_scan(scn, from_ko, grid, settle)
+    out = {'scenario': scn.name, 'from_ko_nm_per_rad': from_ko, 'settle_s': settle,
            'equilibrium_found': start.converged, 'start': _row(start),
            'stable': bool(start.converged and start.leading.real < 0)}
     if grid:
@@ -96,7 +97,7 @@ def main_args(args) -> int:
         print(json.dumps(out, indent=1))
         return 0 if start.converged else 1
     if not start.converged:
-        print(f'{scn.name}: no rest state near the shape of the {args.settle:g} s run at ko = {from_ko * 1e3:g} '
+        print(f'{scn.name}: no rest state near the shape of the {settle:g} s run at ko = {from_ko * 1e3:g} '
               'mN m/rad (the chain may not come to rest there: start from a ko where it does, --from-ko)')
         return 1
     s = out['start']
