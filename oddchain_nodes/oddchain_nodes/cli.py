@@ -246,14 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser('report', help='rerun the paper\'s experiments and write a Markdown report with figures',
                         description='Runs the truss (onset, frequencies, exponent, collapse, phase diagram), the '
                         'buckled chain (analysed from its MCAP recording), the one-way waves, the crawler (speed, '
-                        'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, the stability of its lean), kick '
-                        'recovery, the follower-force truss and the digger (hole width for both signs of ko), and '
+                        'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, the '
+                        'stability of its lean), kick recovery, the follower-force truss and the digger (hole width for both signs of ko), and '
                         'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~3 min).')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
     rp.set_defaults(func=lambda a: __import__('oddchain_nodes.report', fromlist=['main_args']).main_args(a))
 
-    st = sub.add_parser('stability', help='linear stability of the rest state of a standing chain on a rail (walker)',
+    st = sub.add_parser('stability', help='linear stability of the rest state of a standing chain on a rail',
                         description='Run the scenario locally for --settle s at --from-ko, find the equilibrium '
                         'near its final shape in the rigid-arm model (sim_bridge/physics/standing.py) and print '
                         'its leading eigenvalue; with --ko-range, follow it in ko and print where it turns '
@@ -261,7 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
                         'along x and a free foot on the ground (the walker).')
     st.add_argument('scenario', help='scenario name or YAML path (e.g. walker)')
     st.add_argument('--set', action='append', metavar='KEY=VALUE', help='override a scenario parameter, SI units')
-    st.add_argument('--from-ko', type=float, metavar='KO', help='ko [N m/rad] of the settling run (default: the scenario\'s)')
+    st.add_argument('--from-ko', type=float, metavar='KO',
+                    help='ko [N m/rad] of the settling run (default: the scenario\'s)')
     st.add_argument('--settle', type=float, metavar='S', help='simulated time of the settling run [s] (default 60)')
     st.add_argument('--ko-range', nargs=3, type=float, metavar=('A', 'B', 'STEP'),
                     help='follow the equilibrium over ko = A to B by STEP [N m/rad]')
