@@ -247,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description='Runs the truss (onset, frequencies, exponent, collapse, phase diagram), the '
                         'buckled chain (analysed from its MCAP recording), the one-way waves, the crawler (speed, '
                         'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, the '
-                        'stability of its lean), kick recovery, the follower-force truss and the digger (hole width for both signs of ko), and '
+                        'stability of its lean), kick recovery, the follower-force truss and the digger (hole width '
+                        'for both signs of ko), and '
                         'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~3 min).')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
