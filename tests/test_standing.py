@@ -27,14 +27,14 @@ def _walker(**overrides):
     return load('walker', {k: str(v) for k, v in dict(dict(tilt=0.1), **overrides).items()}).chain
 
 
-def _run(p, seconds):
+def _run(p, seconds, enabled=None):
     """The engine as the scenario runs it (torques held over each 10 ms tick); hinge 3's angle."""
     eng = ChainEngine(p)
     d = 1e-3 * eng._nrm
     eng.kick(3, 'displacement', d[0], d[1])
     trace = []
     for _ in range(int(round(seconds / p.control_period))):
-        tq, _ = chain_torques(list(eng.dtheta()), list(eng.has_hinge), p.ko, p.tau_max)
+        tq, _ = chain_torques(list(eng.dtheta()), list(eng.has_hinge), p.ko, p.tau_max, 0.0, enabled)
         eng.step(np.array(tq))
         trace.append(eng.dtheta()[3])
     return eng, np.array(trace)
@@ -58,14 +58,16 @@ def test_equations_of_motion_conserve_energy_without_damping_friction_and_motors
     assert np.ptp(e) <= TOL_ENERGY * kinetic.max(), (np.ptp(e), kinetic.max())
 
 
-def test_the_engines_lean_converges_to_the_rigid_arm_equilibrium():
+@pytest.mark.parametrize('disabled', [(), (2,)])
+def test_the_engines_lean_converges_to_the_rigid_arm_equilibrium(disabled):
     gaps = []
+    enabled = [i not in disabled for i in range(6)]
     for k_factor in (1.0, STIFF_BONDS_FACTOR):
         p = _walker(ko=PAPER_KO)
         p = p.replace(bond_stiffness=k_factor * p.k_bond)
-        eng, trace = _run(p, 60.0)
+        eng, trace = _run(p, 60.0, enabled)
         assert np.ptp(trace[-1000:]) < 1e-4                  # at rest: the static lean
-        dth, res = StandingChain(p).equilibrium(eng.dtheta())
+        dth, res = StandingChain(p, enabled).equilibrium(eng.dtheta())
         assert res < 1e-12
         gaps.append(float(np.abs(dth - eng.dtheta()).max()))
     assert gaps[1] < TOL_STIFF_LEAN and gaps[1] < TOL_CONVERGENCE * gaps[0], gaps
@@ -103,6 +105,7 @@ def test_the_lean_turns_unstable_where_the_engine_stops_resting():
     ('crawler', {}, 'left_end/right_end'),
     ('walker', {'mass': '0'}, 'mass'),
     ('walker', {'slide_end': ''}, 'slide_end'),
+    ('walker', {'theta0': '3.0'}, 'theta0'),
 ])
 def test_setups_outside_its_scope_are_refused_by_field(name, overrides, field):
     with pytest.raises(ParameterError, match=field):

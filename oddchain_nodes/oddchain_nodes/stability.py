@@ -35,13 +35,14 @@ def settle_and_scan(scn: Scenario, from_ko: float, ko_grid: Sequence[float] = ()
     run = run_local(dataclasses.replace(scn, chain=chain, run=dict(scn.run, duration=float(settle)), schedule=[]))
     if run.error:
         raise ParameterError(f'--settle run at ko = {from_ko:g} failed: {run.error}')
-    start = stability_scan(chain, [from_ko], final_angles(run.recording))[0]
+    on = [i not in scn.run['disabled_vertices'] for i in range(chain.n_vertices)]
+    start = stability_scan(chain, [from_ko], final_angles(run.recording), on)[0]
     up = [k for k in ko_grid if k > from_ko]
     down = [k for k in ko_grid if k < from_ko][::-1]
     if not start.converged:
         return [start], start
-    rows = stability_scan(chain, sorted(up), start.dtheta)
-    below = stability_scan(chain, down, start.dtheta)[::-1]
+    rows = stability_scan(chain, sorted(up), start.dtheta, on)
+    below = stability_scan(chain, down, start.dtheta, on)[::-1]
     return below + [start] + rows, start
 
 

@@ -78,7 +78,8 @@ class ScanRow:
 class StandingChain:
     """Rigid-arm model of a chain clamped to a sideways rail at one end and standing on the ground."""
 
-    def __init__(self, params: ChainParams):
+    def __init__(self, params: ChainParams, enabled: Optional[Sequence[bool]] = None):
+        """``enabled``: per vertex, False for a motor that is off (the scenario's disabled_vertices)."""
         p = params.validate()
         if p.left_end != 'clamped' or p.right_end != 'free':
             _refuse('left_end/right_end', (p.left_end, p.right_end), "needs ('clamped', 'free')")
@@ -98,6 +99,11 @@ class StandingChain:
             _refuse('obstacles/bed_beads', (p.obstacles, p.bed_beads), 'has neither obstacles nor a bed')
         if p.follower_force:
             _refuse('follower_force', p.follower_force, 'models odd torques only')
+        if p.theta0 != math.pi:
+            _refuse('theta0', p.theta0, 'needs straight rest angles, theta0 = pi')
+        if enabled is not None and len(enabled) != p.n_vertices:
+            _refuse('enabled', list(enabled), f'needs one value per vertex ({p.n_vertices})')
+        self.enabled = None if enabled is None else [bool(e) for e in enabled]
         self.p = p
         N, l0 = p.n_vertices, p.arm_length
         self.first_free = 0 if p.clamp_anchor else 1          # last clamped vertex
@@ -155,7 +161,7 @@ class StandingChain:
         e = np.stack([np.cos(alpha), np.sin(alpha)], 1)
         ep = np.stack([-np.sin(alpha), np.cos(alpha)], 1)
         dth = self.dtheta_of(alpha)
-        tau, _ = chain_torques(list(dth), self.has_hinge, ko, p.tau_max, p.digital_stiffness)
+        tau, _ = chain_torques(list(dth), self.has_hinge, ko, p.tau_max, p.digital_stiffness, self.enabled)
         dd = self.Dm @ qd
         T = self.B * dth[self.hinge_vertices] + self.Gam * dd + np.asarray(tau)[self.hinge_vertices]
         Q = -self.Dm.T @ T
@@ -237,10 +243,11 @@ class StandingChain:
         return w[np.argsort(-w.real, kind='stable')]
 
 
-def stability_scan(params: ChainParams, ko_values: Iterable[float], guess_dtheta: Sequence[float]) -> list[ScanRow]:
+def stability_scan(params: ChainParams, ko_values: Iterable[float], guess_dtheta: Sequence[float],
+                   enabled: Optional[Sequence[bool]] = None) -> list[ScanRow]:
     """Follow an equilibrium through ``ko_values`` (in the given order, each solve starting from the
     last shape) and report its leading eigenvalue."""
-    model = StandingChain(params)
+    model = StandingChain(params, enabled)
     rows, guess = [], np.asarray(guess_dtheta, float)
     for ko in ko_values:
         dth, res = model.equilibrium(guess, ko)
