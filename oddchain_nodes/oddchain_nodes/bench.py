@@ -17,6 +17,11 @@ tracker  -- our marker tracker against a cv2.HoughCircles ROI tracker on the sam
 recorder -- the MCAP recorder under the N = 22 realtime message load and multiples of it (a load
             generator process publishing over DDS), until the first lost message; and the MCAP
             writer alone on the same messages.
+response -- the paper's 2-unit impulse test (scenario ``response-time``) over DDS in realtime, repeated:
+            the response time of each run (one-tick resolution) against the hardware bound of 50 ms,
+            with the run's message latency and bridge overruns, and the lockstep run beside it (0 by
+            construction). A timing on a shared machine, so a benchmark and not a test: the tests
+            check only that the neighbour reacts after the kick.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
@@ -438,7 +443,56 @@ def bench_tracker(quick: bool) -> dict:
             'targets': {'fps': 200, 'speedup_vs_hough': 3.0, 'median_error_px': 0.1, 'median_error_mm': 0.8}}
 
 
+RESPONSE_RUNS, RESPONSE_RUNS_QUICK = 10, 3
+
+
+def bench_response(quick: bool) -> dict:
+    """The response-time scenario over DDS, realtime, RESPONSE_RUNS times, and once in lockstep."""
+    from .core.analysis import PAPER_RESPONSE_BOUND
+    from .dds_run import run_dds
+    scn = load('response-time', {})
+
+    def one(clock: str) -> dict:
+        out = run_dds(scn, {}, clock=clock, say=lambda s: None, keep_files=False)
+        return {k: out.get(k) for k in ('response_time_s', 'response_within_paper_bound', 'latency_ms',
+                                         'overruns', 'torques_delivered_fraction', 'error')}
+    rows = []
+    for i in range(RESPONSE_RUNS_QUICK if quick else RESPONSE_RUNS):
+        rows.append(one('realtime'))
+        r = rows[-1]['response_time_s']
+        print(f'bench response: realtime run {i + 1}: '
+              + (f'{r * 1e3:.0f} ms' if r is not None else f'no response ({rows[-1].get("error")})'),
+              file=sys.stderr, flush=True)
+    times = [r['response_time_s'] for r in rows if r['response_time_s'] is not None]
+    period = scn.chain.control_period
+    return {'bench': 'response', 'runs': rows, 'lockstep': one('lockstep'), 'control_period_s': period,
+            'paper_bound_s': PAPER_RESPONSE_BOUND,
+            'median_s': float(np.median(times)) if times else None, 'max_s': max(times) if times else None,
+            'within_bound_fraction': sum(1 for r in rows if r.get('response_within_paper_bound')) / len(rows)}
+
+
 def _print(res: dict) -> None:
+    if res['bench'] == 'response':
+        b, per = res['paper_bound_s'], res['control_period_s']
+        print(f'bench response: 2-unit impulse test (response-time scenario), DDS realtime, {len(res["runs"])} runs; '
+              f'resolution one tick ({per * 1e3:g} ms); within the bound = response + one tick <= {b * 1e3:g} ms')
+        print(f'{"run":>4} {"response ms":>12} {"/ bound":>8} {"within":>7} {"latency median ms":>18} {"p99":>6} '
+              f'{"max":>6} {"overruns":>9}')
+        for i, r in enumerate(res['runs'], 1):
+            lat = r.get('latency_ms') or {}
+            t = r['response_time_s']
+            print(f'{i:>4} {"-" if t is None else f"{t * 1e3:.0f}":>12} {"-" if t is None else f"{t / b:.2f}":>8} '
+                  f'{"yes" if r.get("response_within_paper_bound") else "no":>7} {lat.get("median", 0):>18.1f} '
+                  f'{lat.get("p99", 0):>6.1f} {lat.get("max", 0):>6.1f} {r.get("overruns") or 0:>9}')
+        ls = res['lockstep']['response_time_s']
+        med, mx = res['median_s'], res['max_s']
+        print(f'realtime: median {med * 1e3:.0f} ms ({med / b:.2f} of the bound), max {mx * 1e3:.0f} ms '
+              f'({mx / b:.2f}), within the bound in {res["within_bound_fraction"] * 100:.0f} % of the runs'
+              if med is not None else 'realtime: no run responded')
+        print(f'lockstep: {ls * 1e3:.0f} ms (the torque reacts in the kick\'s own tick by construction)'
+              if ls is not None else 'lockstep: no response')
+        print(f'paper (Methods, Fig. ResponseTime): a conservative upper bound of {b * 1e3:g} ms on the robot')
+        return
     if res['bench'] == 'tracker':
         print('bench tracker: 1920 x 1080 rendered frames (noise 2 grey levels, blur 0.8 px, 20 % light gradient), '
               'one thread')
@@ -556,6 +610,8 @@ def main(args) -> int:
         res = bench_dds(args.quick)
     elif args.which == 'recorder':
         res = bench_recorder(args.quick)
+    elif args.which == 'response':
+        res = bench_response(args.quick)
     else:
         res = bench_tracker(args.quick)
     if args.json:
