@@ -673,8 +673,8 @@ def _walker_stability_markdown(st: dict) -> list[str]:
          + (f"({b['onset_ko_nm_per_rad'] / paper:.1f}x the paper's {paper * 1e3:g}, at which the paper's chain steps), "
             f"where it loses its stability to an oscillation of {b['onset_omega_per_s'] / (2 * math.pi):.2f} Hz (a Hopf "
             'bifurcation). ' if b['onset_ko_nm_per_rad'] else '. ')
-         + (f"At the paper's ko its slowest mode decays at {-b['leading_at_paper_ko_per_s']:.2f} /s. "
-            if b['leading_at_paper_ko_per_s'] is not None else ''), '',
+         + (f"At the paper's ko its slowest mode {'decays' if b['leading_at_paper_ko_per_s'] < 0 else 'grows'} at "
+            f"{abs(b['leading_at_paper_ko_per_s']):.2f} /s. " if b['leading_at_paper_ko_per_s'] is not None else ''), '',
          '| changed from the scenario | onset ko [mN m/rad] |', '|---|---|',
          f"| nothing (Gamma = {b['hinge_damping'] * 1e3:g} mN m s/rad) | {ko(b['onset_ko_nm_per_rad'])} |"]
     for v in st['variants']:
@@ -683,9 +683,12 @@ def _walker_stability_markdown(st: dict) -> list[str]:
     for g in st['gamma']:
         L.append(f"| hinge_damping = {g['hinge_damping'] * 1e3:g} mN m s/rad | {ko(g['onset_ko_nm_per_rad'])} |")
     gp = st.get('gamma_for_paper_onset')
-    L += ['', 'Only the hinge damping brings the onset down to the paper\'s ko'
-          + (f": at Gamma ~ {gp * 1e3:.1f} mN m s/rad, {gp / b['hinge_damping']:.2f}x the calibrated Agilus 3 mm value. "
-             if gp else '. ')
+    low = [v for v in st['variants'] if v['onset_ko_nm_per_rad'] and v['onset_ko_nm_per_rad'] <= paper]
+    L += ['', ('Of the other changes, ' + ', '.join(f"{v['parameter']} = {v['value']}" for v in low)
+               + ' bring(s) the onset down to the paper\'s ko. ' if low else
+               'None of the other changes brings the onset down to the paper\'s ko. ')
+          + (f"The hinge damping does at Gamma ~ {gp * 1e3:.1f} mN m s/rad, {gp / b['hinge_damping']:.2f}x the "
+             'calibrated Agilus 3 mm value. ' if gp else 'Nor does a hinge damping on this grid. ')
           + 'The onset is the first crossing of zero; the leading mode changes where a vertex touches or leaves the '
           'ground, so the growth rate is not monotonic in ko. With the damping lowered that far the engine\'s chain '
           'does not take up the paper\'s gait either (README, Known gaps).', '',
