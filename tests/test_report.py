@@ -44,7 +44,7 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     wn = res['walker']['window']['rows']
     assert len(wn) == 4 and all(len(r['grid']) == 7 and math.isfinite(r['at_zero_tilt_m_s']) for r in wn)
     st = res['walker']['stability']
-    assert st['base']['converged'] and len(st['gamma']) == 10 and len(st['variants']) == 11
+    assert st['base']['converged'] and len(st['gamma']) == 10 and len(st['variants']) == 11 and len(st['tilts']) == 7
     assert st['base']['leading_at_paper_ko_per_s'] < 0               # the lean is stable at the paper's ko
     assert res['kicks']['summary']['all_recovered']
     dig = res['digger']

@@ -75,6 +75,7 @@ WALKER_STABILITY_VARIANTS = (('friction_coefficient', 0.0), ('friction_coefficie
                              ('gravity', 0.25), ('mass', 0.1), ('mass', 0.3), ('contact_stiffness', 100.0),
                              ('contact_stiffness', 1000.0), ('ground_strain', 0.15), ('ground_strain', 0.3),
                              ('clamp_anchor', False))
+WALKER_STABILITY_TILTS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)   # phi [rad]: the onset vs the tilt
 WALKER_STABILITY_SETTLE_S = 60.0               # [s] engine run whose final shape starts the continuation
 FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
 DIGGER_KO = (0.0423, -0.0423, 0.0)            # [N m/rad]: saturated, both signs, and passive
@@ -250,7 +251,7 @@ def walker_stability(tick: Callable[[], None]) -> dict:
     def scan(**ov) -> tuple[list, float]:
         tick()
         ov = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in ov.items()}
-        scn = load('walker', dict(tilt=str(WALKER_STABILITY_TILT), **ov))
+        scn = load('walker', {'tilt': str(WALKER_STABILITY_TILT), **ov})
         rows, _ = settle_and_scan(scn, PAPER_WALKER_KO, WALKER_STABILITY_KO, WALKER_STABILITY_SETTLE_S)
         return rows, scn.chain.hinge_damping
 
@@ -267,6 +268,10 @@ def walker_stability(tick: Callable[[], None]) -> dict:
     gammas = [dict(on(scan(hinge_damping=g)[0]), hinge_damping=g) for g in WALKER_STABILITY_GAMMA]
     variants = [dict(on(scan(**{name: value})[0]), parameter=name, value=value)
                 for name, value in WALKER_STABILITY_VARIANTS]
+    # Against the tilt at the window's foot friction, to set beside walker_window.png.
+    mu_w = WALKER_WINDOW[1][1]
+    tilts = [dict(on(scan(tilt=phi, friction_coefficient=mu_w)[0]), tilt_rad=phi, friction_coefficient=mu_w)
+             for phi in WALKER_STABILITY_TILTS]
     # The hinge damping at which the onset comes down to the paper's ko (first crossing on the grid).
     g_paper = None
     pts = [(g['hinge_damping'], g['onset_ko_nm_per_rad']) for g in gammas if g['onset_ko_nm_per_rad']]
@@ -275,7 +280,7 @@ def walker_stability(tick: Callable[[], None]) -> dict:
             g_paper = g1 + (PAPER_WALKER_KO - k1) / (k2 - k1) * (g2 - g1)
             break
     return {'tilt_rad': WALKER_STABILITY_TILT, 'paper_ko_nm_per_rad': PAPER_WALKER_KO, 'base': base,
-            'gamma': gammas, 'variants': variants, 'gamma_for_paper_onset': g_paper}
+            'gamma': gammas, 'variants': variants, 'tilts': tilts, 'gamma_for_paper_onset': g_paper}
 
 
 def kicks(tick: Callable[[], None]) -> dict:
@@ -462,7 +467,7 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
 
     st = results['walker'].get('stability')
     if st:
-        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+        fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 4))
         b = st['base']
         rows = [r for r in b['rows'] if r['converged']]
         ko = [r['ko_nm_per_rad'] * 1e3 for r in rows]
@@ -486,6 +491,17 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
         ax2.set_ylabel('ko at the onset [mN m/rad]')
         ax2.set_title('below the curve the lean is linearly stable', fontsize=10)
         ax2.legend(fontsize=7)
+        ts = [t for t in st.get('tilts', []) if t['onset_ko_nm_per_rad']]
+        ax3.plot([t['tilt_rad'] for t in ts], [t['onset_ko_nm_per_rad'] * 1e3 for t in ts], 'o-', color='tab:red',
+                 label='onset of the instability of the lean')
+        for r in results['walker'].get('window', {}).get('rows', []):
+            if ts and r['friction_coefficient'] == ts[0]['friction_coefficient']:
+                ax3.axhline(r['ko_nm_per_rad'] * 1e3, color='tab:purple', ls=':', lw=0.8,
+                            label=f"window runs: ko = {r['ko_nm_per_rad'] * 1e3:g} mN m/rad")
+        ax3.set_xlabel('tilt phi [rad]')
+        ax3.set_ylabel('ko at the onset [mN m/rad]')
+        ax3.set_title(f"the tilt lowers the onset (mu = {ts[0]['friction_coefficient']:g})" if ts else '', fontsize=10)
+        ax3.legend(fontsize=7)
         save(fig, 'walker_lean_stability.png')
 
     kc = results['kicks']
@@ -659,7 +675,7 @@ def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
     return L
 
 
-def _walker_stability_markdown(st: dict) -> list[str]:
+def _walker_stability_markdown(st: dict, wn_rows: list) -> list[str]:
     b, paper = st['base'], st['paper_ko_nm_per_rad']
 
     def ko(x):
@@ -682,6 +698,20 @@ def _walker_stability_markdown(st: dict) -> list[str]:
         L.append(f"| {v['parameter']} = {val} | {ko(v['onset_ko_nm_per_rad'])} |")
     for g in st['gamma']:
         L.append(f"| hinge_damping = {g['hinge_damping'] * 1e3:g} mN m s/rad | {ko(g['onset_ko_nm_per_rad'])} |")
+    ts = [t for t in st.get('tilts', []) if t['onset_ko_nm_per_rad']]
+    if ts:
+        f = [t['onset_omega_per_s'] / (2 * math.pi) for t in ts]
+        L += ['', f"The onset against the tilt, at the window's foot friction mu = {ts[0]['friction_coefficient']:g}: "
+              + ', '.join(f"{t['onset_ko_nm_per_rad'] * 1e3:.2f} at phi = {t['tilt_rad']:g}" for t in ts)
+              + ' mN m/rad, at ' + (f'{min(f):.2f}' if f'{min(f):.2f}' == f'{max(f):.2f}' else f'{min(f):.2f}-{max(f):.2f}')
+              + ' Hz. A ko between the onset at phi = 0 and the lower ones '
+              'at phi > 0 leaves the lean stable at phi = 0 (no motion) and unstable at phi > 0, the further above '
+              'its onset the larger phi. For the window\'s runs (walker_window.png): '
+              + '; '.join(f"ko = {k * 1e3:g} mN m/rad is above the onset at phi = "
+                          + (', '.join(f"{t['tilt_rad']:g}" for t in ts if k > t['onset_ko_nm_per_rad']) or 'none')
+                          for k in sorted({r['ko_nm_per_rad'] for r in wn_rows}))
+              + ' (this model\'s torques are continuous; the engine holds them for 10 ms, like a ~5 ms delay, and a '
+              '50 ms delay lowered the engine\'s onset by ~1 mN m/rad: README, Known gaps).']
     gp = st.get('gamma_for_paper_onset')
     low = [v for v in st['variants'] if v['onset_ko_nm_per_rad'] and v['onset_ko_nm_per_rad'] <= paper]
     L += ['', ('Of the other changes, ' + ', '.join(f"{v['parameter']} = {v['value']}" for v in low)
@@ -732,7 +762,9 @@ def _locomotion_markdown(results: dict) -> list[str]:
     if wk.get('window'):
         L += _walker_window_markdown(wk['window'], vs)
     if wk.get('stability'):
-        L += _walker_stability_markdown(wk['stability'])
+        mu = (st_t := wk['stability'].get('tilts')) and st_t[0]['friction_coefficient']
+        L += _walker_stability_markdown(wk['stability'], [r for r in wk.get('window', {}).get('rows', [])
+                                                         if r['friction_coefficient'] == mu])
     kc = results['kicks']['summary']
     L += ['## Recovery after kicks (Fig. S-Robustness)', '',
           '| kick at [s] | largest hinge jump [rad] | amplitude before [rad] | amplitude after recovery [rad] | '
