@@ -38,7 +38,9 @@ How the pieces fit
 
 Scope: a clamped end on a sideways rail along x (``slide_end``, ``slide_direction`` (1, 0)), the
 other end free and on the ground, gravity along -y, inertial, no obstacles or bed. Anything else is
-refused with the field, its value and why.
+refused with the field, its value and why. Not a fixed clamp: there the chain rests with its foot held
+by friction that carries a sideways force, which the regularised friction (zero at zero speed) turns
+into a slow creep, not an equilibrium (tried: the nearest frictionless equilibrium is a saddle).
 """
 from __future__ import annotations
 
