@@ -112,6 +112,7 @@ class BridgeNode(Node):
                        'parameter_push_failures': 0}
         self._logged: set[str] = set()
         self.latencies: list[float] = []
+        self.latency_ticks: list[int] = []           # the tick during which each torque arrived
         self._watchdog_zeroed: set[int] = set()
 
     # ------------------------------------------------------------ incoming
@@ -148,6 +149,7 @@ class BridgeNode(Node):
                 self.counts['stale'] += 1
         else:
             self.latencies.append(now - seconds(msg.stamp))
+            self.latency_ticks.append(self.loop.engine.tick)
             self.torque[v] = tau
             self._watchdog_zeroed.discard(v)
 
@@ -373,7 +375,8 @@ class BridgeNode(Node):
         if self.clock_mode == 'realtime' and self.latencies:
             lat = np.array(self.latencies) * 1e3
             out['latency_ms'] = {'median': float(np.median(lat)), 'p99': float(np.percentile(lat, 99)),
-                                 'max': float(lat.max()), 'count': int(len(lat))}
+                                 'max': float(lat.max()), 'count': int(len(lat)),
+                                 'max_at_s': float(self.latency_ticks[int(lat.argmax())] * self.scn.chain.control_period)}
             expected = eng.tick * len(self.enabled)
             out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
         if self.clock_mode == 'realtime':
