@@ -40,6 +40,14 @@ def _run(p, seconds, enabled=None):
     return eng, np.array(trace)
 
 
+@pytest.fixture(scope='module')
+def paper_lean():
+    """(params, the engine's lean after 60 s) at the paper's ko: run once for the tests that start from it."""
+    p = _walker(ko=PAPER_KO)
+    eng, _ = _run(p, 60.0)
+    return p, eng.dtheta()
+
+
 def test_equations_of_motion_conserve_energy_without_damping_friction_and_motors():
     p = _walker(ko=0, hinge_damping=0, friction_coefficient=0)
     m = StandingChain(p)
@@ -74,24 +82,22 @@ def test_the_engines_lean_converges_to_the_rigid_arm_equilibrium(disabled):
     assert abs(eng.dtheta()[4]) > 1.0                        # the last arm folded: the lean of the README
 
 
-def test_the_passive_lean_is_stable_and_the_paper_ko_lean_too():
-    p = _walker(ko=PAPER_KO)
-    eng, _ = _run(p, 60.0)
+def test_the_passive_lean_is_stable_and_the_paper_ko_lean_too(paper_lean):
+    p, lean = paper_lean
     m = StandingChain(p)
     for ko in (0.0, PAPER_KO):
-        dth, res = m.equilibrium(eng.dtheta(), ko)
+        dth, res = m.equilibrium(lean, ko)
         assert res < 1e-12
         w = m.eigenvalues(dth, ko)
         assert len(w) == 2 * (m.n_arms + 1) - 1             # one neutral mode left out: the rail
         assert w[0].real < -0.1, (ko, w[:3])
 
 
-def test_the_lean_turns_unstable_where_the_engine_stops_resting():
+def test_the_lean_turns_unstable_where_the_engine_stops_resting(paper_lean):
     """Rigid model: the lean loses its stability at ko_c (Hopf). Engine: 3 mN m/rad below it a
     perturbation of the lean dies out; 2 mN m/rad above it the chain keeps stepping."""
-    p = _walker(ko=PAPER_KO)
-    eng, _ = _run(p, 60.0)
-    rows = stability_scan(p, np.arange(PAPER_KO, 0.0301, 0.0005), eng.dtheta())
+    p, lean = paper_lean
+    rows = stability_scan(p, np.arange(PAPER_KO, 0.0301, 0.0005), lean)
     assert all(r.converged for r in rows)
     ko_c, omega = onset(rows)
     assert 0.016 < ko_c < 0.021 and omega > 0.5, (ko_c, omega)

@@ -109,8 +109,8 @@ REALTIME_P99_MS = 5.0
 HOLD_TICKS_PER_S, HOLD_DELIVERED = 95.0, 0.95
 
 
-def _progress(text: str) -> None:
-    print(f'bench dds: {text}', file=sys.stderr, flush=True)
+def _progress(text: str, bench: str = 'dds') -> None:
+    print(f'bench {bench}: {text}', file=sys.stderr, flush=True)
 
 
 #: SCHED_FIFO priority of the "ours + FIFO" runs (run field rt_priority).
@@ -460,9 +460,8 @@ def bench_response(quick: bool) -> dict:
     for i in range(RESPONSE_RUNS_QUICK if quick else RESPONSE_RUNS):
         rows.append(one('realtime'))
         r = rows[-1]['response_time_s']
-        print(f'bench response: realtime run {i + 1}: '
-              + (f'{r * 1e3:.0f} ms' if r is not None else f'no response ({rows[-1].get("error")})'),
-              file=sys.stderr, flush=True)
+        _progress(f'realtime run {i + 1}: '
+                  + (f'{r * 1e3:.0f} ms' if r is not None else f'no response ({rows[-1].get("error")})'), 'response')
     times = [r['response_time_s'] for r in rows if r['response_time_s'] is not None]
     period = scn.chain.control_period
     return {'bench': 'response', 'runs': rows, 'lockstep': one('lockstep'), 'control_period_s': period,

@@ -21,6 +21,11 @@ from .launcher import Launcher, NodeSpec
 
 PY = sys.executable
 
+#: The files a run writes into its work dir: the bridge's result (and its trajectory, RESULT_FILE + '.npz'),
+#: the recorder's and the tracker's stats. A ``work_dir`` given again is cleared of them first.
+RESULT_FILE, RECORDING_STATS, TRACKER_STATS = 'result.json', 'recording.json', 'tracker.json'
+RUN_FILES = (RESULT_FILE, RESULT_FILE + '.npz', RECORDING_STATS, TRACKER_STATS)
+
 
 def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
                  netns: Optional[dict[int, str]] = None, spin: str = 'waitset', recorders: int = 0) -> list[NodeSpec]:
@@ -83,7 +88,7 @@ def recorder_spec(scn: Scenario, overrides: dict[str, Any], clock: str, path: Pa
     cmd = [PY, '-m', 'oddchain_nodes.recorder_node', '--ros-args', '-p', f'output:={path}',
            '-p', 'topics:=[' + ','.join(f'{t}={ty}' for t, ty in topics.items()) + ']',
            '-p', 'per_tick_topics:=[' + ','.join(per_tick) + ']',
-           '-p', f'metadata_file:={meta}', '-p', f'stats_path:={work / "recording.json"}',
+           '-p', f'metadata_file:={meta}', '-p', f'stats_path:={work / RECORDING_STATS}',
            '-p', f'reliable:={"true" if clock == "lockstep" else "false"}']
     for k in ('compression', 'chunk_seconds'):
         if k in opts:
@@ -102,7 +107,7 @@ def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
            '-p', f'metres_per_pixel:={float(r["camera_metres_per_pixel"])!r}',
            '-p', f'noise:={float(r["camera_noise"])!r}', '-p', f'seed:={int(r["seed"])}']
     trk = [PY, '-m', 'oddchain_nodes.tracker_node', '--ros-args', '-p', f'n_markers:={scn.chain.n_vertices}',
-           '-p', f'stats_path:={work / "tracker.json"}']
+           '-p', f'stats_path:={work / TRACKER_STATS}']
     return [NodeSpec('/camera/camera', cam), NodeSpec('/camera/tracker', trk)]
 
 
@@ -171,12 +176,12 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         work = Path(work_dir).resolve()
         work.mkdir(parents=True, exist_ok=True)
         keep_files = True
-        for name in ('result.json', 'result.json.npz', 'recording.json', 'tracker.json'):   # an earlier run's
+        for name in RUN_FILES:   # an earlier run's
             (work / name).unlink(missing_ok=True)
     else:
         work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
-    result = work / 'result.json'
+    result = work / RESULT_FILE
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
                          wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin)]
     specs += vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None)) + list(extra_specs or [])
@@ -193,12 +198,12 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     if result.is_file():
         out = json.loads(result.read_text())
         out['trajectory_npz'] = str(result) + '.npz'
-    rec_stats = work / 'recording.json'
+    rec_stats = work / RECORDING_STATS
     if record is not None:
         out['recording'] = (json.loads(rec_stats.read_text()) if rec_stats.is_file()
                             else {'path': str(record), 'error': 'the recorder wrote no stats (see its log)'})
     if scn.run['camera']:
-        tf = work / 'tracker.json'
+        tf = work / TRACKER_STATS
         out['tracker'] = json.loads(tf.read_text()) if tf.is_file() else {'error': 'the tracker wrote no stats'}
     out['processes'] = len(specs)
     out['pids'] = launcher.pids()

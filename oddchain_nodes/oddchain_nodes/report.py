@@ -280,7 +280,8 @@ def walker_stability(tick: Callable[[], None]) -> dict:
             g_paper = g1 + (PAPER_WALKER_KO - k1) / (k2 - k1) * (g2 - g1)
             break
     return {'tilt_rad': WALKER_STABILITY_TILT, 'paper_ko_nm_per_rad': PAPER_WALKER_KO, 'base': base,
-            'gamma': gammas, 'variants': variants, 'tilts': tilts, 'gamma_for_paper_onset': g_paper}
+            'gamma': gammas, 'variants': variants, 'tilts': tilts, 'gamma_for_paper_onset': g_paper,
+            'window_ko_nm_per_rad': sorted({ko for ko, mu in WALKER_WINDOW if mu == mu_w})}
 
 
 def kicks(tick: Callable[[], None]) -> dict:
@@ -469,19 +470,14 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
     if st:
         fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 4))
         b = st['base']
+        from .stability import draw_leading
         rows = [r for r in b['rows'] if r['converged']]
-        ko = [r['ko_nm_per_rad'] * 1e3 for r in rows]
-        ax1.plot(ko, [r['re_per_s'] for r in rows], '-', color='tab:red', label='Re lambda (growth rate)')
-        ax1.plot(ko, [r['im_per_s'] for r in rows], '--', color='tab:blue', label='|Im lambda| (angular frequency)')
-        ax1.axhline(0, color='grey', lw=0.5)
-        ax1.axvline(st['paper_ko_nm_per_rad'] * 1e3, color='k', ls=':', label="paper's ko")
+        marks = [(st['paper_ko_nm_per_rad'], "paper's ko", 'k')]
         if b['onset_ko_nm_per_rad']:
-            ax1.axvline(b['onset_ko_nm_per_rad'] * 1e3, color='tab:red', ls=':',
-                        label=f"onset {b['onset_ko_nm_per_rad'] * 1e3:.1f} mN m/rad")
-        ax1.set_xlabel('non-reciprocity ko [mN m/rad]')
-        ax1.set_ylabel('leading eigenvalue of the lean [1/s]')
+            marks.append((b['onset_ko_nm_per_rad'], f"onset {b['onset_ko_nm_per_rad'] * 1e3:.1f} mN m/rad", 'tab:red'))
+        draw_leading(ax1, [r['ko_nm_per_rad'] for r in rows], [r['re_per_s'] for r in rows],
+                     [r['im_per_s'] for r in rows], marks, 'leading eigenvalue of the lean')
         ax1.set_title(f"walker's static lean, rigid-arm model, phi = {st['tilt_rad']:g} rad", fontsize=10)
-        ax1.legend(fontsize=7)
         gs = [g for g in st['gamma'] if g['onset_ko_nm_per_rad']]
         ax2.plot([g['hinge_damping'] * 1e3 for g in gs], [g['onset_ko_nm_per_rad'] * 1e3 for g in gs], 'o-',
                  color='tab:red', label='onset of the instability of the lean')
@@ -494,10 +490,8 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
         ts = [t for t in st.get('tilts', []) if t['onset_ko_nm_per_rad']]
         ax3.plot([t['tilt_rad'] for t in ts], [t['onset_ko_nm_per_rad'] * 1e3 for t in ts], 'o-', color='tab:red',
                  label='onset of the instability of the lean')
-        for r in results['walker'].get('window', {}).get('rows', []):
-            if ts and r['friction_coefficient'] == ts[0]['friction_coefficient']:
-                ax3.axhline(r['ko_nm_per_rad'] * 1e3, color='tab:purple', ls=':', lw=0.8,
-                            label=f"window runs: ko = {r['ko_nm_per_rad'] * 1e3:g} mN m/rad")
+        for k in st.get('window_ko_nm_per_rad', []):
+            ax3.axhline(k * 1e3, color='tab:purple', ls=':', lw=0.8, label=f'window runs: ko = {k * 1e3:g} mN m/rad')
         ax3.set_xlabel('tilt phi [rad]')
         ax3.set_ylabel('ko at the onset [mN m/rad]')
         ax3.set_title(f"the tilt lowers the onset (mu = {ts[0]['friction_coefficient']:g})" if ts else '', fontsize=10)
@@ -675,7 +669,7 @@ def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
     return L
 
 
-def _walker_stability_markdown(st: dict, wn_rows: list) -> list[str]:
+def _walker_stability_markdown(st: dict) -> list[str]:
     b, paper = st['base'], st['paper_ko_nm_per_rad']
 
     def ko(x):
@@ -706,10 +700,11 @@ def _walker_stability_markdown(st: dict, wn_rows: list) -> list[str]:
               + ' mN m/rad, at ' + (f'{min(f):.2f}' if f'{min(f):.2f}' == f'{max(f):.2f}' else f'{min(f):.2f}-{max(f):.2f}')
               + ' Hz. A ko between the onset at phi = 0 and the lower ones '
               'at phi > 0 leaves the lean stable at phi = 0 (no motion) and unstable at phi > 0, the further above '
-              'its onset the larger phi. For the window\'s runs (walker_window.png): '
-              + '; '.join(f"ko = {k * 1e3:g} mN m/rad is above the onset at phi = "
-                          + (', '.join(f"{t['tilt_rad']:g}" for t in ts if k > t['onset_ko_nm_per_rad']) or 'none')
-                          for k in sorted({r['ko_nm_per_rad'] for r in wn_rows}))
+              'its onset the larger phi. '
+              + ('For the window\'s runs (walker_window.png): '
+                 + '; '.join(f"ko = {k * 1e3:g} mN m/rad is above the onset at phi = "
+                             + (', '.join(f"{t['tilt_rad']:g}" for t in ts if k > t['onset_ko_nm_per_rad']) or 'none')
+                             for k in st['window_ko_nm_per_rad']) if st.get('window_ko_nm_per_rad') else '')
               + ' (this model\'s torques are continuous; the engine holds them for 10 ms, like a ~5 ms delay, and a '
               '50 ms delay lowered the engine\'s onset by ~1 mN m/rad: README, Known gaps).']
     gp = st.get('gamma_for_paper_onset')
@@ -762,9 +757,7 @@ def _locomotion_markdown(results: dict) -> list[str]:
     if wk.get('window'):
         L += _walker_window_markdown(wk['window'], vs)
     if wk.get('stability'):
-        mu = (st_t := wk['stability'].get('tilts')) and st_t[0]['friction_coefficient']
-        L += _walker_stability_markdown(wk['stability'], [r for r in wk.get('window', {}).get('rows', [])
-                                                         if r['friction_coefficient'] == mu])
+        L += _walker_stability_markdown(wk['stability'])
     kc = results['kicks']['summary']
     L += ['## Recovery after kicks (Fig. S-Robustness)', '',
           '| kick at [s] | largest hinge jump [rad] | amplitude before [rad] | amplitude after recovery [rad] | '

@@ -119,23 +119,32 @@ def main_args(args) -> int:
     return 0
 
 
+def draw_leading(ax, ko, re, im, marks, ylabel: str) -> None:
+    """The leading eigenvalue against ko on ``ax`` (also the report's walker figure): ``ko`` [N m/rad],
+    ``re`` [1/s], ``im`` = |Im| [rad/s]; ``marks``: (ko [N m/rad], label, colour) drawn as dotted lines."""
+    k = np.asarray(ko, float) * 1e3
+    ax.plot(k, re, '-', color='tab:red', label='growth rate Re lambda [1/s]')
+    ax.plot(k, im, '--', color='tab:blue', label='|Im lambda| [rad/s]')
+    ax.axhline(0, color='grey', lw=0.5)
+    for x, label, colour in marks:
+        ax.axvline(x * 1e3, color=colour, ls=':', label=label)
+    ax.set_xlabel('non-reciprocity ko [mN m/rad]')
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=7)
+
+
 def _plot(rows, from_ko: float, onset_ko: Optional[float], path, name: str) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     ok = [r for r in rows if r.converged]
-    ko = np.array([r.ko for r in ok]) * 1e3
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    ax.plot(ko, [r.leading.real for r in ok], '-', color='tab:red', label='growth rate Re lambda [1/s]')
-    ax.plot(ko, [abs(r.leading.imag) for r in ok], '--', color='tab:blue', label='|Im lambda| [rad/s]')
-    ax.axhline(0, color='grey', lw=0.5)
-    ax.axvline(from_ko * 1e3, color='k', ls=':', label='settled at')
+    marks = [(from_ko, 'settled at', 'k')]
     if onset_ko:
-        ax.axvline(onset_ko * 1e3, color='tab:red', ls=':', label=f'onset {onset_ko * 1e3:.2f} mN m/rad')
-    ax.set_xlabel('non-reciprocity ko [mN m/rad]')
-    ax.set_ylabel('leading eigenvalue of the rest state')
+        marks.append((onset_ko, f'onset {onset_ko * 1e3:.2f} mN m/rad', 'tab:red'))
+    draw_leading(ax, [r.ko for r in ok], [r.leading.real for r in ok], [abs(r.leading.imag) for r in ok], marks,
+                 'leading eigenvalue of the rest state')
     ax.set_title(f'{name}: linear stability (rigid-arm model)', fontsize=10)
-    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
