@@ -20,14 +20,17 @@ recorder -- the MCAP recorder under the N = 22 realtime message load and multipl
 response -- the paper's 2-unit impulse test (scenario ``response-time``) over DDS in realtime, repeated:
             the response time of each run (one-tick resolution) against the hardware bound of 50 ms,
             with the run's message latency and bridge overruns, and the lockstep run beside it (0 by
-            construction). A timing on a shared machine, so a benchmark and not a test: the tests
-            check only that the neighbour reacts after the kick.
+            construction); before the runs, the machine alone (a 1 ms sleep loop for as long as the
+            runs tick, normal and SCHED_FIFO): its own wake-up stalls beside the runs' latency maxima.
+            A timing on a shared machine, so a benchmark and not a test: the tests check only that
+            the neighbour reacts after the kick.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -204,15 +207,38 @@ def _pingpong(count: int) -> dict:
     return res
 
 
-def _wakeup_overshoot(count: int = 500, sleep_s: float = 0.002) -> dict:
-    """How late this machine wakes a sleeping process (time.sleep of 2 ms, nothing else running):
-    the floor under any realtime latency here."""
+def wakeup_probe(duration_s: float, sleep_s: float = 0.002, priority: int = 0) -> dict:
+    """How late this machine wakes a process that sleeps ``sleep_s`` again and again for ``duration_s``
+    (nothing else of ours running): the floor under any realtime latency here. With ``priority`` > 0
+    the calling thread sleeps at SCHED_FIFO that priority and is set back to normal scheduling after
+    (processes started later do not inherit it); ``priority`` in the result is 0 where FIFO was
+    refused. Times in ms; ``over_10ms_per_min`` / ``over_30ms_per_min``: wake-ups that late."""
+    used = 0
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            used = priority
+        except (PermissionError, OSError):
+            pass
     late = []
-    for _ in range(count):
-        t = time.perf_counter()
-        time.sleep(sleep_s)
-        late.append((time.perf_counter() - t - sleep_s) * 1e3)
-    return {'median': float(np.median(late)), 'p99': float(np.percentile(late, 99)), 'max': float(max(late))}
+    try:
+        end = time.perf_counter() + duration_s
+        while True:
+            t = time.perf_counter()
+            time.sleep(sleep_s)
+            now = time.perf_counter()
+            late.append((now - t - sleep_s) * 1e3)
+            if now >= end:
+                break
+    finally:
+        if used:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    a = np.asarray(late)
+    per_min = 60.0 / duration_s
+    return {'sleep_ms': sleep_s * 1e3, 'duration_s': duration_s, 'sleeps': len(late), 'priority': used,
+            'median': float(np.median(a)), 'p99': float(np.percentile(a, 99)),
+            'p999': float(np.percentile(a, 99.9)), 'max': float(a.max()),
+            'over_10ms_per_min': float(np.sum(a > 10) * per_min), 'over_30ms_per_min': float(np.sum(a > 30) * per_min)}
 
 
 def bench_dds(quick: bool) -> dict:
@@ -262,7 +288,7 @@ def bench_dds(quick: bool) -> dict:
             largest['realtime_p99'] = n
     _progress('profile: one message between two processes')
     profile = _pingpong(500 if quick else 3000)
-    profile['wakeup_overshoot_ms'] = _wakeup_overshoot()
+    profile['wakeup_overshoot_ms'] = wakeup_probe(1.0)
     realtime = {'n_vertices': 22, 'latency_ms': rt.get('latency_ms'),
                 'torques_delivered_fraction': rt.get('torques_delivered_fraction'),
                 'watchdog_events': rt.get('watchdog_events'), 'overruns': rt.get('overruns'),
@@ -456,8 +482,14 @@ def bench_response(quick: bool) -> dict:
         out = run_dds(scn, {}, clock=clock, say=lambda s: None, keep_files=False)
         return {k: out.get(k) for k in ('response_time_s', 'response_within_paper_bound', 'latency_ms',
                                          'overruns', 'torques_delivered_fraction', 'error')}
+    n_runs = RESPONSE_RUNS_QUICK if quick else RESPONSE_RUNS
+    # The machine alone first, for as long as the runs tick: its own wake-up stalls beside the runs'
+    # latency maxima (1 ms sleeps, normal scheduling and SCHED_FIFO where allowed).
+    span = n_runs * float(scn.run['duration'])
+    _progress(f'the machine alone: a 1 ms sleep loop for {span:g} s, normal and SCHED_FIFO {FIFO_PRIORITY}', 'response')
+    machine = {'normal': wakeup_probe(span, 0.001), 'fifo': wakeup_probe(span, 0.001, FIFO_PRIORITY)}
     rows = []
-    for i in range(RESPONSE_RUNS_QUICK if quick else RESPONSE_RUNS):
+    for i in range(n_runs):
         rows.append(one('realtime'))
         r = rows[-1]['response_time_s']
         _progress(f'realtime run {i + 1}: '
@@ -465,7 +497,7 @@ def bench_response(quick: bool) -> dict:
     times = [r['response_time_s'] for r in rows if r['response_time_s'] is not None]
     period = scn.chain.control_period
     return {'bench': 'response', 'runs': rows, 'lockstep': one('lockstep'), 'control_period_s': period,
-            'paper_bound_s': PAPER_RESPONSE_BOUND,
+            'paper_bound_s': PAPER_RESPONSE_BOUND, 'machine_wakeup_ms': machine,
             'median_s': float(np.median(times)) if times else None, 'max_s': max(times) if times else None,
             'within_bound_fraction': sum(1 for r in rows if r.get('response_within_paper_bound')) / len(rows)}
 
@@ -491,6 +523,21 @@ def _print(res: dict) -> None:
         print(f'lockstep: {ls * 1e3:.0f} ms (the torque reacts in the kick\'s own tick by construction)'
               if ls is not None else 'lockstep: no response')
         print(f'paper (Methods, Fig. ResponseTime): a conservative upper bound of {b * 1e3:g} ms on the robot')
+        m = res['machine_wakeup_ms']
+
+        def probe_line(w):
+            return (f'late by median {w["median"]:.2f} ms, p99 {w["p99"]:.1f}, p99.9 {w["p999"]:.1f}, max {w["max"]:.1f} ms; '
+                    f'{w["over_10ms_per_min"]:.0f} wake-ups > 10 ms and {w["over_30ms_per_min"]:.0f} > 30 ms per minute')
+        w = m['normal']
+        print(f'machine alone (a {w["sleep_ms"]:g} ms sleep loop for {w["duration_s"]:g} s, as long as the runs tick, '
+              f'nothing of ours running): {probe_line(w)}')
+        print(f'  at SCHED_FIFO {m["fifo"]["priority"]}: {probe_line(m["fifo"])}' if m['fifo']['priority']
+              else '  at SCHED_FIFO: refused here (no CAP_SYS_NICE)')
+        maxima = [r['latency_ms']['max'] for r in res['runs'] if r.get('latency_ms')]
+        if maxima:
+            stall = max(m['normal']['max'], m['fifo']['max'])
+            print(f'runs\' message latency maxima {min(maxima):.1f}-{max(maxima):.1f} ms: the largest is '
+                  f'{max(maxima) / stall:.2f}x the machine\'s own largest stall ({stall:.1f} ms)')
         return
     if res['bench'] == 'tracker':
         print('bench tracker: 1920 x 1080 rendered frames (noise 2 grey levels, blur 0.8 px, 20 % light gradient), '

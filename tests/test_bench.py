@@ -1,0 +1,23 @@
+"""The benchmark's machine probe (``bench.wakeup_probe``): its figures, and that a SCHED_FIFO probe
+leaves the calling thread at normal scheduling (the DDS runs the benchmark starts after it would
+otherwise inherit FIFO)."""
+import os
+
+from oddchain_nodes.bench import FIFO_PRIORITY, wakeup_probe
+
+
+def test_wakeup_probe_figures_are_ordered_and_count_the_sleeps():
+    w = wakeup_probe(0.2, 0.001)
+    assert w['priority'] == 0 and w['duration_s'] == 0.2 and w['sleep_ms'] == 1.0
+    # 1 ms sleeps over 0.2 s: at most 200 of them, and at least one per 100 ms stall of the machine.
+    assert 2 <= w['sleeps'] <= 200
+    assert 0 <= w['median'] <= w['p99'] <= w['p999'] <= w['max']
+    assert w['over_30ms_per_min'] <= w['over_10ms_per_min']
+
+
+def test_fifo_probe_restores_normal_scheduling():
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    w = wakeup_probe(0.05, 0.001, FIFO_PRIORITY)
+    assert w['priority'] in (0, FIFO_PRIORITY)          # 0 where FIFO is refused (no CAP_SYS_NICE)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    assert os.sched_getparam(0).sched_priority == 0
