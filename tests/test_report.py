@@ -47,6 +47,9 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     assert st['base']['converged'] and len(st['gamma']) == 10 and len(st['variants']) == 11 and len(st['tilts']) == 7
     assert st['base']['leading_at_paper_ko_per_s'] < 0               # the lean is stable at the paper's ko
     assert res['kicks']['summary']['all_recovered']
+    fo = res['follower']
+    assert len(fo['grid']) == 11 and all(r['rigid_stable'] == 2 and r['rest_gap_l0'] >= 0 for r in fo['grid'])
+    assert 'four-bar linkage' in md and abs(fo['rigid_work_per_turn_l0']) > 0
     dig = res['digger']
     assert set(dig) == {'+0.0423', '-0.0423', '+0.0000'}
     for d in dig.values():

@@ -294,13 +294,24 @@ def kicks(tick: Callable[[], None]) -> dict:
 
 
 def follower(tick: Callable[[], None]) -> dict:
-    rows = []
+    """The follower truss per force, each beside the rigid-arm four-bar analysis (physics/fourbar.py):
+    its rest points, and how far the engine's final shape is from the nearest stable one [l0]."""
+    from sim_bridge.physics.fourbar import balance
+    rows, work = [], None
     for fa in FOLLOWER_FORCES:
         tick()
-        s = run_local(load('follower', {'follower_force': str(fa)})).summary
-        rows.append(dict(follower_force_n=fa, **_keep(s, 'snapping', 'snap_frequency_hz', 'theta_s_peak_to_peak_rad',
-                                                       'theta_s_mean_rad', 'error')))
-    return {'grid': rows}
+        scn = load('follower', {'follower_force': str(fa)})
+        run = run_local(scn)
+        c = scn.chain
+        rigid = balance(c.strain, fa * c.arm_length / c.hinge_stiffness)
+        work = rigid.work_per_turn
+        pos = np.asarray(run.recording.positions[-1]).reshape(-1, 2) if run.recording.positions else None
+        gap = (min(float(np.abs(st - (pos - pos[0]) / c.arm_length).max()) for st in rigid.stable)
+               if pos is not None and rigid.stable else None)
+        rows.append(dict(follower_force_n=fa, **_keep(run.summary, 'snapping', 'snap_frequency_hz',
+                                                       'theta_s_peak_to_peak_rad', 'theta_s_mean_rad', 'error'),
+                         rigid_rest_points=rigid.rest_points, rigid_stable=len(rigid.stable), rest_gap_l0=gap))
+    return {'grid': rows, 'rigid_work_per_turn_l0': work}
 
 
 def digger(tick: Callable[[], None]) -> dict:
@@ -768,16 +779,38 @@ def _locomotion_markdown(results: dict) -> list[str]:
     L += ['', 'Paper: the crawler returns to the same limit cycle after each manual perturbation. Amplitude: '
           f'standard deviation of the hinge angles over {kc["recovery_window_s"]:g} s, before the kick and at the '
           'end of its recovery.', '', '![kicks](kick_recovery.png)', '']
-    fo = results['follower']['grid']
+    return L + _follower_markdown(results['follower'])
+
+
+def _follower_markdown(res: dict) -> list[str]:
+    fo = res['grid']
     n_snap = sum(1 for r in fo if r.get('snapping'))
-    L += ['## Follower forces (SI Sec. 5)', '',
+    L = ['## Follower forces (SI Sec. 5)', '',
           f'Paper: the pinned truss driven by follower forces has a critical exceptional point like the odd '
           f'truss. Ours: {n_snap} of {len(fo)} follower forces from -10 to 10 N gave oscillations '
-          '(theta_S peak to peak below); see the README for why this may differ.', '',
-          '| F^a [N] | oscillating | theta_S peak to peak [rad] | theta_S mean [rad] |', '|---|---|---|---|']
+          '(theta_S peak to peak below).', '']
+    rigid = [r for r in fo if r.get('rigid_rest_points') is not None]
+    if rigid:                     # (a results.json from before the rigid-arm analysis has no such rows)
+        every = all(r['rigid_stable'] > 0 for r in rigid)
+        gaps = [r['rest_gap_l0'] for r in rigid if r.get('rest_gap_l0') is not None]
+        L += [f'Why: with rigid arms the pinned truss is a four-bar linkage, one degree of freedom on a closed loop '
+              f'of shapes (`sim_bridge/physics/fourbar.py`). The follower forces do work round the loop '
+              f'({res["rigid_work_per_turn_l0"]:+.3f} F l0 per turn), but their generalised force '
+              f'changes sign on it, and {"at every" if every else "not at every"} force of the grid the loop has rest '
+              f'points ({min(r["rigid_rest_points"] for r in rigid)}-{max(r["rigid_rest_points"] for r in rigid)}, '
+              f'{min(r["rigid_stable"] for r in rigid)}-{max(r["rigid_stable"] for r in rigid)} stable). An overdamped '
+              'motion with one degree of freedom stops at such a point'
+              + (f'; the engine\'s truss (arms k l0^2/B = 1000) rests {min(gaps):.3f}-{max(gaps):.3f} l0 from the '
+                 'nearest stable one (the most at the largest |F|, where the arms stretch or shorten by up to ~2F/k; '
+                 'with stiffer arms the gap falls as 1/k).' if gaps else '.')
+              + ' An oscillation would need the compliance of the arms, which the SI keeps finite; see the README.', '']
+    L += ['| F^a [N] | oscillating | theta_S peak to peak [rad] | theta_S mean [rad] | rigid-arm rest points '
+          '(stable) | engine vs nearest stable [l0] |', '|---|---|---|---|---|---|']
     for r in sorted(fo, key=lambda r: r['follower_force_n']):
+        rest = f'{r["rigid_rest_points"]} ({r["rigid_stable"]})' if r.get('rigid_rest_points') is not None else '-'
+        gap = f'{r["rest_gap_l0"]:.4f}' if r.get('rest_gap_l0') is not None else '-'
         L.append(f'| {r["follower_force_n"]:+g} | {"yes" if r.get("snapping") else "no"} | '
-                 f'{r["theta_s_peak_to_peak_rad"]:.3g} | {r["theta_s_mean_rad"]:+.3f} |')
+                 f'{r["theta_s_peak_to_peak_rad"]:.3g} | {r["theta_s_mean_rad"]:+.3f} | {rest} | {gap} |')
     L += ['', '![follower](follower.png)', '']
     return L
 
