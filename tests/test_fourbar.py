@@ -39,7 +39,9 @@ def test_passive_rest_points_are_the_two_symmetric_arches():
 
 def test_follower_forces_do_work_round_the_loop_yet_leave_a_rest_point_for_every_force():
     """Not conservative (net work per turn), so a rest point at every force is not trivially true."""
-    assert abs(balance(STRAIN, 1.0).work_per_turn) > 0.3
+    b = balance(STRAIN, 1.0)
+    assert abs(b.work_per_turn) > 0.3
+    assert b.force_sign_changes == 4               # the reason: the forces push both ways round the loop
     for f in np.linspace(-200, 200, 81):
         b = balance(STRAIN, float(f), 4001)
         assert b.rest_points >= 2, f

@@ -297,21 +297,23 @@ def follower(tick: Callable[[], None]) -> dict:
     """The follower truss per force, each beside the rigid-arm four-bar analysis (physics/fourbar.py):
     its rest points, and how far the engine's final shape is from the nearest stable one [l0]."""
     from sim_bridge.physics.fourbar import balance
-    rows, work = [], None
+    rows, work, zeros, k_over_b = [], None, None, None
     for fa in FOLLOWER_FORCES:
         tick()
         scn = load('follower', {'follower_force': str(fa)})
         run = run_local(scn)
         c = scn.chain
         rigid = balance(c.strain, fa * c.arm_length / c.hinge_stiffness)
-        work = rigid.work_per_turn
+        work, zeros = rigid.work_per_turn, rigid.force_sign_changes
+        k_over_b = c.k_bond * c.arm_length ** 2 / c.hinge_stiffness
         pos = np.asarray(run.recording.positions[-1]).reshape(-1, 2) if run.recording.positions else None
         gap = (min(float(np.abs(st - (pos - pos[0]) / c.arm_length).max()) for st in rigid.stable)
                if pos is not None and rigid.stable else None)
         rows.append(dict(follower_force_n=fa, **_keep(run.summary, 'snapping', 'snap_frequency_hz',
                                                        'theta_s_peak_to_peak_rad', 'theta_s_mean_rad', 'error'),
                          rigid_rest_points=rigid.rest_points, rigid_stable=len(rigid.stable), rest_gap_l0=gap))
-    return {'grid': rows, 'rigid_work_per_turn_l0': work}
+    return {'grid': rows, 'rigid_work_per_turn_l0': work, 'rigid_force_sign_changes': zeros,
+            'arm_stiffness_k_l0sq_over_b': k_over_b}
 
 
 def digger(tick: Callable[[], None]) -> dict:
@@ -793,17 +795,25 @@ def _follower_markdown(res: dict) -> list[str]:
     if rigid:                     # (a results.json from before the rigid-arm analysis has no such rows)
         every = all(r['rigid_stable'] > 0 for r in rigid)
         gaps = [r['rest_gap_l0'] for r in rigid if r.get('rest_gap_l0') is not None]
+
+        def span(key):
+            lo, hi = min(r[key] for r in rigid), max(r[key] for r in rigid)
+            return f'{lo}' if lo == hi else f'{lo}-{hi}'
+        k = res.get('arm_stiffness_k_l0sq_over_b')
         L += [f'Why: with rigid arms the pinned truss is a four-bar linkage, one degree of freedom on a closed loop '
               f'of shapes (`sim_bridge/physics/fourbar.py`). The follower forces do work round the loop '
-              f'({res["rigid_work_per_turn_l0"]:+.3f} F l0 per turn), but their generalised force '
-              f'changes sign on it, and {"at every" if every else "not at every"} force of the grid the loop has rest '
-              f'points ({min(r["rigid_rest_points"] for r in rigid)}-{max(r["rigid_rest_points"] for r in rigid)}, '
-              f'{min(r["rigid_stable"] for r in rigid)}-{max(r["rigid_stable"] for r in rigid)} stable). An overdamped '
-              'motion with one degree of freedom stops at such a point'
-              + (f'; the engine\'s truss (arms k l0^2/B = 1000) rests {min(gaps):.3f}-{max(gaps):.3f} l0 from the '
-                 'nearest stable one (the most at the largest |F|, where the arms stretch or shorten by up to ~2F/k; '
-                 'with stiffer arms the gap falls as 1/k).' if gaps else '.')
-              + ' An oscillation would need the compliance of the arms, which the SI keeps finite; see the README.', '']
+              f'({res["rigid_work_per_turn_l0"]:+.3f} F l0 per turn), but their generalised force changes sign on it '
+              f'({res.get("rigid_force_sign_changes")} times). '
+              + (f'At every force of the grid the loop has rest points ({span("rigid_rest_points")}, '
+                 f'{span("rigid_stable")} of them stable), and an overdamped motion with one degree of freedom stops '
+                 'at one: with rigid arms the truss cannot oscillate.' if every else
+                 'At some forces of the grid the loop has no stable rest point, where a rigid truss would go round it.')
+              + (f' The engine\'s truss (arms k l0^2/B = {k:.0f})' if k else ' The engine\'s truss')
+              + (f' rests {min(gaps):.3f}-{max(gaps):.3f} l0 from the nearest stable one (the most at the largest |F|, '
+                 'where its arms stretch or shorten by up to ~2F/k; with stiffer arms the gap falls as 1/k).' if gaps
+                 else ' has no rest shape to compare.')
+              + (' An oscillation would need the compliance of the arms, which the SI keeps finite; see the README.'
+                 if every else ''), '']
     L += ['| F^a [N] | oscillating | theta_S peak to peak [rad] | theta_S mean [rad] | rigid-arm rest points '
           '(stable) | engine vs nearest stable [l0] |', '|---|---|---|---|---|---|']
     for r in sorted(fo, key=lambda r: r['follower_force_n']):

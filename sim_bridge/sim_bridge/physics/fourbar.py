@@ -46,6 +46,7 @@ class Balance:
     rest_points: int                  # zeros of g on the loop
     stable: list[np.ndarray]          # positions (nodes 0-3, in l0) of the stable rest points
     work_per_turn: float              # follower work round the loop per unit F [l0]
+    force_sign_changes: int           # how often the follower forces' generalised force Q changes sign
 
 
 def loop(strain: float, samples: int = 20001) -> np.ndarray:
@@ -86,4 +87,6 @@ def balance(strain: float, force_over_b: float, samples: int = 20001) -> Balance
     s = np.sign(g)
     change = np.nonzero(s != np.roll(s, -1))[0]                   # between segment k and k + 1
     stable = [nxt[k] for k in change if g[k] > 0 > g[(k + 1) % len(g)]]
-    return Balance(float(force_over_b), int(len(change)), stable, float(work.sum()))
+    q = np.sign(work)
+    return Balance(float(force_over_b), int(len(change)), stable, float(work.sum()),
+                   int(np.count_nonzero(q != np.roll(q, -1))))
