@@ -1,19 +1,27 @@
-"""The follower truss with rigid arms (sim_bridge/physics/fourbar.py): why it never oscillates, and
-that the engine's follower truss comes to rest where the four-bar analysis says."""
+"""The follower truss by hand (sim_bridge/physics/fourbar.py): with rigid arms it has a rest point at
+every force, and the engine's truss comes to rest at one; its flat state's Jacobian is the engine's
+and has real eigenvalues (no critical exceptional point)."""
 import math
+import warnings
 
 import numpy as np
 import pytest
+from scipy.optimize import fsolve
 
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
-from sim_bridge.physics.fourbar import balance, loop
+from sim_bridge.physics import ChainEngine
+from sim_bridge.physics.fourbar import balance, flat_jacobian, loop
 
 STRAIN = 0.04                       # the follower scenario's
 TOL_SHAPE = 1e-9                    # [l0] geometry of the loop
 # The engine's arms are springs (k l0^2/B = 1000): at F = 1 N they stretch or shorten by up to
 # 2 F / k = 0.0075 l0; with 100x stiffer arms at 10 N by 0.0075 l0 again.
 TOL_ENGINE_REST = 0.015             # [l0] engine rest shape vs the rigid-arm rest point
+# The hand Jacobian takes every arm as l0 (1 - strain) long; the engine's differ by +-F / k (0.5 % of
+# the eigenvalues at 3 N, 1.1 % at 10 N; the points below have |F| <= 3 N).
+TOL_FLAT = 0.01                     # eigenvalues, relative to the larger of the pair
+FORCES_N = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)   # the report's grid
 
 
 def test_the_loop_is_the_rigid_pinned_truss_through_both_arches():
@@ -61,3 +69,60 @@ def test_the_engines_follower_truss_rests_at_a_stable_rest_point(force, stiffer)
     rel = (pos - pos[0]) / l0
     b = balance(STRAIN, force * l0 / B)
     assert min(np.abs(s - rel).max() for s in b.stable) < TOL_ENGINE_REST
+
+
+def _engine_flat_modes(strain: float, force: float) -> tuple[np.ndarray, object]:
+    """Eigenvalues [1/s] of the engine's follower truss about its flat equilibrium, transverse modes:
+    the equilibrium by a root solve of the x components (the y ones vanish on the line), the Jacobian
+    by central differences of the engine's right-hand side (numpy backend)."""
+    scn = load('follower', {'strain': str(strain), 'follower_force': str(force), 'initial_kick': '0'})
+    eng = ChainEngine(scn.chain, backend='numpy')
+    X = eng.positions()
+    n = scn.chain.n_vertices
+    q0 = np.array([X[0] + (X[-1] - X[0]) * i / (n - 1) for i in range(n)])[eng.free_nodes].reshape(-1)
+    ix, iy = np.arange(0, len(q0), 2), np.arange(1, len(q0), 2)
+
+    def rhs(q):
+        return eng._rhs(q, False)[0]
+
+    def rhs_x(xs):
+        q = q0.copy()
+        q[ix] = xs
+        return rhs(q)[ix]
+    with warnings.catch_warnings():              # judged by the residual below
+        warnings.simplefilter('ignore', RuntimeWarning)
+        q0[ix] = fsolve(rhs_x, q0[ix], xtol=1e-13)
+    assert np.abs(rhs(q0)).max() < 1e-9
+    h = 1e-8
+    A = np.array([(rhs(q0 + h * e) - rhs(q0 - h * e)) / (2 * h) for e in np.eye(len(q0))]).T
+    return np.linalg.eigvals(A[np.ix_(iy, iy)]), scn.chain
+
+
+@pytest.mark.parametrize('strain, force', [(0.002, 0.0), (0.002, 1.0), (0.004, -1.0), (0.008, 3.0), (0.04, 0.3)])
+def test_the_hand_jacobian_of_the_flat_truss_is_the_engines(strain, force):
+    w, c = _engine_flat_modes(strain, force)
+    eta, B, l0 = c.substrate_friction, c.hinge_stiffness, c.arm_length
+    J = flat_jacobian(strain, force * l0 / B, c.k_bond * l0 ** 2 / B, c.hinge_damping / (eta * l0 ** 2))
+    hand = np.sort(np.linalg.eigvals(J).real * B / (eta * l0 ** 2))
+    ours = np.sort(w.real)
+    assert np.abs(ours - hand).max() < TOL_FLAT * np.abs(hand).max(), (ours, hand)
+
+
+@pytest.mark.parametrize('strain', [0.001, 0.004, 0.04])
+def test_the_engines_flat_follower_truss_has_real_eigenvalues_at_every_force(strain):
+    """No complex pair, so no critical exceptional point (the SI's claim) and no Hopf of the flat state."""
+    for force in FORCES_N:
+        w, _ = _engine_flat_modes(strain, force)
+        assert np.abs(w.imag).max() <= 1e-9 * np.abs(w).max(), (strain, force, w)
+
+
+def test_the_flat_truss_buckles_at_the_euler_strain_of_its_arms():
+    """Independent of the follower force's algebra: at F = 0 the symmetric mode turns unstable at
+    k l0^2 e / B = 1 and the antisymmetric one at 3 (hand, to O(e)), and the engine agrees."""
+    c = load('follower').chain
+    kt = c.k_bond * c.arm_length ** 2 / c.hinge_stiffness
+    for e_crit in (1 / kt, 3 / kt):
+        below = np.linalg.eigvals(flat_jacobian(0.99 * e_crit, 0.0, kt)).real
+        above = np.linalg.eigvals(flat_jacobian(1.01 * e_crit, 0.0, kt)).real
+        assert np.sum(above > 0) == np.sum(below > 0) + 1
+    assert np.sort(_engine_flat_modes(0.9 / kt, 0.0)[0].real)[-1] < 0 < np.sort(_engine_flat_modes(1.1 / kt, 0.0)[0].real)[-1]

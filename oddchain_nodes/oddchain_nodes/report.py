@@ -296,7 +296,7 @@ def kicks(tick: Callable[[], None]) -> dict:
 def follower(tick: Callable[[], None]) -> dict:
     """The follower truss per force, each beside the rigid-arm four-bar analysis (physics/fourbar.py):
     its rest points, and how far the engine's final shape is from the nearest stable one [l0]."""
-    from sim_bridge.physics.fourbar import balance
+    from sim_bridge.physics.fourbar import balance, flat_jacobian
     rows, work, zeros, k_over_b = [], None, None, None
     for fa in FOLLOWER_FORCES:
         tick()
@@ -306,12 +306,18 @@ def follower(tick: Callable[[], None]) -> dict:
         rigid = balance(c.strain, fa * c.arm_length / c.hinge_stiffness)
         work, zeros = rigid.work_per_turn, rigid.force_sign_changes
         k_over_b = c.k_bond * c.arm_length ** 2 / c.hinge_stiffness
+        J = flat_jacobian(c.strain, fa * c.arm_length / c.hinge_stiffness, k_over_b,
+                          c.hinge_damping / (c.substrate_friction * c.arm_length ** 2))
+        flat = np.linalg.eigvals(J)
         pos = np.asarray(run.recording.positions[-1]).reshape(-1, 2) if run.recording.positions else None
         gap = (min(float(np.abs(st - (pos - pos[0]) / c.arm_length).max()) for st in rigid.stable)
                if pos is not None and rigid.stable else None)
         rows.append(dict(follower_force_n=fa, **_keep(run.summary, 'snapping', 'snap_frequency_hz',
                                                        'theta_s_peak_to_peak_rad', 'theta_s_mean_rad', 'error'),
-                         rigid_rest_points=rigid.rest_points, rigid_stable=len(rigid.stable), rest_gap_l0=gap))
+                         rigid_rest_points=rigid.rest_points, rigid_stable=len(rigid.stable), rest_gap_l0=gap,
+                         flat_coupling_product=float(J[0, 1] * J[1, 0]),
+                         flat_max_imag_per_s=float(np.abs(flat.imag).max() * c.hinge_stiffness
+                                                   / (c.substrate_friction * c.arm_length ** 2))))
     return {'grid': rows, 'rigid_work_per_turn_l0': work, 'rigid_force_sign_changes': zeros,
             'arm_stiffness_k_l0sq_over_b': k_over_b}
 
@@ -812,8 +818,19 @@ def _follower_markdown(res: dict) -> list[str]:
               + (f' rests {min(gaps):.3f}-{max(gaps):.3f} l0 from the nearest stable one (the most at the largest |F|, '
                  'where its arms stretch or shorten by up to ~2F/k; with stiffer arms the gap falls as 1/k).' if gaps
                  else ' has no rest shape to compare.')
-              + (' An oscillation would need the compliance of the arms, which the SI keeps finite; see the README.'
-                 if every else ''), '']
+              , '']
+    flat = [r for r in fo if r.get('flat_max_imag_per_s') is not None]
+    if flat:
+        real = all(r['flat_max_imag_per_s'] == 0 for r in flat)
+        one_sign = all(r['flat_coupling_product'] >= 0 for r in flat)
+        L += ['The flat state (the linearisation the SI classifies; `fourbar.flat_jacobian`, checked against the '
+              'engine in `tests/test_fourbar.py`): at every force of the grid the couplings of its symmetric and '
+              f'antisymmetric modes have {"one sign" if one_sign else "opposite signs at some forces"} '
+              f'(J_SA J_AS >= 0{"" if one_sign else " not everywhere"}) and its eigenvalues are '
+              f'{"real" if real else "complex at some forces"}. '
+              + ('A critical exceptional point needs couplings of opposite signs, as the odd torques give the odd '
+                 'truss, so the follower truss of the SI\'s own model has none; see the README for the SI\'s '
+                 'Jacobian.' if real and one_sign else ''), '']
     L += ['| F^a [N] | oscillating | theta_S peak to peak [rad] | theta_S mean [rad] | rigid-arm rest points '
           '(stable) | engine vs nearest stable [l0] |', '|---|---|---|---|---|---|']
     for r in sorted(fo, key=lambda r: r['follower_force_n']):

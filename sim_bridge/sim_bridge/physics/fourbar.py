@@ -1,4 +1,5 @@
-"""The follower truss with rigid arms: a four-bar linkage, and why it has a rest point for every force.
+"""The follower truss (SI Sec. 5) by hand: why it has a rest point for every force with rigid arms,
+and why its flat state has no critical exceptional point.
 
 Why it exists
 -------------
@@ -29,6 +30,25 @@ How it works
   points for every F it is given; the tests check a range of +-200 B/l0 and that the engine's
   follower truss comes to rest at one of the stable ones. So an oscillation, if there is one, needs
   the compliance of the arms (the SI keeps the arm stiffness k finite).
+
+The flat state
+--------------
+The SI classifies the Jacobian of the flat (unbuckled) truss and finds a CEP. :func:`flat_jacobian`
+writes that Jacobian for the SI's own model: drag eta on nodes 1 and 2 (its Rayleigh function), hinge
+damping Gamma on the two inner hinges (our engine's and the robot's; Gamma = 0 is the SI's case),
+arms of stiffness k, compression strain e, follower force F. At the flat equilibrium the arm tensions
+are T_01 = -k l0 e - F, T_12 = -k l0 e and T_23 = -k l0 e + F. In units of B / l0 (f = F l0 / B,
+c = k l0^2 e / B) and with arms of length l = l0 (1 - e), the transverse stiffness of the symmetric and
+antisymmetric modes (y_S, y_A = (y_1 +- y_2) / sqrt 2) is M = diag(1, 9) l0^2/l^2 + [[-c + f/2, -3f/2],
+[-f/2, -3c + 3f/2]] l0/l (the follower forces enter both through the tensions and through turning with
+the arms). The damping is diagonal in these modes, d = 1 + gamma (1, 9) l0^2/l^2 with
+gamma = Gamma / (eta l0^2), and J = -d^-1 M. Its off-diagonal
+entries have the same sign, J_SA J_AS = 3 f^2 l0^2 / (4 l^2 d_S d_A) >= 0. So the discriminant
+(J_SS - J_AA)^2 / 4 + J_SA J_AS is never negative, and the eigenvalues are real for every F, strain, k
+and Gamma. At F = 0 and c = 4 l0/l the two are equal, but J is then diagonal: not an exceptional point. A
+CEP needs couplings of opposite signs, as the odd torques give the odd truss. So the SI's Jacobian
+(eq. JFollowerForce), whose S-A coupling at F = 0 is not even zero, cannot be that of its own model.
+The tests check this Jacobian against the engine's, linearised numerically about its flat state.
 
 Pure numpy, lengths in units of l0, forces in units of B / l0.
 """
@@ -90,3 +110,15 @@ def balance(strain: float, force_over_b: float, samples: int = 20001) -> Balance
     q = np.sign(work)
     return Balance(float(force_over_b), int(len(change)), stable, float(work.sum()),
                    int(np.count_nonzero(q != np.roll(q, -1))))
+
+
+def flat_jacobian(strain: float, force_over_b: float, k_over_b: float, gamma: float = 0.0) -> np.ndarray:
+    """Jacobian of the flat follower truss's transverse modes (y_S, y_A), overdamped, in units of
+    B / (eta l0^2) [1/s]: ``force_over_b`` = F l0 / B, ``k_over_b`` = k l0^2 / B, ``gamma`` =
+    Gamma / (eta l0^2) (0: drag on the nodes only, the SI's Rayleigh function)."""
+    f, c = float(force_over_b), float(k_over_b) * float(strain)
+    lam = 1.0 - float(strain)                      # the arms' length l / l0 (their differences, F / k, left out)
+    M = (np.diag([1.0, 9.0]) / lam ** 2
+         + np.array([[-c + f / 2, -1.5 * f], [-0.5 * f, -3.0 * c + 1.5 * f]]) / lam)
+    d = 1.0 + gamma * np.array([1.0, 9.0]) / lam ** 2
+    return -M / d[:, None]
