@@ -7,7 +7,8 @@ The ``follower`` scenario (SI Sec. 5) pins the end nodes 0 and 3 of a 4-node tru
 ``strain`` and pushes nodes 1-3 with follower forces of magnitude F, each along its bond toward the
 previous node, with substrate drag and no odd torques. The SI finds a critical exceptional point;
 our engine (arms nearly rigid, k l0^2/B = 1000) never oscillates for F from -10 to 10 N. This module
-says why, for rigid arms, without the engine.
+says why, by hand and without the engine: for rigid arms (the buckled truss) and for the flat state
+(compliant arms).
 
 How it works
 ------------
@@ -29,7 +30,8 @@ How it works
   vanishes near those zeros, and for small |F| near the passive arches. :func:`balance` finds rest
   points for every F it is given; the tests check a range of +-200 B/l0 and that the engine's
   follower truss comes to rest at one of the stable ones. So an oscillation, if there is one, needs
-  the compliance of the arms (the SI keeps the arm stiffness k finite).
+  the compliance of the arms (the SI keeps the arm stiffness k finite); the flat state (below) has
+  none either.
 
 The flat state
 --------------
@@ -45,7 +47,8 @@ the arms). The damping is diagonal in these modes, d = 1 + gamma (1, 9) l0^2/l^2
 gamma = Gamma / (eta l0^2), and J = -d^-1 M. Its off-diagonal
 entries have the same sign, J_SA J_AS = 3 f^2 l0^2 / (4 l^2 d_S d_A) >= 0. So the discriminant
 (J_SS - J_AA)^2 / 4 + J_SA J_AS is never negative, and the eigenvalues are real for every F, strain, k
-and Gamma. At F = 0 and c = 4 l0/l the two are equal, but J is then diagonal: not an exceptional point. A
+and Gamma. At F = 0 the two can be equal (at c = 4 l0/l without hinge damping), but J is then
+diagonal: not an exceptional point. A
 CEP needs couplings of opposite signs, as the odd torques give the odd truss. So the SI's Jacobian
 (eq. JFollowerForce), whose S-A coupling at F = 0 is not even zero, cannot be that of its own model.
 The tests check this Jacobian against the engine's, linearised numerically about its flat state.
