@@ -19,7 +19,7 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     md = (out / 'report.md').read_text()
     for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
                 'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
-                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'walker_lean_stability.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png'):
+                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'walker_lean_stability.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png', 'digger_depth.png'):
         assert (out / fig).stat().st_size > 10_000, fig
         assert fig in md or fig.split('/')[-1] in md, fig
     for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger'):
@@ -54,6 +54,14 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     assert set(dig) == {'+0.0423', '-0.0423', '+0.0000'}
     for d in dig.values():
         assert len(d['runs']) == 4 and all(r['hole_width_m'] > 0 for r in d['runs'])
+    depths = res['digger_depths']
+    assert sorted(int(k) for k in depths) == [100, 200, 300]
+    surfaces = [depths[k]['bed_surface_m'] for k in ('100', '200', '300')]
+    assert surfaces == sorted(surfaces) and surfaces[-1] < dig['+0.0423']['runs'][0]['bed_surface_m']
+    for d in depths.values():
+        assert set(d['by_ko']) == {'+0.0423', '-0.0423'}
+        assert all(len(b['hole_widths_m']) == 4 and min(b['hole_widths_m']) > 0 for b in d['by_ko'].values())
+    assert '### Hole width vs bed depth' in md
     # --reuse rewrites the figures and the Markdown from results.json without rerunning
     (out / 'truss_collapse.png').unlink()
     r2 = oddchain('report', str(out), '--reuse', timeout=120)

@@ -23,7 +23,8 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
   changes of the other parameters.
 * recovery after kicks (Fig. S-Robustness): the crawler kicked three times.
 * follower forces (SI Sec. 5): the pinned truss driven by follower forces instead of odd torques.
-* digger (Fig. 4f): the hole left in a granular bed for both signs of ko and without motors, over
+* digger (Fig. 4f): the hole left in a granular bed for both signs of ko and without motors (and for
+  both signs in shallower beds, DIGGER_DEPTH_BEADS), over
   DIGGER_SEEDS initial packings each.
 
 Results are cached in OUT_DIR/results.json keyed by the settings and the code revision; a second
@@ -80,6 +81,8 @@ WALKER_STABILITY_SETTLE_S = 60.0               # [s] engine run whose final shap
 FOLLOWER_FORCES = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, -0.1, -0.3, -1.0, -3.0, -10.0)  # [N]
 DIGGER_KO = (0.0423, -0.0423, 0.0)            # [N m/rad]: saturated, both signs, and passive
 DIGGER_SEEDS = (0, 1, 2, 3)                     # initial packings of the bed
+# Shallower beds than the scenario's (400 beads, 7.7 cm), same box and protocol, both signs of ko.
+DIGGER_DEPTH_BEADS = (100, 200, 300)
 
 
 def _truss(material: str, ko_over_b: float, b: float, strain: float = 0.04) -> dict:
@@ -341,6 +344,40 @@ def digger(tick: Callable[[], None]) -> dict:
     return out
 
 
+def digger_depths(tick: Callable[[], None]) -> dict:
+    """Hole width for both signs of ko in shallower beds (DIGGER_DEPTH_BEADS), DIGGER_SEEDS packings each."""
+    out = {}
+    for nb in DIGGER_DEPTH_BEADS:
+        by_ko, surface = {}, []
+        for ko in DIGGER_KO[:2]:
+            w = []
+            for seed in DIGGER_SEEDS:
+                tick()
+                s = run_local(load('digger', {'ko': str(ko), 'bed_seed': str(seed), 'bed_beads': str(nb)})).summary
+                w.append(s['hole_width_m'])
+                surface.append(s['bed_surface_m'])
+            by_ko[f'{ko:+.4f}'] = {'ko_nm_per_rad': ko, 'hole_widths_m': w, 'hole_width_mean_m': float(np.mean(w)),
+                                   'hole_width_sd_m': float(np.std(w))}
+        out[str(nb)] = {'bed_beads': nb, 'bed_surface_m': float(np.mean(surface)), 'by_ko': by_ko}
+    return out
+
+
+def _digger_depth_rows(results: dict) -> list[dict]:
+    """Per bed depth, shallowest first (the scenario's bed last): beads, surface [m], and per sign of ko the
+    mean and sd of the hole width; plus the difference (+ko) - (-ko) and whether it exceeds twice the spread."""
+    dg = results['digger']
+    keys = [f'{k:+.4f}' for k in DIGGER_KO[:2]]
+    rows = [dict(d) for d in results.get('digger_depths', {}).values()]
+    default_surface = float(np.mean([r['bed_surface_m'] for k in keys for r in dg[k]['runs']]))
+    rows.append({'bed_beads': None, 'bed_surface_m': default_surface, 'by_ko': {k: dg[k] for k in keys}})
+    for r in rows:
+        plus, minus = (r['by_ko'][k] for k in keys)
+        r['difference_m'] = plus['hole_width_mean_m'] - minus['hole_width_mean_m']
+        r['spread_m'] = math.hypot(plus['hole_width_sd_m'], minus['hole_width_sd_m'])
+        r['resolved'] = abs(r['difference_m']) > 2 * r['spread_m']
+    return sorted(rows, key=lambda r: r['bed_surface_m'])
+
+
 # ---------------------------------------------------------------------------- figures
 def _plots(results: dict, out_dir: Path) -> list[str]:
     import matplotlib
@@ -566,6 +603,23 @@ def _plots(results: dict, out_dir: Path) -> list[str]:
     ax.set_xlabel('ko [mN m/rad]')
     ax.set_ylabel(f'hole width [mm], mean +- sd of {len(DIGGER_SEEDS)}')
     save(fig, 'digger_holes.png')
+
+    if results.get('digger_depths'):
+        rows = _digger_depth_rows(results)
+        fig, ax = plt.subplots(figsize=(5.2, 3.6))
+        for i, (k, color) in enumerate(zip([f'{k:+.4f}' for k in DIGGER_KO[:2]], ('tab:red', 'tab:blue'))):
+            ax.errorbar([r['bed_surface_m'] * 100 + (i - 0.5) * 0.1 for r in rows],
+                        [r['by_ko'][k]['hole_width_mean_m'] * 1e3 for r in rows],
+                        yerr=[r['by_ko'][k]['hole_width_sd_m'] * 1e3 for r in rows], fmt='o-', color=color,
+                        capsize=3, label=f'ko = {float(k) * 1e3:+.1f} mN m/rad')
+        ax.axvline(rows[-1]['bed_surface_m'] * 100, color='grey', lw=0.8, ls=':')
+        ax.text(rows[-1]['bed_surface_m'] * 100, ax.get_ylim()[1], ' scenario', va='top', fontsize=8, color='grey')
+        ax.set_xlabel('settled bed depth [cm]')
+        ax.set_ylabel(f'hole width [mm], mean +- sd of {len(DIGGER_SEEDS)}')
+        ax.set_title('digger: hole width vs bed depth (ko > 0: waves start in the bed)\n'
+                     'paper: wider when the waves start in the pile (no widths or depth given)', fontsize=9)
+        ax.legend(fontsize=8)
+        save(fig, 'digger_depth.png')
     return names
 
 
@@ -636,6 +690,25 @@ def _digger_markdown(results: dict) -> list[str]:
           f'{"resolved" if abs(diff) > 2 * spread else "not resolved (within the scatter)"}; both active diggers '
           'dig wider holes than the passive chain pushed in the same way. Our bed has no tangential friction.', '',
           '![digger](digger_holes.png)', '']
+    if results.get('digger_depths'):
+        rows = _digger_depth_rows(results)
+        wider = [r for r in rows if r['resolved'] and r['difference_m'] > 0]
+        L += ['### Hole width vs bed depth', '',
+              f'The same protocol in shallower beds (fewer beads in the same box), {len(DIGGER_SEEDS)} packings each.', '',
+              '| beads | bed depth [cm] | hole, ko > 0 [mm] | hole, ko < 0 [mm] | (+ko) - (-ko) [mm] | > 2x spread |',
+              '|---|---|---|---|---|---|']
+        for r in rows:
+            p, m = (r['by_ko'][f'{k:+.4f}'] for k in DIGGER_KO[:2])
+            L.append(f'| {r["bed_beads"] or "scenario"} | {r["bed_surface_m"] * 100:.1f} | '
+                     f'{p["hole_width_mean_m"] * 1e3:.1f} +- {p["hole_width_sd_m"] * 1e3:.1f} | '
+                     f'{m["hole_width_mean_m"] * 1e3:.1f} +- {m["hole_width_sd_m"] * 1e3:.1f} | '
+                     f'{r["difference_m"] * 1e3:+.1f} | {"yes" if r["resolved"] else "no"} |')
+        L += ['', f'ko > 0 (waves that start in the bed) digs the wider hole, the paper\'s sense, by more than twice '
+              f'the spread in {len(wider)} of the {len(rows)} beds'
+              + (' (' + ', '.join(f'{r["bed_surface_m"] * 100:.1f}' for r in wider) + ' cm deep)' if wider else '')
+              + '. The difference (+ko) - (-ko) by depth, shallowest first: '
+              + ', '.join(f'{r["difference_m"] * 1e3:+.1f}' for r in rows)
+              + ' mm. The paper does not give its bed\'s depth.', '', '![digger depth](digger_depth.png)', '']
     return L
 
 
@@ -873,7 +946,7 @@ def main_args(args) -> int:
         print('crawler, walker, kicks, follower forces, digger', file=sys.stderr)
         results = {'revision': rev, 'truss': truss, 'phase_diagram': pd, 'buckled_chain': bc, 'waves': wv,
                    'crawler': crawler(tick), 'walker': walker(tick), 'kicks': kicks(tick),
-                   'follower': follower(tick), 'digger': digger(tick)}
+                   'follower': follower(tick), 'digger': digger(tick), 'digger_depths': digger_depths(tick)}
         results.update(runs=runs[0], wall_s=time.monotonic() - t0)
         cache.write_text(json.dumps(results))
     figs = _plots(results, out_dir)
