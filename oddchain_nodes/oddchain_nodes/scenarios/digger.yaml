@@ -8,7 +8,9 @@ description: >
   bottom; ko = 42.3 mN m/rad saturates the motors (Methods "Digging experiments"). The analysis
   reports the hole: its width (widest bead-free gap at four heights in the bed), the beads displaced,
   and the shape wave's direction (+1: toward the foot). Bead contact stiffness, drag and the arms'
-  thickness are our choices; beads have no tangential friction.
+  thickness are our choices; beads have no tangential friction. In this 7.7 cm bed the two signs of
+  ko dig holes of the same width; in shallower or lighter beds ko > 0 (waves that start in the bed)
+  digs the wider one, the paper's sense (README, Known gaps; the report's digger_depth.png).
 parameters:
   n_vertices: 6
   material: agilus-3mm
