@@ -306,11 +306,11 @@ def follower(tick: Callable[[], None]) -> dict:
         scn = load('follower', {'follower_force': str(fa)})
         run = run_local(scn)
         c = scn.chain
-        rigid = balance(c.strain, fa * c.arm_length / c.hinge_stiffness)
+        f = fa * c.arm_length / c.hinge_stiffness                    # F l0 / B
+        rigid = balance(c.strain, f)
         work, zeros = rigid.work_per_turn, rigid.force_sign_changes
         k_over_b = c.k_bond * c.arm_length ** 2 / c.hinge_stiffness
-        J = flat_jacobian(c.strain, fa * c.arm_length / c.hinge_stiffness, k_over_b,
-                          c.hinge_damping / (c.substrate_friction * c.arm_length ** 2))
+        J = flat_jacobian(c.strain, f, k_over_b, c.hinge_damping / (c.substrate_friction * c.arm_length ** 2))
         flat = np.linalg.eigvals(J)
         pos = np.asarray(run.recording.positions[-1]).reshape(-1, 2) if run.recording.positions else None
         gap = (min(float(np.abs(st - (pos - pos[0]) / c.arm_length).max()) for st in rigid.stable)
@@ -325,22 +325,32 @@ def follower(tick: Callable[[], None]) -> dict:
             'arm_stiffness_k_l0sq_over_b': k_over_b}
 
 
+def _digger_runs(ko: float, tick: Callable[[], None], keep_shapes: bool = False, **overrides: str) -> list[dict]:
+    """The digger at ``ko`` over the DIGGER_SEEDS packings (scenario overrides as strings); with
+    ``keep_shapes`` the first packing's final beads and chain are kept for the figure."""
+    runs = []
+    for seed in DIGGER_SEEDS:
+        tick()
+        res = run_local(load('digger', {'ko': str(ko), 'bed_seed': str(seed), **overrides}))
+        row = _keep(res.summary, 'hole_width_m', 'beads_displaced', 'excavated_width_m', 'shape_wave_direction',
+                    'bed_surface_m', 'error')
+        if keep_shapes and seed == DIGGER_SEEDS[0]:
+            row['beads'] = res.beads.tolist()
+            row['chain'] = np.asarray(res.recording.positions[-1]).tolist()
+        runs.append(row)
+    return runs
+
+
+def _hole_stats(runs: list[dict]) -> dict:
+    w = [r['hole_width_m'] for r in runs]
+    return {'hole_width_mean_m': float(np.mean(w)), 'hole_width_sd_m': float(np.std(w))}
+
+
 def digger(tick: Callable[[], None]) -> dict:
     out = {}
     for ko in DIGGER_KO:
-        runs = []
-        for seed in DIGGER_SEEDS:
-            tick()
-            res = run_local(load('digger', {'ko': str(ko), 'bed_seed': str(seed)}))
-            row = _keep(res.summary, 'hole_width_m', 'beads_displaced', 'excavated_width_m', 'shape_wave_direction',
-                        'bed_surface_m', 'error')
-            if seed == DIGGER_SEEDS[0]:
-                row['beads'] = res.beads.tolist()
-                row['chain'] = np.asarray(res.recording.positions[-1]).tolist()
-            runs.append(row)
-        w = [r['hole_width_m'] for r in runs]
-        out[f'{ko:+.4f}'] = {'ko_nm_per_rad': ko, 'runs': runs, 'hole_width_mean_m': float(np.mean(w)),
-                             'hole_width_sd_m': float(np.std(w))}
+        runs = _digger_runs(ko, tick, keep_shapes=True)
+        out[f'{ko:+.4f}'] = {'ko_nm_per_rad': ko, 'runs': runs, **_hole_stats(runs)}
     return out
 
 
@@ -350,14 +360,10 @@ def digger_depths(tick: Callable[[], None]) -> dict:
     for nb in DIGGER_DEPTH_BEADS:
         by_ko, surface = {}, []
         for ko in DIGGER_KO[:2]:
-            w = []
-            for seed in DIGGER_SEEDS:
-                tick()
-                s = run_local(load('digger', {'ko': str(ko), 'bed_seed': str(seed), 'bed_beads': str(nb)})).summary
-                w.append(s['hole_width_m'])
-                surface.append(s['bed_surface_m'])
-            by_ko[f'{ko:+.4f}'] = {'ko_nm_per_rad': ko, 'hole_widths_m': w, 'hole_width_mean_m': float(np.mean(w)),
-                                   'hole_width_sd_m': float(np.std(w))}
+            runs = _digger_runs(ko, tick, bed_beads=str(nb))
+            surface += [r['bed_surface_m'] for r in runs]
+            by_ko[f'{ko:+.4f}'] = {'ko_nm_per_rad': ko, 'hole_widths_m': [r['hole_width_m'] for r in runs],
+                                   **_hole_stats(runs)}
         out[str(nb)] = {'bed_beads': nb, 'bed_surface_m': float(np.mean(surface)), 'by_ko': by_ko}
     return out
 
