@@ -75,6 +75,9 @@ class VertexNode(Node):
         self.hot = [self._enc_sub] + self._nb_subs       # what the control loop waits on
         self._pending = None          # (tick, stamp, own deviation, wall time received) in lockstep
         self.commands = 0
+        self._joined = False          # set by join(): commands computed before are held (_held)
+        self._held = None             # the newest TorqueCommand computed during join()
+        self.held_commands = 0
         if self.clock_mode == 'lockstep' and self.spin_mode == 'executor':
             self.create_timer(0.1, self._on_watchdog)     # the wait-set loop checks it itself
 
@@ -175,9 +178,13 @@ class VertexNode(Node):
         every neighbour (and the run's ``recorders``), and only then creates its torque writer,
         which the bridge waits for before tick 0. It then waits for that writer to match the
         bridge's reader (and the recorders') from its own side too: a crawler run once lost vertex
-        4's tick-0 torque, sent before its writer knew the bridge. Tick 0's reading waits in the
-        encoder reader's queue meanwhile. After ``timeout`` s (a neighbour is dead) it joins anyway
-        and says so."""
+        4's tick-0 torque, sent before its writer knew the bridge. The bridge, which sees the writer
+        from its own side, may start tick 0 meanwhile, and the executor spun here (for the parameter
+        services) also runs the encoder and angle callbacks: a torque computed before the join ends
+        is held (the newest one) and sent when it ends, never published to a writer that does not
+        yet know the bridge (a volatile writer never resends it: a 22-vertex wave run lost vertex
+        16's tick-0 torque that way, a 2 s tick timeout). After ``timeout`` s (a neighbour is dead)
+        it joins anyway and says so."""
         deadline = time.monotonic() + timeout
         ok = not self.has_hinge        # a vertex without a hinge gets no reading and never commands
         while not ok:
@@ -195,10 +202,16 @@ class VertexNode(Node):
             executor.spin_once(timeout_sec=0.02)
         if not ok:
             self.get_logger().warning(f'links not all matched after {timeout:g} s; joining anyway')
+        self._joined = True
+        if self._held is not None:
+            self._torque_pub.publish(self._held)
+            self.get_logger().info(f'tick {self._held.tick}: torque computed while joining, sent at the end '
+                                   'of the join')
+            self._held = None
         return ok
 
     def _command(self, tick: int, stamp, dev: float, nb: dict[int, float]) -> None:
-        if not self.enabled or not self.has_hinge or self._torque_pub is None:
+        if not self.enabled or not self.has_hinge:
             return
         prev = nb.get(self.index - 1, 0.0)
         nxt = nb.get(self.index + 1, 0.0)
@@ -209,8 +222,12 @@ class VertexNode(Node):
         msg.vertex = self.index
         msg.torque = torque
         msg.saturated = saturated
-        self._torque_pub.publish(msg)
         self.commands += 1
+        if not self._joined:
+            self._held = msg
+            self.held_commands += 1
+            return
+        self._torque_pub.publish(msg)
 
 
 def spin_vertex(node: VertexNode) -> None:
