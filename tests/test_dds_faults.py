@@ -152,6 +152,11 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     runs = list(zip(starts.tolist(), ends.tolist()))
     assert ends[k] - starts[k] >= 1 and ends[k] <= 900, runs
     assert np.count_nonzero(tq[ends[k]:, 2]) >= 0.9 * (len(tq) - ends[k]), runs
+    # Its neighbours computed those ticks with dtheta_2 = 0, and say so (once), and when it is back.
+    for nb in ('v01', 'v03'):
+        text = (tmp_path / f'chain_{nb}.log').read_text()
+        assert text.count('no angle from neighbour 2 within 0.5 s') == 1 and 'neighbour 2 answers again' in text, \
+            text[-2000:]
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 

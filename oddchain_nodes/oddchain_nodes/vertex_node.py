@@ -10,7 +10,8 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
 * lockstep: the torque for tick n is computed once the vertex has its own reading for tick n and
   both neighbours' angles for tick n. A neighbour silent for longer than ``neighbor_timeout``
   (checked when the next reading arrives, or by a slow 10 Hz watchdog timer) counts as missing,
-  dtheta = 0, the paper's rule for a missing neighbour.
+  dtheta = 0, the paper's rule for a missing neighbour (logged once, and again when it answers;
+  ``neighbor_timeouts`` counts the ticks). A lockstep run then no longer equals the local run.
 * realtime: the torque is computed at once from the newest neighbour angles received.
 
 Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
@@ -78,6 +79,8 @@ class VertexNode(Node):
         self._joined = False          # set by join(): commands computed before are held (_held)
         self._held = None             # the newest TorqueCommand computed during join()
         self.held_commands = 0
+        self.neighbor_timeouts = 0    # lockstep ticks computed with a silent neighbour's dtheta = 0
+        self._silent: set[int] = set()
         if self.clock_mode == 'lockstep' and self.spin_mode == 'executor':
             self.create_timer(0.1, self._on_watchdog)     # the wait-set loop checks it itself
 
@@ -133,6 +136,9 @@ class VertexNode(Node):
         if j not in self._nb_angles:
             return
         self._nb_latest[j] = (int(msg.tick), float(msg.deviation), time.monotonic())
+        if j in self._silent:
+            self._silent.discard(j)
+            self.get_logger().info(f'neighbour {j} answers again (tick {int(msg.tick)})')
         if self.clock_mode == 'lockstep':
             book = self._nb_angles[j]
             book[int(msg.tick)] = float(msg.deviation)
@@ -161,6 +167,11 @@ class VertexNode(Node):
             if now - max(silent_since, t_recv) < self.neighbor_timeout:
                 return                 # wait for this neighbour
             values[j] = 0.0            # missing neighbour: dtheta = 0 (paper's end rule)
+            self.neighbor_timeouts += 1
+            if j not in self._silent:
+                self._silent.add(j)
+                self.get_logger().warning(f'tick {tick}: no angle from neighbour {j} within '
+                                          f'{self.neighbor_timeout:g} s; dtheta = 0 for it until it answers')
         self._pending = None
         self._command(tick, stamp, dev, values)
         for j in self._neighbors:
