@@ -1,7 +1,10 @@
 """Test harness: DDS isolation per session, helpers to wait on conditions, process-leak checks.
 
-* Every test session gets its own ROS_DOMAIN_ID (from the pid) and discovery stays on this machine
-  (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), set before anything imports rclpy.
+* Every test session gets its own ROS_DOMAIN_ID and discovery stays on this machine
+  (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), set before anything imports rclpy. The domain is the
+  first one in 10..159, from an offset given by the pid, that has no Fast DDS port in /dev/shm
+  (``dds_profile.fresh_domain_id``): a pid alone once put a session on the domain of a run going on
+  beside it, whose vertices then answered this session's bridge.
 * ``wait_for(cond, timeout)`` polls on a steady clock: no bare sleeps in tests.
 * Integration tests are marked ``integration`` and start real processes through the launcher.
 * The session's temp files go to its own pytest dir; at its end, the Fast DDS SHM files that no
@@ -18,7 +21,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-os.environ['ROS_DOMAIN_ID'] = str(10 + os.getpid() % 150)
+from oddchain_nodes.dds_profile import fresh_domain_id  # noqa: E402 (pure: no rclpy)
+
+os.environ['ROS_DOMAIN_ID'] = str(fresh_domain_id(10, 159, start=10 + os.getpid() % 150))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 

@@ -126,6 +126,26 @@ def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
+def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_path):
+    # keep_going, no respawn: after its death the bridge stops waiting for vertex 1 (tick_timeout) and
+    # its neighbours for its angle (neighbor_timeout), once each. Waiting 0.5 s per tick, as the
+    # neighbours once did, would make these 800 ticks last 400 s: past the launch's 150 s timeout.
+    ov = {'duration': '8.0', 'keep_going': 'true', 'tick_timeout': '1.0'}
+    killed: dict = {}
+    out = run_dds(load('truss', ov), ov, clock='lockstep', log_dir=tmp_path, timeout=150,
+                  on_start=_kill_later(tmp_path, 0.5, '/chain/v01', killed), say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert out['ticks'] == 800 and out['tick_timeouts'] == 1 and out['absent_vertices'] == [1], \
+        {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'absent_vertices')}
+    for nb in ('v00', 'v02'):
+        text = (tmp_path / f'chain_{nb}.log').read_text()
+        assert text.count('no angle from neighbour 1 within 0.5 s') == 1 and 'answers again' not in text, text[-2000:]
+    tq = np.load(out['trajectory_npz'])['torques']
+    off = int(np.flatnonzero(tq[:, 1])[-1]) + 1
+    assert off < 700 and np.all(np.any(tq[off:, [0, 2, 3]], axis=0)), off    # the others go on
+    assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
+
+
 def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     # tick_timeout above the vertices' neighbour timeout (0.5 s): the dead vertex's neighbours, which
     # wait that long for its angle, must not be declared absent with it.
@@ -144,8 +164,8 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     # the end) and its torques are back. (Not "every torque != 0": the law acts on quantised encoder
     # angles, so a torque crossing zero can be exactly 0; a fresh clone's run hit that.)
     assert 2 not in out['absent_vertices'], out['absent_vertices']
-    # The longest run of zero torques is the time it was dead (1 to a few ticks: while it is silent its
-    # neighbours wait neighbor_timeout for its angle each tick); it is back well before the end.
+    # The longest run of zero torques is the time it was dead (1 to some tens of ticks: its neighbours
+    # wait neighbor_timeout for its angle once, then go on without it); it is back well before the end.
     edges = np.diff(np.r_[0, (tq[:, 2] == 0).astype(int), 0])
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     k = np.argmax(ends - starts)

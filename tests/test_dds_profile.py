@@ -52,6 +52,9 @@ def test_fresh_domain_skips_domains_with_ports_in_use_or_left_behind(tmp_path):
         (tmp_path / f'fastdds_port{port}').write_bytes(b'')
     (tmp_path / 'fastdds_0123456789abcdef').write_bytes(b'')        # a segment: not a port
     assert fresh_domain_id(160, 170, shm_dir=tmp_path) == 162
+    assert fresh_domain_id(160, 170, shm_dir=tmp_path, start=165) == 165
+    assert fresh_domain_id(160, 170, shm_dir=tmp_path, start=170 + 11 * 4) == 170        # start wraps into range
+    assert fresh_domain_id(150, 161, shm_dir=tmp_path, start=160) == 150                 # the search wraps
     with pytest.raises(RuntimeError, match='no ROS domain in 160..161'):
         fresh_domain_id(160, 161, shm_dir=tmp_path)
 

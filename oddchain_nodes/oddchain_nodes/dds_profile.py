@@ -146,10 +146,16 @@ def remove_stale_shm(shm_dir: Path = SHM_DIR, dry_run: bool = False) -> dict:
             'dry_run': dry_run}
 
 
-def fresh_domain_id(first: int = 160, last: int = 230, shm_dir: Path = SHM_DIR) -> int:
-    """A ROS domain in [first, last] with no Fast DDS port of its own in ``shm_dir`` (none in use, none stale)."""
+def fresh_domain_id(first: int = 160, last: int = 230, shm_dir: Path = SHM_DIR, start: int | None = None) -> int:
+    """A ROS domain in [first, last] with no Fast DDS port of its own in ``shm_dir`` (none in use, none stale).
+
+    The search begins at ``start`` (default ``first``) and wraps around: callers that start at once
+    (two test sessions) begin at different domains and rarely take the same one."""
     taken = {port_domain(p) for p in fastdds_ports(shm_dir)}
-    for d in range(first, last + 1):
+    span = last - first + 1
+    begin = first if start is None else first + (start - first) % span
+    for k in range(span):
+        d = first + (begin - first + k) % span
         if d not in taken:
             return d
     raise RuntimeError(f'no ROS domain in {first}..{last} without Fast DDS ports in {shm_dir}: '

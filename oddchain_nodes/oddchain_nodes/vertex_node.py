@@ -11,7 +11,9 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
   both neighbours' angles for tick n. A neighbour silent for longer than ``neighbor_timeout``
   (checked when the next reading arrives, or by a slow 10 Hz watchdog timer) counts as missing,
   dtheta = 0, the paper's rule for a missing neighbour (logged once, and again when it answers;
-  ``neighbor_timeouts`` counts the ticks). A lockstep run then no longer equals the local run.
+  ``neighbor_timeouts`` counts the ticks). It is not waited for again until it answers, as the
+  bridge does with a silent vertex: a dead neighbour costs one timeout, not one per tick. A
+  lockstep run then no longer equals the local run.
 * realtime: the torque is computed at once from the newest neighbour angles received.
 
 Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
@@ -164,8 +166,8 @@ class VertexNode(Node):
                 continue
             last = self._nb_latest.get(j)
             silent_since = last[2] if last is not None else t_recv
-            if now - max(silent_since, t_recv) < self.neighbor_timeout:
-                return                 # wait for this neighbour
+            if j not in self._silent and now - max(silent_since, t_recv) < self.neighbor_timeout:
+                return                 # wait for this neighbour (once silent, not again until it answers)
             values[j] = 0.0            # missing neighbour: dtheta = 0 (paper's end rule)
             self.neighbor_timeouts += 1
             if j not in self._silent:
