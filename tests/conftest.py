@@ -86,3 +86,14 @@ def oddchain(*args: str, timeout: float = 300, env: dict | None = None) -> subpr
 @pytest.fixture
 def domain_id() -> int:
     return int(os.environ['ROS_DOMAIN_ID'])
+
+
+@pytest.fixture
+def context():
+    """An rclpy context of its own, for nodes created in the test's process (rclpy is imported here,
+    after ROS_DOMAIN_ID is set above)."""
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)

@@ -14,14 +14,6 @@ from sim_bridge.ros_params import declare_number, number_or_none
 pytestmark = pytest.mark.integration
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 def _node(context, **overrides):
     return rclpy.create_node('param_probe', context=context,
                              parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])

@@ -23,14 +23,6 @@ from sim_bridge.topics import control_qos, encoder_topic, torque_topic
 pytestmark = pytest.mark.integration
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 def _spin_until(executor, cond, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while not cond() and time.monotonic() < deadline:
