@@ -63,6 +63,25 @@ def test_lockstep_dds_reproduces_local_run_and_state_messages_carry_the_chain():
     assert_no_leftovers(out['pids'].values())
 
 
+def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_run(tmp_path):
+    # tick_resend = 1 ms: nearly every tick's readings go out several times before all torques are in
+    # (a tick takes milliseconds), so every vertex answers repeated readings, and each neighbour gets
+    # repeated angles, all the time. Nothing may change: the same torques, no timeouts, no neighbour
+    # taken for silent.
+    overrides = {'duration': '3.0', 'tick_resend': '0.001'}
+    scn = load('truss', overrides)
+    local = run_local(scn)
+    out = run_dds(scn, overrides, clock='lockstep', log_dir=tmp_path, say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert out['ticks'] == 300 and out['tick_timeouts'] == 0 and out['tick_resends'] >= 100, \
+        {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'tick_resends', 'dropped')}
+    diff = np.max(np.abs(np.load(out['trajectory_npz'])['dtheta'] - np.array(local.recording.dtheta)))
+    assert diff < LOCKSTEP_ANGLE_TOL, diff
+    for log in tmp_path.glob('chain_v*.log'):
+        assert 'no angle from neighbour' not in log.read_text(), log.read_text()[-2000:]
+    assert_no_leftovers(out['pids'].values())
+
+
 def _fifo_allowed() -> bool:
     import subprocess
     import sys

@@ -81,6 +81,9 @@ class VertexNode(Node):
         self._joined = False          # set by join(): commands computed before are held (_held)
         self._held = None             # the newest TorqueCommand computed during join()
         self.held_commands = 0
+        self._last = None             # the last TorqueCommand computed (sent again for a resent reading)
+        self._done_tick = None        # the last lockstep tick handled (commanded, or not for a disabled motor)
+        self.resent_commands = 0
         self.neighbor_timeouts = 0    # lockstep ticks computed with a silent neighbour's dtheta = 0
         self._silent: set[int] = set()
         if self.clock_mode == 'lockstep' and self.spin_mode == 'executor':
@@ -129,9 +132,19 @@ class VertexNode(Node):
         self._angle_pub.publish(out)
         if self.clock_mode == 'realtime':
             self._command(msg.tick, msg.stamp, dev, {j: v[1] for j, v in self._nb_latest.items()})
-        else:
-            self._pending = (msg.tick, msg.stamp, dev, time.monotonic())
-            self._try_lockstep()
+            return
+        tick = int(msg.tick)
+        if self._done_tick is not None and tick <= self._done_tick:
+            # The bridge sent this tick's reading again (tick_resend): the angle went out once more
+            # above, for a neighbour that lost it; the torque goes out again, the same one.
+            if self._joined and self._last is not None and self._last.tick == tick:
+                self._torque_pub.publish(self._last)
+                self.resent_commands += 1
+            return
+        if self._pending is not None and self._pending[0] == tick:
+            return                     # still waiting for a neighbour: keep the first receipt's time
+        self._pending = (tick, msg.stamp, dev, time.monotonic())
+        self._try_lockstep()
 
     def _on_angle(self, msg: VertexAngle) -> None:
         j = int(msg.vertex)
@@ -175,6 +188,7 @@ class VertexNode(Node):
                 self.get_logger().warning(f'tick {tick}: no angle from neighbour {j} within '
                                           f'{self.neighbor_timeout:g} s; dtheta = 0 for it until it answers')
         self._pending = None
+        self._done_tick = tick
         self._command(tick, stamp, dev, values)
         for j in self._neighbors:
             book = self._nb_angles[j]
@@ -236,6 +250,7 @@ class VertexNode(Node):
         msg.torque = torque
         msg.saturated = saturated
         self.commands += 1
+        self._last = msg
         if not self._joined:
             self._held = msg
             self.held_commands += 1

@@ -6,9 +6,12 @@ ground-truth state and /clock. The world's side of a tick (schedule, quantisatio
 recording) is the same :class:`oddchain_nodes.core.local_run.TickLoop` that the local transport uses,
 so a lockstep DDS run reproduces the local run exactly.
 
-* lockstep: tick n -> n+1 only once every enabled vertex has answered for tick n; a vertex that does
-  not answer within ``tick_timeout`` is counted (tick_timeouts), its motor torque is zeroed (a
-  watchdog event) and it is not waited for again until it answers (a respawned vertex rejoins).
+* lockstep: tick n -> n+1 only once every enabled vertex has answered for tick n. After
+  ``tick_resend`` without every answer the tick's readings go out again (tick_resends; the vertices
+  answer a repeated reading with the same torque), so that one lost sample costs that long, not a
+  heartbeat period. A vertex that does not answer within ``tick_timeout`` is counted
+  (tick_timeouts), its motor torque is zeroed (a watchdog event) and it is not waited for again
+  until it answers (a respawned vertex rejoins).
 * realtime: wall-clock ticks at 1/control_period; a vertex whose last command is older than
   ``watchdog_timeout`` gets torque 0 (watchdog event). Latency = receipt time of a torque - stamp of
   the encoder reading it was computed from; torques take effect at the next physics tick.
@@ -108,6 +111,7 @@ class BridgeNode(Node):
         self.current_tick = 0
         self.absent: set[int] = set()
         self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
+                       'tick_resends': 0,
                        'watchdog_events': 0, 'kicks': 0, 'overruns': 0, 'parameter_pushes': 0,
                        'parameter_push_failures': 0}
         self._logged: set[str] = set()
@@ -187,8 +191,9 @@ class BridgeNode(Node):
                 self._once('push', f'vertex {i} did not accept {", ".join(p.name for p in values)}')
 
     # ------------------------------------------------------------ outgoing
-    def _publish_encoders(self, tick: int, stamp: Time) -> None:
-        counts = self.loop.encoder_counts()
+    def _publish_encoders(self, tick: int, stamp: Time, counts=None):
+        """Publish every hinged vertex's reading (``counts``: those of a resent tick); returns the counts."""
+        counts = self.loop.encoder_counts() if counts is None else counts
         for i in self.hinged:
             m = EncoderReading()
             m.stamp = stamp
@@ -197,6 +202,7 @@ class BridgeNode(Node):
             m.raw_counts = counts[i]
             m.angle = counts_to_angle(counts[i], self.loop.cpr)
             self._enc_pub[i].publish(m)
+        return counts
 
     def _publish_state(self, stamp: Time) -> None:
         eng = self.loop.engine
@@ -299,15 +305,26 @@ class BridgeNode(Node):
     def _run_lockstep(self, executor) -> None:
         p = self.scn.chain
         timeout = float(self.scn.run['tick_timeout'])
+        resend = float(self.scn.run['tick_resend'])
         for n in range(self.loop.n_ticks):
             self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
             self.current_tick = n
             self._tick_torques = {}
-            self._publish_encoders(n, time_msg(n * p.control_period))
+            stamp = time_msg(n * p.control_period)
+            counts = self._publish_encoders(n, stamp)       # a kick served meanwhile must not change a resend
             waiting = set(self.enabled) - self.absent
             deadline = time.monotonic() + timeout
+            next_resend = time.monotonic() + resend
             while not waiting.issubset(self._tick_torques):
-                remaining = deadline - time.monotonic()
+                now = time.monotonic()
+                if now >= next_resend and now < deadline:
+                    # A sample lost on the way (a reading, an angle or a torque) stalls the tick until
+                    # the writer's next heartbeat (Fast DDS: 3 s). Every vertex gets the same readings
+                    # again: those that answered send their torque again, the others their angle.
+                    self._publish_encoders(n, stamp, counts)
+                    self.counts['tick_resends'] += 1
+                    next_resend = now + resend
+                remaining = deadline - now
                 if remaining <= 0:
                     late = sorted(waiting - set(self._tick_torques))
                     self.counts['tick_timeouts'] += 1
@@ -317,7 +334,7 @@ class BridgeNode(Node):
                         self.get_logger().warning(f'tick {n}: no torque from vertex {v} within {timeout} s; '
                                                   'its motor torque is zeroed until it answers')
                     break
-                self._spin(min(remaining, 0.5))
+                self._spin(min(remaining, max(next_resend - now, 0.0), 0.5))
                 waiting = set(self.enabled) - self.absent
             torques = np.zeros(self.n)
             for v, tau in self._tick_torques.items():
@@ -366,7 +383,8 @@ class BridgeNode(Node):
         eng = self.loop.engine
         out = {'scenario': self.scn.name, 'transport': 'dds', 'clock': self.clock_mode, 'sim_time_s': eng.t,
                'wall_time_s': wall, 'ticks': eng.tick, 'n_vertices': self.n,
-               'tick_timeouts': self.counts['tick_timeouts'], 'watchdog_events': self.counts['watchdog_events'],
+               'tick_timeouts': self.counts['tick_timeouts'], 'tick_resends': self.counts['tick_resends'],
+               'watchdog_events': self.counts['watchdog_events'],
                'absent_vertices': sorted(self.absent),
                'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale')},
                'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps,

@@ -42,6 +42,8 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'encoder_counts': (int, 4096, 'encoder counts per revolution (12-bit absolute encoder = 4096)'),
     'watchdog_timeout': (float, 0.05, 'motor command age [s] after which the bridge zeroes a torque'),
     'tick_timeout': (float, 2.0, 'lockstep: how long [s] the bridge waits for the torques of a tick'),
+    'tick_resend': (float, 0.25, 'lockstep: after this long [s] without every torque, the bridge sends the '
+                    "tick's readings again (a lost sample); keep it below the vertices' neighbour timeout (0.5 s)"),
     'respawn': (bool, False, 'the launcher respawns a vertex process that dies'),
     'keep_going': (bool, False, 'a vertex process that dies does not stop the run (its torque goes to 0)'),
     'rt_priority': (int, 0, 'DDS runs: SCHED_FIFO priority (1-99) of the bridge and vertex processes; 0 = normal scheduling'),
@@ -184,7 +186,8 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
     if not 0 <= run['rt_priority'] <= 99:
         raise ParameterError(f'rt_priority = {run["rt_priority"]!r} is not allowed: 0 (normal scheduling) or a '
                              'SCHED_FIFO priority in [1, 99]')
-    for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9), ('camera_fps', 1e-9),
+    for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9), ('tick_resend', 1e-3),
+                    ('camera_fps', 1e-9),
                     ('recovery_window', 1e-9),
                     ('camera_metres_per_pixel', 1e-12), ('camera_noise', 0.0)):
         if not run[key] >= lo or not math.isfinite(run[key]):
