@@ -132,9 +132,15 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
         {k: rec.get(k) for k in ('lost', 'missing_vs_ticks', 'missing_by_topic', 'bridge_ticks')}
     got = read_recording(first)
     counts = got.counts()
-    for topic in ['/chain/state', '/clock'] + [f'/chain/v{i:02d}/{k}' for i in range(4)
-                                              for k in ('encoder', 'angle', 'torque')]:
+    for topic in ('/chain/state', '/clock'):
         assert counts[topic] == 200, topic
+    # A tick whose torques were not all in after tick_resend had its readings sent again: each vertex
+    # then sent its angle again, and the torque too where it had answered (a loaded machine does that).
+    again = run['tick_resends']
+    for i in range(4):
+        for k, extra in (('encoder', (again, again)), ('angle', (again, again)), ('torque', (0, again))):
+            topic = f'/chain/v{i:02d}/{k}'
+            assert 200 + extra[0] <= counts[topic] <= 200 + extra[1], (topic, counts[topic], again)
     meta = got.run_metadata()
     assert meta['scenario'] == 'truss' and meta['parameters']['ko'] == run['ko_over_b'] * 0.02
     assert len(meta['git_revision']) >= 40 and 'seed' in meta

@@ -13,6 +13,8 @@ sent at wall time start + (log_time_k - log_time_first) / rate.
   nodes with ``use_sim_time`` (e.g. the tracker) follow the replay; a recorded ``/clock`` is then
   not republished.
 
+Transport: on one host, the shared-memory segments of a whole run (``dds_profile.use_profile``,
+as the load generator's), since one process sends what all of them sent.
 QoS: reliable, keep last REPLAY_DEPTH, volatile (what the recorder and the analysis tools subscribe
 with). A reliable writer drops its oldest sample that a reader has not acknowledged yet once its
 history is full, so the depth is the recorder's (1000 samples, 5 s of a topic at 2x): a reader that
@@ -75,16 +77,24 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     schedule = plan(contents, topics, start, clock)
     if not schedule:
         raise ValueError(f'{path}: nothing to replay (no messages after --start {start} s on the chosen topics)')
+    used = sorted({m.topic for _o, m in schedule})
+    # One process sends what a whole run's processes sent: their shared-memory segments (and the
+    # camera's, for recorded images), or a reader a moment late makes the segment run out, samples
+    # are lost and repaired at the next heartbeat, seconds later and out of order (measured: 6 of 8
+    # replays at 2x on a loaded 2-core machine recorded every topic out of order; none with this).
+    from .camera_node import IMAGE_SEGMENT_BYTES
+    from .dds_profile import DEFAULT_SEGMENT_BYTES, use_profile
+    from .loadgen import PUBLISHING_PROCESSES
+    images = any(contents.topics[t] == 'sensor_msgs/msg/Image' for t in used)
+    use_profile(segment_bytes=PUBLISHING_PROCESSES * DEFAULT_SEGMENT_BYTES + (IMAGE_SEGMENT_BYTES if images else 0))
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     sent = 0
-    used: list[str] = []
     unacked: list[str] = []
     t_wall0 = time.monotonic()
     try:
         node = rclpy.create_node('replay', namespace='/oddchain', start_parameter_services=False)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPLAY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-        used = sorted({m.topic for _o, m in schedule})
         pubs = {t: node.create_publisher(msg_class(contents.topics[t]), t, qos) for t in used}
         clock_pub = node.create_publisher(Clock, '/clock', qos) if clock else None
         t_rec0 = schedule[0][1].log_time_ns * 1e-9 - schedule[0][0]
