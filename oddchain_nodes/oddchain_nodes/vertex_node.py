@@ -13,7 +13,8 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
   dtheta = 0, the paper's rule for a missing neighbour (logged once, and again when it answers;
   ``neighbor_timeouts`` counts the ticks). It is not waited for again until it answers, as the
   bridge does with a silent vertex: a dead neighbour costs one timeout, not one per tick. A
-  lockstep run then no longer equals the local run.
+  lockstep run then no longer equals the local run. A reading of a tick already handled (the
+  bridge's ``tick_resend``) sends the angle again and the same torque again; an older one, nothing.
 * realtime: the torque is computed at once from the newest neighbour angles received.
 
 Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
