@@ -189,7 +189,7 @@ def test_recorder_listens_on_a_deep_shared_memory_port(tmp_path):
     default participant's (65 536 descriptors against Fast DDS's 512), on a domain with no old ports."""
     domain = fresh_domain_id()
     env = {'ROS_DOMAIN_ID': str(domain)}
-    sizes = {}
+    sizes, codes = {}, {}
     with open(tmp_path / 'rec.log', 'w') as log:
         for who, cmd in (('recorder', [sys.executable, '-m', 'oddchain_nodes.recorder_node', '--ros-args', '-p',
                                        f'output:={tmp_path / "r.mcap"}', '-p',
@@ -204,8 +204,12 @@ def test_recorder_listens_on_a_deep_shared_memory_port(tmp_path):
             finally:
                 p.send_signal(signal.SIGINT)
                 try:
-                    p.wait(timeout=20)
+                    codes[who] = p.wait(timeout=20)
                 finally:
                     _kill_if_running(p)
             wait_for(lambda: not _listening_ports(domain), 20, what=f'the {who} to close its ports')
     assert sizes['recorder'] > 20 * sizes['default'], sizes
+    # Signalled while it was still starting (its ports had just appeared), the recorder still stops
+    # cleanly: exit 0, a readable file (it used to die of KeyboardInterrupt there, or hang once).
+    assert codes['recorder'] == 0, (codes, (tmp_path / 'rec.log').read_text()[-2000:])
+    assert read_recording(tmp_path / 'r.mcap').complete

@@ -21,7 +21,7 @@ its subscriptions and, for each ready one, takes every queued message in a tight
   without data sharing. ``bench recorder``: zero loss at 10x the N = 22 realtime load.
 * Loss: per topic and publisher, gaps in the publication sequence numbers (``lost``); messages a
   publisher sent before its first one reached us are counted apart (``before_first``).
-* SIGINT / SIGTERM: stop taking new topics, drain what is queued for ``drain_s``, write the stats
+* SIGINT / SIGTERM (also during start-up): stop taking new topics, drain what is queued for ``drain_s``, write the stats
   (metadata record + ``stats_path`` JSON), the summary and the footer, exit 0. SIGKILL: the file
   reads up to its last closed chunk (``chunk_seconds``, default 1 s).
 """
@@ -241,15 +241,23 @@ def _use_reader_profile() -> None:
 def main(args=None) -> None:
     _use_reader_profile()
     use_rt_priority()                     # a run with rt_priority: keep up with the FIFO control loop
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # The handler goes in before rclpy starts: a signal during start-up (a launch stopped at once)
+    # then ends the recorder cleanly too. It used to be installed after the node was built, so a
+    # SIGINT while Fast DDS was creating the participant raised KeyboardInterrupt there, and the
+    # recorder died without its footer and stats, or once hung in rclpy's shutdown (a CI run).
+    stop_asked: list[int] = []
     node = None
+
+    def stop(sig, _frame):
+        stop_asked.append(sig)
+        if node is not None:
+            node.stopping = True
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, stop)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = RecorderNode()
-
-        def stop(_sig, _frame):
-            node.stopping = True
-        for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, stop)
+        node.stopping = node.stopping or bool(stop_asked)
         node.spin()
     finally:
         if node is not None:
