@@ -142,41 +142,47 @@ def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_pat
         assert text.count('no angle from neighbour 1 within 0.5 s') == 1 and 'answers again' not in text, text[-2000:]
     tq = np.load(out['trajectory_npz'])['torques']
     off = int(np.flatnonzero(tq[:, 1])[-1]) + 1
-    assert off < 700 and np.all(np.any(tq[off:, [0, 2, 3]], axis=0)), off    # the others go on
+    # Vertices 2 and 3 go on commanding; vertex 0, whose only neighbour is vertex 1, commands
+    # ko (dtheta_1 - 0) = 0 once vertex 1 is taken for silent (the paper's rule for a missing neighbour).
+    assert off < 700 and np.all(np.any(tq[off:, [2, 3]], axis=0)), off
+    assert np.all(tq[-100:, 0] == 0), tq[-100:, 0]
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
 def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     # tick_timeout above the vertices' neighbour timeout (0.5 s): the dead vertex's neighbours, which
     # wait that long for its angle, must not be declared absent with it.
-    # 10 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's
-    # lockstep speeds; the run must go on well past the rejoin.
-    ov = {'duration': '10.0', 'respawn': 'true', 'tick_timeout': '1.0'}
+    # 40 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's
+    # lockstep speeds; the run must go on well past the rejoin. The new process takes seconds to
+    # start and join, and meanwhile the run goes on at full speed (a dead vertex costs one timeout):
+    # a 10 s run (1000 ticks) once ended before it was back.
+    ov = {'duration': '40.0', 'respawn': 'true', 'tick_timeout': '1.0'}
     scn = load('truss', ov)
     killed: dict = {}
     out = run_dds(scn, ov, clock='lockstep', log_dir=tmp_path, on_start=_kill_later(tmp_path, 0.5, '/chain/v02', killed),
                   say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     assert any('respawned /chain/v02' in e for e in out['launcher_events']), out['launcher_events']
-    assert out['tick_timeouts'] >= 1 and out['ticks'] == 1000
+    assert out['tick_timeouts'] >= 1 and out['ticks'] == 4000
     tq = np.load(out['trajectory_npz'])['torques']
     # The new process commands vertex 2 again: the bridge waits for it once more (it is not absent at
     # the end) and its torques are back. (Not "every torque != 0": the law acts on quantised encoder
     # angles, so a torque crossing zero can be exactly 0; a fresh clone's run hit that.)
     assert 2 not in out['absent_vertices'], out['absent_vertices']
-    # The longest run of zero torques is the time it was dead (1 to some tens of ticks: its neighbours
-    # wait neighbor_timeout for its angle once, then go on without it); it is back well before the end.
+    # The longest run of zero torques is the time it was dead (its neighbours wait neighbor_timeout for
+    # its angle once, then go on without it); it is back with at least 10 s of the run to go.
     edges = np.diff(np.r_[0, (tq[:, 2] == 0).astype(int), 0])
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     k = np.argmax(ends - starts)
     runs = list(zip(starts.tolist(), ends.tolist()))
-    assert ends[k] - starts[k] >= 1 and ends[k] <= 900, runs
+    assert ends[k] - starts[k] >= 1 and ends[k] <= len(tq) - 1000, runs
     assert np.count_nonzero(tq[ends[k]:, 2]) >= 0.9 * (len(tq) - ends[k]), runs
-    # Its neighbours computed those ticks with dtheta_2 = 0, and say so (once), and when it is back.
+    # Its neighbours computed those ticks with dtheta_2 = 0, and say so, and when it is back. (Not "once":
+    # while the new process joins, a reading can reach it before its angle writer knows a neighbour,
+    # which then waits for that angle once more.)
     for nb in ('v01', 'v03'):
         text = (tmp_path / f'chain_{nb}.log').read_text()
-        assert text.count('no angle from neighbour 2 within 0.5 s') == 1 and 'neighbour 2 answers again' in text, \
-            text[-2000:]
+        assert 'no angle from neighbour 2 within 0.5 s' in text and 'neighbour 2 answers again' in text, text[-2000:]
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
