@@ -44,14 +44,13 @@ from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import STATE_TOPIC, state_qos
 
 from .core.camera import Calibration, CameraModel, Renderer
-from .dds_profile import use_profile
+from .dds_profile import IMAGE_SEGMENT_BYTES, use_profile
 from .node_main import run_node
 from .image_cdr import serialize_mono8
 
 IMAGE_TOPIC = '/camera/image_raw'
 CALIBRATION_TOPIC = '/camera/calibration'
 IMAGE_DEPTH = 8          # frames a subscriber may fall behind (160 ms at 50 fps) before frames are dropped
-IMAGE_SEGMENT_BYTES = 64 * 1024 * 1024   # the camera's Fast DDS SHM segment: 32 frames of 2 Mpx (see above)
 
 
 def image_qos() -> QoSProfile:

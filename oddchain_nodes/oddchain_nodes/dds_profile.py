@@ -43,6 +43,12 @@ from pathlib import Path
 
 #: Fast DDS's default SHM segment size [bytes].
 DEFAULT_SEGMENT_BYTES = 512 * 1024
+#: Publishing processes of an N = 22 run (bridge, 22 vertices, tracker): one process that sends what
+#: they all send (the load generator, a replay) gets their default segments.
+RUN_PUBLISHING_PROCESSES = 24
+RUN_SEGMENT_BYTES = RUN_PUBLISHING_PROCESSES * DEFAULT_SEGMENT_BYTES
+#: The camera's segment: 32 frames of 2 Mpx (camera_node explains the size).
+IMAGE_SEGMENT_BYTES = 64 * 1024 * 1024
 
 _HEAD = ('<?xml version="1.0" encoding="UTF-8" ?>\n'
          '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n')
@@ -153,9 +159,9 @@ def fresh_domain_id(first: int = 160, last: int = 230, shm_dir: Path = SHM_DIR, 
     (two test sessions) begin at different domains and rarely take the same one."""
     taken = {port_domain(p) for p in fastdds_ports(shm_dir)}
     span = last - first + 1
-    begin = first if start is None else first + (start - first) % span
+    offset = 0 if start is None else (start - first) % span
     for k in range(span):
-        d = first + (begin - first + k) % span
+        d = first + (offset + k) % span
         if d not in taken:
             return d
     raise RuntimeError(f'no ROS domain in {first}..{last} without Fast DDS ports in {shm_dir}: '

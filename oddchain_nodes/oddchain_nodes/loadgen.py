@@ -28,15 +28,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 
 from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand, TrackedMarkers, VertexAngle
-from oddchain_nodes.dds_profile import DEFAULT_SEGMENT_BYTES, use_profile
+from oddchain_nodes.dds_profile import RUN_SEGMENT_BYTES, use_profile
 from oddchain_nodes.node_main import run_node, wait_for_subscribers
 from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
 
 MARKER_TOPIC = '/chain/markers'
 TICK_RATE = 100.0
-#: Shared-memory segments the generator gets: one per publishing process of an N = 22 run.
-PUBLISHING_PROCESSES = 24
 
 
 def topics(n: int) -> dict[str, str]:
@@ -152,7 +150,7 @@ class LoadGen(Node):
 
 
 def main(args=None) -> None:
-    use_profile(segment_bytes=PUBLISHING_PROCESSES * DEFAULT_SEGMENT_BYTES)
+    use_profile(segment_bytes=RUN_SEGMENT_BYTES)     # one default segment per publishing process of a run
     run_node(LoadGen, body=lambda n: n.run(), args=args)
 
 

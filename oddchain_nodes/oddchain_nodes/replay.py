@@ -82,11 +82,9 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     # camera's, for recorded images), or a reader a moment late makes the segment run out, samples
     # are lost and repaired at the next heartbeat, seconds later and out of order (measured: 6 of 8
     # replays at 2x on a loaded 2-core machine recorded every topic out of order; none with this).
-    from .camera_node import IMAGE_SEGMENT_BYTES
-    from .dds_profile import DEFAULT_SEGMENT_BYTES, use_profile
-    from .loadgen import PUBLISHING_PROCESSES
+    from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
     images = any(contents.topics[t] == 'sensor_msgs/msg/Image' for t in used)
-    use_profile(segment_bytes=PUBLISHING_PROCESSES * DEFAULT_SEGMENT_BYTES + (IMAGE_SEGMENT_BYTES if images else 0))
+    use_profile(segment_bytes=RUN_SEGMENT_BYTES + (IMAGE_SEGMENT_BYTES if images else 0))
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     sent = 0
     unacked: list[str] = []

@@ -10,10 +10,9 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
 * lockstep: the torque for tick n is computed once the vertex has its own reading for tick n and
   both neighbours' angles for tick n. A neighbour silent for longer than ``neighbor_timeout``
   (checked when the next reading arrives, or by a slow 10 Hz watchdog timer) counts as missing,
-  dtheta = 0, the paper's rule for a missing neighbour (logged once, and again when it answers;
-  ``neighbor_timeouts`` counts the ticks). It is not waited for again until it answers, as the
-  bridge does with a silent vertex: a dead neighbour costs one timeout, not one per tick. A
-  lockstep run then no longer equals the local run. A reading of a tick already handled (the
+  dtheta = 0, the paper's rule for a missing neighbour (logged once, and again when it answers).
+  It is not waited for again until it answers, as the bridge does with a silent vertex: a dead
+  neighbour costs one timeout, not one per tick. A lockstep run then no longer equals the local run. A reading of a tick already handled (the
   bridge's ``tick_resend``) sends the angle again and the same torque again; an older one, nothing.
 * realtime: the torque is computed at once from the newest neighbour angles received.
 
@@ -79,13 +78,11 @@ class VertexNode(Node):
         self.hot = [self._enc_sub] + self._nb_subs       # what the control loop waits on
         self._pending = None          # (tick, stamp, own deviation, wall time received) in lockstep
         self.commands = 0
-        self._joined = False          # set by join(): commands computed before are held (_held)
-        self._held = None             # the newest TorqueCommand computed during join()
-        self.held_commands = 0
+        self._joined = False          # set by join(): a command computed before is held in _last
+        self.held_commands = 0        # commands computed during join() (the newest is sent at its end)
         self._last = None             # the last TorqueCommand computed (sent again for a resent reading)
         self._done_tick = None        # the last lockstep tick handled (commanded, or not for a disabled motor)
         self.resent_commands = 0
-        self.neighbor_timeouts = 0    # lockstep ticks computed with a silent neighbour's dtheta = 0
         self._silent: set[int] = set()
         if self.clock_mode == 'lockstep' and self.spin_mode == 'executor':
             self.create_timer(0.1, self._on_watchdog)     # the wait-set loop checks it itself
@@ -183,7 +180,6 @@ class VertexNode(Node):
             if j not in self._silent and now - max(silent_since, t_recv) < self.neighbor_timeout:
                 return                 # wait for this neighbour (once silent, not again until it answers)
             values[j] = 0.0            # missing neighbour: dtheta = 0 (paper's end rule)
-            self.neighbor_timeouts += 1
             if j not in self._silent:
                 self._silent.add(j)
                 self.get_logger().warning(f'tick {tick}: no angle from neighbour {j} within '
@@ -231,11 +227,10 @@ class VertexNode(Node):
         if not ok:
             self.get_logger().warning(f'links not all matched after {timeout:g} s; joining anyway')
         self._joined = True
-        if self._held is not None:
-            self._torque_pub.publish(self._held)
-            self.get_logger().info(f'tick {self._held.tick}: torque computed while joining, sent at the end '
+        if self.held_commands:
+            self._torque_pub.publish(self._last)
+            self.get_logger().info(f'tick {self._last.tick}: torque computed while joining, sent at the end '
                                    'of the join')
-            self._held = None
         return ok
 
     def _command(self, tick: int, stamp, dev: float, nb: dict[int, float]) -> None:
@@ -253,7 +248,6 @@ class VertexNode(Node):
         self.commands += 1
         self._last = msg
         if not self._joined:
-            self._held = msg
             self.held_commands += 1
             return
         self._torque_pub.publish(msg)

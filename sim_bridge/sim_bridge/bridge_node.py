@@ -313,8 +313,8 @@ class BridgeNode(Node):
             stamp = time_msg(n * p.control_period)
             counts = self._publish_encoders(n, stamp)       # a kick served meanwhile must not change a resend
             waiting = set(self.enabled) - self.absent
-            deadline = time.monotonic() + timeout
-            next_resend = time.monotonic() + resend
+            t_sent = time.monotonic()
+            deadline, next_resend = t_sent + timeout, t_sent + resend
             while not waiting.issubset(self._tick_torques):
                 now = time.monotonic()
                 if now >= next_resend and now < deadline:
