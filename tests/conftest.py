@@ -71,6 +71,26 @@ def pid_alive(pid: int) -> bool:
         return False
 
 
+def _stat_fields(pid) -> list[str]:
+    """The fields of /proc/PID/stat after the command name (field 3 on), [] if there is no such process."""
+    try:
+        with open(f'/proc/{pid}/stat') as fh:
+            return fh.read().rsplit(')', 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError, NotADirectoryError):
+        return []
+
+
+def children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (e.g. the nodes a launcher started)."""
+    return [int(d) for d in os.listdir('/proc') if d.isdigit() and _stat_fields(d)[1:2] == [str(pid)]]
+
+
+def cpu_ticks(pid: int) -> int:
+    """CPU time a process has used (user + system) [clock ticks, 1/100 s]; 0 if it is gone."""
+    f = _stat_fields(pid)
+    return int(f[11]) + int(f[12]) if f else 0
+
+
 def assert_no_leftovers(pids):
     left = [p for p in pids if pid_alive(p)]
     assert not left, f'processes left behind: {left}'

@@ -6,13 +6,14 @@ import os
 import signal
 import socket
 import struct
+import subprocess
 import threading
 import time
 
 import numpy as np
 import pytest
 
-from conftest import assert_no_leftovers, oddchain, wait_for
+from conftest import ROOT, assert_no_leftovers, children, oddchain, wait_for
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_run import run_dds
@@ -83,7 +84,6 @@ def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_ru
 
 
 def _fifo_allowed() -> bool:
-    import subprocess
     import sys
     probe = 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))'
     return subprocess.run([sys.executable, '-c', probe], capture_output=True).returncode == 0
@@ -211,3 +211,29 @@ def test_a_run_without_keep_files_removes_its_work_dir_but_a_failed_run_keeps_it
     assert kept == {Path(out['work_dir'])}
     assert (Path(out['log_dir']) / 'broken.log').is_file(), sorted(Path(out['log_dir']).iterdir())
     assert_no_leftovers(out['pids'].values())
+
+
+def test_a_run_stopped_with_ctrl_c_keeps_its_ticks_and_exits_130(tmp_path):
+    """`oddchain run` over DDS, SIGINT once its tick loop runs: exit 130 (the shell's convention),
+    the summary of the ticks done so far, marked interrupted, and no process left."""
+    work = tmp_path / 'work'
+    p = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '600', '--json',
+                          '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = work / 'logs' / 'chain_bridge.log'
+        wait_for(lambda: log.is_file() and 'tick loop started' in log.read_text(), 120, what='the tick loop')
+        time.sleep(1.0)
+        nodes = children(p.pid)
+        assert len(nodes) == 5, nodes                  # the bridge and four vertices
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, err
+    s = json.loads(out)
+    assert s['interrupted'] == 'SIGINT' and 'of 60000 ticks' in s['error'], s.get('error')
+    assert 0 < s['ticks'] < 60000 and 0 < s['sim_time_s'] < 600
+    assert 'snapping' in s                              # the part that ran is analysed
+    assert_no_leftovers(nodes)

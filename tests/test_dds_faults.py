@@ -223,3 +223,22 @@ def test_a_node_that_crashes_at_start_up_is_started_once_more(tmp_path, crashes,
     if code:                              # the second crash stops the launch and names the node
         assert launcher.failed_node == '/crashy'
     assert_no_leftovers(launcher.pids().values())
+
+
+def test_a_launch_stopped_while_it_waits_for_the_graph_stops_at_once(tmp_path):
+    """SIGINT while a node is not on the graph yet: the launcher stops then, not after its 60 s
+    graph timeout (it used to look at the signal only once every node was up)."""
+    from oddchain_nodes.launcher import Launcher
+    specs = [NodeSpec('/never_joins', [sys.executable, '-c', 'import time; time.sleep(60)'])]
+    launcher = Launcher(specs, tmp_path / 'logs', say=lambda s: None)
+    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    t0 = time.monotonic()
+    try:
+        rc = launcher.run(timeout=120)
+    finally:
+        timer.cancel()
+    assert rc == 128 + signal.SIGINT and launcher.interrupted_by == 'SIGINT'
+    assert launcher.ready_time is None
+    assert time.monotonic() - t0 < 30, 'waited for the graph timeout'
+    assert_no_leftovers(launcher.pids().values())

@@ -3,8 +3,14 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
+import subprocess
+import time
 
-from conftest import oddchain
+import pytest
+
+from conftest import ROOT, children, cpu_ticks, oddchain, wait_for
 
 
 def test_sweep_table_and_resume(tmp_path):
@@ -57,3 +63,72 @@ def test_protocol_steps_ko_within_one_run_per_branch_and_resumes(tmp_path):
     assert len((out / 'protocol.jsonl').read_text().splitlines()) == 2
     bad = oddchain('sweep', 'truss', '--param', 'mass', '--values', '0.1', '--protocol', '--out', str(out))
     assert bad.returncode == 1 and 'not allowed with --protocol' in bad.stderr
+
+
+def test_a_failed_point_runs_again_on_resume(tmp_path):
+    """A point whose run failed stays in points.jsonl (its error is the record) but is not done."""
+    out = tmp_path / 'sw'
+    out.mkdir()
+    failed = {'scenario': 'truss', 'param': 'ko', 'value': 0.006,
+              'summary': {'error': 'launch failed (exit 3); node: /chain/v01'}}
+    (out / 'points.jsonl').write_text(json.dumps(failed) + '\n')
+    r = oddchain('sweep', 'truss', '--param', 'ko', '--values', '0.006', '--duration', '6', '--out', str(out), '--json')
+    assert r.returncode == 0, r.stderr
+    lines = [json.loads(line) for line in (out / 'points.jsonl').read_text().splitlines()]
+    assert len(lines) == 2 and lines[0] == failed and 'error' not in lines[1]['summary']
+    assert [row['snapping'] for row in json.loads(r.stdout)] == [True]
+
+
+def _sigint_when(cmd: list[str], ready, timeout: float = 180, started: list | None = None):
+    """Start ``cmd`` in its own process group, SIGINT the group (a terminal's Ctrl-C) once ``ready()``;
+    returns (process, stderr, seconds from the signal to the exit). ``started`` gets the process."""
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    if started is not None:
+        started.append(p)
+    try:
+        wait_for(ready, timeout, what='the sweep to get going')
+        os.killpg(p.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        _, err = p.communicate(timeout=60)
+        return p, err, time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def test_ctrl_c_stops_a_parallel_sweep_at_once(tmp_path):
+    """--jobs 2, Ctrl-C while both workers run a long point: the workers are terminated, not waited
+    for (they used to finish their points, which were then thrown away), and none prints a
+    traceback."""
+    out = tmp_path / 'sw'
+    values = ','.join(f'{0.006 + k * 1e-4:.4f}' for k in range(4))
+    cmd = [str(ROOT / 'oddchain'), 'sweep', 'truss', '--param', 'ko', '--values', values, '--duration', '20000',
+           '--jobs', '2', '--out', str(out)]
+    procs = []
+
+    def workers_busy():
+        if not procs:
+            return False
+        kids = children(procs[0].pid)
+        return len(kids) >= 2 and all(cpu_ticks(k) > 50 for k in kids[:2])    # 0.5 s of CPU each
+    p, err, took = _sigint_when(cmd, workers_busy, started=procs)
+    assert p.returncode == 130, err
+    assert 'interrupted (SIGINT): 0 completed points are kept' in err and 'Traceback' not in err, err
+    assert took < 20, f'{took:.1f} s from Ctrl-C to the exit'
+    assert not (out / 'points.jsonl').is_file()
+
+
+@pytest.mark.integration
+def test_ctrl_c_stops_a_dds_sweep_and_does_not_keep_the_point_cut_short(tmp_path):
+    """Over DDS the launcher takes the signal. The sweep used to record the point cut short as done
+    and go on with the next value; now it stops, keeps the completed point only, exits 130."""
+    out = tmp_path / 'sw'
+    cmd = [str(ROOT / 'oddchain'), 'sweep', 'truss', '--param', 'ko', '--values', '0.003,0.006,0.009',
+           '--duration', '20', '--transport', 'dds', '--out', str(out)]
+    pts = out / 'points.jsonl'
+    p, err, _ = _sigint_when(cmd, lambda: pts.is_file() and pts.read_text().count('\n') >= 1)
+    assert p.returncode == 130, err
+    assert 'interrupted (SIGINT): 1 completed point is kept' in err, err
+    lines = [json.loads(line) for line in pts.read_text().splitlines()]
+    assert [x['value'] for x in lines] == [0.003] and not lines[0]['summary'].get('error')

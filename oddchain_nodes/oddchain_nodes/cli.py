@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from typing import Any
 
@@ -86,10 +87,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         print(f'{scn.name}: {scn.description.strip().splitlines()[0] if scn.description else ""}')
         _print_human(summary)
-        if odd_truss:
-            state = 'self-snapping' if summary.get('snapping') else 'static (polarised)'
-            print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}; paper: snapping above '
+        if odd_truss and 'snapping' in summary:        # not for a run stopped before its first tick
+            state = 'self-snapping' if summary['snapping'] else 'static (polarised)'
+            part = (f' in the {summary.get("sim_time_s", 0):.2f} s run before the interruption'
+                    if summary.get('interrupted') else '')
+            print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}{part}; paper: snapping above '
                   f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}')
+    if summary.get('interrupted'):                 # the shell's convention for a run stopped by a signal
+        return 128 + signal.Signals[summary['interrupted']].value
     return 1 if summary.get('error') else 0
 
 

@@ -171,6 +171,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     ``work_dir``: a run that succeeded removes that directory before returning (the
     summary then has no ``trajectory_npz``, ``work_dir`` or ``log_dir`` inside it); a failed run
     always keeps it, so that its logs are not lost.
+    A launch stopped by SIGINT/SIGTERM returns the bridge's summary of the ticks it did (if any) with
+    ``interrupted`` (the signal's name) and an ``error`` that says how far it got.
     """
     if work_dir is not None:
         work = Path(work_dir).resolve()
@@ -211,7 +213,13 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     out['launcher_events'] = launcher.events
     out['log_dir'] = str(log_dir)
     out['work_dir'] = str(work)
-    if rc != 0:
+    if rc != 0 and launcher.interrupted_by:    # stopped by the user: what the bridge did is kept above
+        out['interrupted'] = launcher.interrupted_by
+        if out.get('error'):
+            out['error'] = f'{launcher.interrupted_by}: {out["error"]}'
+        elif not result.is_file():
+            out['error'] = f'{launcher.interrupted_by}: interrupted before the first tick'
+    elif rc != 0:
         out['error'] = out.get('error') or f'launch failed (exit {rc}); node: {launcher.failed_node}'
         out['failed_node'] = launcher.failed_node
     if not keep_files and not out.get('error'):

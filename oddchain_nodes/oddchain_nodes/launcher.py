@@ -4,8 +4,9 @@
   (``LOG_DIR/<name>.log``), and ``PR_SET_PDEATHSIG`` so that it dies with the launcher even if the
   launcher itself is killed with SIGKILL: no process outlives the launcher.
 * ``ready`` means the DDS graph shows every node (queried through a private rclpy context).
-* SIGINT/SIGTERM received by the launcher are forwarded to every node; after a grace period the
-  rest get SIGTERM, then SIGKILL.
+* SIGINT/SIGTERM received by the launcher (also while it waits for the graph) are forwarded to
+  every node; after a grace period the rest get SIGTERM, then SIGKILL. ``run`` then returns
+  128 + the signal, and ``interrupted_by`` names it.
 * A node that exits while it should be running either is respawned (``respawn=True``), is let go
   (``required=False``: noted in ``events``, the others go on), or stops the whole group; the
   launcher then returns a non-zero exit code and names the node.
@@ -127,9 +128,10 @@ class Launcher:
 
     # ------------------------------------------------------------ graph
     def wait_for_graph(self) -> bool:
-        """Block until every node is on the DDS graph (or a node dies, or the timeout passes).
+        """Block until every node is on the DDS graph (or a node dies, the timeout passes or a signal
+        comes: a launch stopped during start-up stops at once, not when the graph is complete).
 
-        Returns False when the main node already finished cleanly (a very short run).
+        Returns False when the main node already finished cleanly (a very short run) or a signal came.
         """
         import rclpy
         from rclpy.context import Context
@@ -141,7 +143,7 @@ class Launcher:
             want = {s.name for s in self.specs}
             deadline = time.monotonic() + self.graph_timeout
             while True:
-                if self._check_children() is not None:
+                if self._signal is not None or self._check_children() is not None:
                     return False
                 names = {(ns.rstrip('/') + '/' + n) if ns != '/' else '/' + n
                          for n, ns in node.get_node_names_and_namespaces()}
@@ -190,6 +192,11 @@ class Launcher:
     def _on_signal(self, signum, _frame) -> None:
         self._signal = signum
 
+    @property
+    def interrupted_by(self) -> str:
+        """The name of the signal that stopped the launch ('SIGINT', 'SIGTERM'), '' if none did."""
+        return signal.Signals(self._signal).name if self._signal is not None else ''
+
     def run(self, on_ready: Callable[['Launcher'], None] | None = None,
             timeout: Optional[float] = None, on_start: Callable[['Launcher'], None] | None = None) -> int:
         """Start, wait for the graph, supervise. Returns 0 when the main node finished cleanly.
@@ -202,17 +209,18 @@ class Launcher:
                 self._start(spec)
             if on_start:
                 on_start(self)
-            if not self.wait_for_graph():
+            if not self.wait_for_graph() and self._signal is None:
                 return 0
-            self.ready_time = time.monotonic()
-            self.say(f'[launcher] ready: {len(self.specs)} nodes on the DDS graph')
-            if on_ready:
-                on_ready(self)
+            if self._signal is None:
+                self.ready_time = time.monotonic()
+                self.say(f'[launcher] ready: {len(self.specs)} nodes on the DDS graph')
+                if on_ready:
+                    on_ready(self)
             t_end = None if timeout is None else time.monotonic() + timeout
             while True:
                 if self._signal is not None:
-                    name = signal.Signals(self._signal).name
-                    self.say(f'[launcher] {name} received: stopping {len(self.procs)} nodes')
+                    self.say(f'[launcher] {self.interrupted_by} received'
+                             f'{"" if self.ready_time else " during start-up"}: stopping {len(self.procs)} nodes')
                     return 128 + self._signal
                 if self._check_children() is not None:
                     return 0

@@ -3,9 +3,13 @@
 * Values: ``--values 1e-3,2e-3`` or ``--range A B STEP`` (both ends included, SI units).
 * Each completed point is appended at once to ``OUT/points.jsonl`` (one JSON object per line:
   the value, the run's summary); a sweep started again with the same OUT skips the values that
-  are already there (resumable: nothing done is lost when a sweep is interrupted).
-* ``--jobs J`` runs J points at the same time (separate processes; local transport only: DDS runs
-  would share the same DDS domain and the same two cores).
+  are already there (resumable: nothing done is lost when a sweep is interrupted). A point whose
+  run failed (its summary has an ``error``) is kept in the file but runs again on the next start.
+* Ctrl-C (SIGINT) or SIGTERM stops the sweep: the points in progress are dropped (a DDS point cut
+  short is not recorded as done), the completed ones are kept, and the exit code is 130 (143).
+* ``--jobs J`` runs J points at the same time (worker processes that ignore SIGINT and are
+  terminated when the sweep stops; local transport only: DDS runs would share the same DDS domain
+  and the same two cores).
 * At the end ``OUT/table.csv`` and ``OUT/table.json`` hold one row per value, sorted, with the
   scalar observables of each run.
 * ``--protocol``: the paper's truss protocol instead of independent runs: one continuous run up
@@ -17,9 +21,10 @@ from __future__ import annotations
 import csv
 import json
 import math
+import multiprocessing
+import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Optional
 
@@ -60,8 +65,45 @@ def _run_point(scenario: str, overrides: dict[str, str], transport: str) -> dict
     return out
 
 
+def _point(args: tuple) -> tuple[float, dict]:
+    """A pool worker's job: (value, summary) of one point."""
+    value, scenario, overrides, transport = args
+    return value, _run_point(scenario, overrides, transport)
+
+
+def _worker_signals() -> None:
+    """Pool workers leave Ctrl-C to the sweep, which terminates them (SIGTERM, which must end a
+    worker at once, not run the sweep's handler it inherited): no traceback from each."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """The sweep was stopped by a signal (``signal_name``); completed points are in points.jsonl."""
+
+    def __init__(self, signal_name: str = 'SIGINT'):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
 def _key(v: float) -> str:
     return repr(float(v))
+
+
+def kept_points(points_file: Path, scenario: str, param: str) -> dict[str, dict]:
+    """The completed points of ``points_file`` for this scenario and parameter, by value (the last
+    row of a value wins; rows of failed runs and lines cut by an interruption are left out)."""
+    done: dict[str, dict] = {}
+    if points_file.is_file():
+        for line in points_file.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except ValueError:
+                continue                            # a line cut by an interruption: that point runs again
+            if (row.get('param') == param and row.get('scenario') == scenario
+                    and not row.get('summary', {}).get('error')):
+                done[_key(row['value'])] = row
+    return done
 
 
 def sweep(scenario: str, param: str, values: list[float], out_dir: Path, base: dict[str, str],
@@ -75,15 +117,7 @@ def sweep(scenario: str, param: str, values: list[float], out_dir: Path, base: d
         load(scenario, dict(base, **{param: str(v)}))
     out_dir.mkdir(parents=True, exist_ok=True)
     points_file = out_dir / 'points.jsonl'
-    done: dict[str, dict] = {}
-    if points_file.is_file():
-        for line in points_file.read_text().splitlines():
-            try:
-                row = json.loads(line)
-            except ValueError:
-                continue                            # a line cut by an interruption: that point runs again
-            if row.get('param') == param and row.get('scenario') == scenario:
-                done[_key(row['value'])] = row
+    done = kept_points(points_file, scenario, param)
     todo = [v for v in values if _key(v) not in done]
     total, finished = len(values), len(values) - len(todo)
     t0 = time.monotonic()
@@ -103,12 +137,17 @@ def sweep(scenario: str, param: str, values: list[float], out_dir: Path, base: d
 
     if jobs == 1:
         for v in todo:
-            record(v, _run_point(scenario, dict(base, **{param: str(v)}), transport))
+            summary = _run_point(scenario, dict(base, **{param: str(v)}), transport)
+            stopped = summary.pop('interrupted', '')       # a DDS run: its launcher took the signal
+            if not (stopped and summary.get('error')):      # a point cut short is not done
+                record(v, summary)
+            if stopped:
+                raise SweepInterrupted(stopped)
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = {pool.submit(_run_point, scenario, dict(base, **{param: str(v)}), transport): v for v in todo}
-            for f in as_completed(futs):
-                record(futs[f], f.result())
+        jobs_args = [(v, scenario, dict(base, **{param: str(v)}), transport) for v in todo]
+        with multiprocessing.Pool(jobs, initializer=_worker_signals) as pool:   # leaving it terminates them
+            for v, summary in pool.imap_unordered(_point, jobs_args):
+                record(v, summary)
     rows = [done[_key(v)] for v in values]
     write_table(rows, param, out_dir)
     return rows
@@ -148,12 +187,16 @@ def main_args(args) -> int:
         if done == total:
             sys.stderr.write('\n')
         sys.stderr.flush()
+
+    def on_term(_sig, _frame):
+        raise SweepInterrupted('SIGTERM')
+    old_term = signal.signal(signal.SIGTERM, on_term)   # stop as on Ctrl-C: the workers too
+    out = Path(args.out or f'sweeps/{Path(args.scenario).stem}-{args.param}')
     try:
         values = parse_values(args.values, args.range)
         base = parse_set(args.set or [])
         if args.duration is not None:
             base['duration'] = str(args.duration)
-        out = Path(args.out or f'sweeps/{Path(args.scenario).stem}-{args.param}')
         if args.protocol:
             if args.transport != 'local':
                 raise ParameterError(f'--transport {args.transport} is not allowed with --protocol: local only')
@@ -166,6 +209,18 @@ def main_args(args) -> int:
     except ParameterError as exc:
         print(f'oddchain sweep: {exc}', file=sys.stderr)
         return 1
+    except KeyboardInterrupt as exc:
+        name = exc.signal_name if isinstance(exc, SweepInterrupted) else 'SIGINT'
+        if args.protocol:
+            kept = f'the finished branches are kept in {out / "protocol.jsonl"}'
+        else:
+            n = len(kept_points(out / 'points.jsonl', args.scenario, args.param))
+            kept = f'{n} completed point{" is" if n == 1 else "s are"} kept in {out / "points.jsonl"}'
+        print(f'\noddchain sweep: interrupted ({name}): {kept}; the same command goes on from there',
+              file=sys.stderr)
+        return 128 + signal.Signals[name].value
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
     if args.json:
         print(json.dumps(json.loads((out / 'table.json').read_text()), indent=1))
     else:

@@ -290,7 +290,7 @@ class BridgeNode(Node):
             self.get_logger().error(error)
         except (KeyboardInterrupt, ExternalShutdownException):
             # Stopped by the launcher or the user: keep what was recorded until now.
-            error = f'interrupted after {self.loop.engine.tick} ticks'
+            error = f'interrupted after {self.loop.engine.tick} of {self.loop.n_ticks} ticks'
         finally:
             if take is not None:
                 take.close()
