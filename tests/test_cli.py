@@ -45,3 +45,25 @@ def test_second_bootstrap_installs_and_builds_nothing():
     assert r.returncode == 0 and r.stdout == '' and r.stderr == '', r.stderr
     assert {p: p.stat().st_mtime_ns for p in stamp_files} == before
     assert (ROOT / 'ros_ws' / 'install' / 'oddchain_msgs').stat().st_mtime_ns == install
+
+
+def test_ctrl_c_on_a_local_run_exits_130_without_a_traceback(tmp_path):
+    """Ctrl-C lands inside a compiled kernel most of the time; numba's dispatcher then used to turn it
+    into a SystemError (a traceback, exit 1) in about half the tries. Four tries, at different times."""
+    import os
+    import signal
+    import subprocess
+    from conftest import ROOT, cpu_ticks, wait_for
+    for cpu in (220, 250, 280, 310):            # [1/100 s] of CPU: imports and kernels done, ticking
+        p = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'crawler', '--transport', 'local', '--duration', '5000'],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            wait_for(lambda: cpu_ticks(p.pid) > cpu, 120, what='the run to tick')
+            os.killpg(p.pid, signal.SIGINT)
+            _, err = p.communicate(timeout=30)
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        assert p.returncode == 130 and 'Traceback' not in err, (cpu, err[-2000:])
+        assert err.strip().splitlines()[-1] == 'oddchain run: interrupted (SIGINT)', err[-500:]

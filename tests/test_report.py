@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from conftest import oddchain
+from conftest import assert_no_leftovers, oddchain
 
 KO_C_TOL = 0.05                    # issue 6: onset ko_c/B within 5 % of 1/(2 sqrt 5)
 EXPONENT, EXPONENT_TOL = 0.5, 0.1  # issue 6: fitted frequency exponent 0.5 +- 0.1
@@ -67,3 +67,39 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     r2 = oddchain('report', str(out), '--reuse', timeout=120)
     assert r2.returncode == 0 and 'reusing' in r2.stderr, r2.stderr
     assert (out / 'truss_collapse.png').is_file()
+
+
+def test_the_report_runs_the_same_over_worker_processes():
+    """The report spreads each experiment's runs over --jobs workers; the numbers must not change."""
+    from oddchain_nodes import report
+    alone = report.crawler(lambda: None)
+    with report.worker_pool(2):
+        ticks = []
+        pooled = report.crawler(lambda: ticks.append(1))
+    assert pooled == alone and len(ticks) == len(alone['grid']) == 10
+
+
+def test_ctrl_c_stops_the_report_and_its_workers(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import time
+    from conftest import ROOT, children, cpu_ticks, wait_for
+    p = subprocess.Popen([str(ROOT / 'oddchain'), 'report', str(tmp_path / 'r'), '--jobs', '2'],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        wait_for(lambda: len(children(p.pid)) >= 2 and all(cpu_ticks(k) > 50 for k in children(p.pid)[:2]),
+                 120, what='two busy workers')
+        workers = children(p.pid)
+        os.killpg(p.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        _, err = p.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130 and 'oddchain report: interrupted (SIGINT)' in err, err
+    assert 'Traceback' not in err, err
+    assert took < 20, f'{took:.1f} s from Ctrl-C to the exit'
+    assert_no_leftovers(workers)

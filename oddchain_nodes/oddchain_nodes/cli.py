@@ -17,6 +17,24 @@ from sim_bridge.physics import ParameterError, SingularDynamics
 PAPER_KO_C_OVER_B = 1.0 / (2.0 * 5 ** 0.5)
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM: the command stops, tidies up as on Ctrl-C (worker pools are
+    terminated, launches stopped) and exits with 128 + the signal's number."""
+
+    def __init__(self, signal_name: str = 'SIGINT'):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+def signal_name(exc: KeyboardInterrupt) -> str:
+    """The signal behind an interruption (a plain KeyboardInterrupt is Ctrl-C)."""
+    return exc.signal_name if isinstance(exc, Interrupted) else 'SIGINT'
+
+
+def _on_sigterm(_sig, _frame):
+    raise Interrupted('SIGTERM')
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f'{v:.4g}'
@@ -255,9 +273,11 @@ def build_parser() -> argparse.ArgumentParser:
                         'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, the '
                         'stability of its lean), kick recovery, the follower-force truss and the digger (hole width '
                         'for both signs of ko), and '
-                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~3 min).')
+                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~2.5 min on 2 cores).')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
+    rp.add_argument('--jobs', type=int, default=None, metavar='J',
+                    help='worker processes for the runs (default: one per core); the results do not depend on it')
     rp.set_defaults(func=lambda a: __import__('oddchain_nodes.report', fromlist=['main_args']).main_args(a))
 
     st = sub.add_parser('stability', help='linear stability of the rest state of a standing chain on a rail',
@@ -305,14 +325,18 @@ def cmd_clean_shm(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm)    # SIGTERM stops a command as Ctrl-C does
     try:
         return int(args.func(args) or 0)
     except (ParameterError, SingularDynamics) as exc:
         print(f'oddchain {args.command}: {exc}', file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f'oddchain {args.command}: interrupted', file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        name = signal_name(exc)
+        print(f'\noddchain {args.command}: interrupted ({name})', file=sys.stderr)
+        return 128 + signal.Signals[name].value
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == '__main__':

@@ -29,15 +29,24 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
 
 Results are cached in OUT_DIR/results.json keyed by the settings and the code revision; a second
 run with ``--reuse`` only rewrites the figures and the Markdown.
+
+Parallel runs: the runs are independent (each a fresh engine with fixed seeds), so each experiment
+hands its runs as one batch to :func:`_map`, which spreads them over ``--jobs`` worker processes
+(default: one per core) and returns the results in order; the results are the same as one process
+gives (tested by comparing the two). Only the truss onset's bisection runs one run after the other.
+The workers ignore Ctrl-C; the report terminates them.
 """
 from __future__ import annotations
 
 import json
 import math
+import multiprocessing
+import os
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator, Optional
 
 import numpy as np
 
@@ -85,9 +94,55 @@ DIGGER_SEEDS = (0, 1, 2, 3)                     # initial packings of the bed
 DIGGER_DEPTH_BEADS = (100, 200, 300)
 
 
+# ---------------------------------------------------------------------------- parallel runs
+_POOL: Optional[multiprocessing.pool.Pool] = None
+
+
+@contextmanager
+def worker_pool(jobs: int) -> Iterator[None]:
+    """Run the batches of :func:`_map` in ``jobs`` worker processes (1: in this process)."""
+    global _POOL
+    from .sweep import worker_signals
+    if jobs < 1:
+        from sim_bridge.physics import ParameterError
+        raise ParameterError(f'--jobs = {jobs} is not allowed: >= 1')
+    if jobs == 1:
+        yield
+        return
+    with multiprocessing.Pool(jobs, initializer=worker_signals) as pool:    # leaving it terminates them
+        _POOL = pool
+        try:
+            yield
+        finally:
+            _POOL = None
+
+
+def _map(func: Callable, items: list, tick: Callable[[], None]) -> list:
+    """``[func(x) for x in items]``, over the worker pool when there is one; ``tick`` per result."""
+    out = []
+    for r in (_POOL.imap(func, items) if _POOL is not None else map(func, items)):
+        tick()
+        out.append(r)
+    return out
+
+
+def _summary_of(job: tuple) -> dict:
+    """A worker's run: (scenario, overrides, keys) -> the run's summary, only ``keys`` if given."""
+    scenario, overrides, keys = job
+    s = run_local(load(scenario, overrides)).summary
+    return _keep(s, *keys) if keys else s
+
+
 def _truss(material: str, ko_over_b: float, b: float, strain: float = 0.04) -> dict:
-    return run_local(load('truss', {'material': material, 'ko': str(ko_over_b * b), 'strain': str(strain),
-                                    'duration': TRUSS_DURATION})).summary
+    return run_local(load('truss', _truss_overrides(material, ko_over_b, b, strain))).summary
+
+
+def _truss_overrides(material: str, ko_over_b: float, b: float, strain: float = 0.04) -> dict:
+    return {'material': material, 'ko': str(ko_over_b * b), 'strain': str(strain), 'duration': TRUSS_DURATION}
+
+
+def _truss_jobs(material: str, b: float, ratios, strain: float = 0.04) -> list[tuple]:
+    return [('truss', _truss_overrides(material, r, b, strain), None) for r in ratios]
 
 
 def truss_series(material: str, b: float, tick: Callable[[], None]) -> dict:
@@ -101,16 +156,11 @@ def truss_series(material: str, b: float, tick: Callable[[], None]) -> dict:
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if snaps(mid) else (mid, hi)
     ko_c = 0.5 * (lo + hi)
-    grid = []
-    for r in KO_GRID:
-        tick()
-        s = _truss(material, r, b)
-        grid.append({'ko_over_b': r, 'ko_nm_per_rad': r * b, 'snapping': bool(s['snapping']),
-                     'snap_frequency_hz': s['snap_frequency_hz'], 'omega_gamma_over_b': s['omega_gamma_over_b']})
-    om = []
-    for d in EXPONENT_DELTAS:
-        tick()
-        om.append(_truss(material, ko_c + d, b)['omega_gamma_over_b'])
+    runs = _map(_summary_of, _truss_jobs(material, b, list(KO_GRID) + [ko_c + d for d in EXPONENT_DELTAS]), tick)
+    grid = [{'ko_over_b': r, 'ko_nm_per_rad': r * b, 'snapping': bool(s['snapping']),
+             'snap_frequency_hz': s['snap_frequency_hz'], 'omega_gamma_over_b': s['omega_gamma_over_b']}
+            for r, s in zip(KO_GRID, runs)]
+    om = [s['omega_gamma_over_b'] for s in runs[len(KO_GRID):]]
     exponent, amp = float('nan'), 0.0
     if all(o > 0 for o in om):         # all snap: fit the exponent, and the sqrt law's amplitude
         x, y = np.log(EXPONENT_DELTAS), np.log(om)
@@ -123,14 +173,10 @@ def truss_series(material: str, b: float, tick: Callable[[], None]) -> dict:
 
 def phase_diagram(tick: Callable[[], None]) -> list[dict]:
     material, b = TRUSS_MATERIALS[0]
-    out = []
-    for strain in STRAINS:
-        for r in KO_GRID[:16]:
-            tick()
-            s = _truss(material, r, b, strain)
-            out.append({'strain': strain, 'ko_over_b': r, 'snapping': bool(s['snapping']),
-                        'omega_gamma_over_b': s['omega_gamma_over_b']})
-    return out
+    points = [(strain, r) for strain in STRAINS for r in KO_GRID[:16]]
+    runs = _map(_summary_of, [('truss', _truss_overrides(material, r, b, strain), None) for strain, r in points], tick)
+    return [{'strain': strain, 'ko_over_b': r, 'snapping': bool(s['snapping']),
+             'omega_gamma_over_b': s['omega_gamma_over_b']} for (strain, r), s in zip(points, runs)]
 
 
 def buckled_chain(out_dir: Path, tick: Callable[[], None]) -> dict:
@@ -155,14 +201,15 @@ def buckled_chain(out_dir: Path, tick: Callable[[], None]) -> dict:
     return {'analysis': pub, 'a1_a2_phase_deg': phase, 'figures': figs, 'recording': path.name}
 
 
+def _wave(ko: float) -> dict:
+    res = run_local(load('wave', {'ko': str(ko)}))
+    return {'summary': {k: v for k, v in res.summary.items() if k.startswith('wave') or k == 'kick_vertex'},
+            'dtheta': np.asarray(res.recording.dtheta).tolist(), 't': list(res.recording.t)}
+
+
 def waves(tick: Callable[[], None]) -> dict:
-    out = {}
-    for ko in (WAVE_KO, -WAVE_KO):
-        tick()
-        res = run_local(load('wave', {'ko': str(ko)}))
-        out[f'{ko:+.3f}'] = {'summary': {k: v for k, v in res.summary.items() if k.startswith('wave') or k == 'kick_vertex'},
-                             'dtheta': np.asarray(res.recording.dtheta).tolist(), 't': list(res.recording.t)}
-    return out
+    kos = (WAVE_KO, -WAVE_KO)
+    return {f'{ko:+.3f}': w for ko, w in zip(kos, _map(_wave, kos, tick))}
 
 
 def _keep(summary: dict, *keys: str) -> dict:
@@ -174,27 +221,28 @@ LOCOMOTION_KEYS = ('velocity_m_s', 'velocity_bl_s', 'airborne_fraction', 'gait',
 
 
 def crawler(tick: Callable[[], None]) -> dict:
-    grid = []
-    for ko in CRAWLER_KO + (-0.012,):
-        tick()
-        s = run_local(load('crawler', {'ko': str(ko)})).summary
-        grid.append(dict(ko_nm_per_rad=ko, **_keep(s, *LOCOMOTION_KEYS)))
-    return {'grid': grid}
+    kos = CRAWLER_KO + (-0.012,)
+    runs = _map(_summary_of, [('crawler', {'ko': str(ko)}, LOCOMOTION_KEYS) for ko in kos], tick)
+    return {'grid': [dict(ko_nm_per_rad=ko, **s) for ko, s in zip(kos, runs)]}
 
 
-def _tilt_grid(tick: Callable[[], None], tilts, **overrides) -> list[dict]:
-    """The walker at each tilt from both initial kicks; each row has the two summaries and their mean
-    velocity (at phi = 0 the kicks are mirror images)."""
-    grid = []
-    for phi in tilts:
-        row = {'tilt_rad': phi}
-        for sign in (1, -1):
-            tick()
-            ov = dict({k: str(v) for k, v in overrides.items()}, tilt=str(phi), initial_kick=str(sign * 1e-3))
-            row[f'kick{sign:+d}'] = _keep(run_local(load('walker', ov)).summary, *LOCOMOTION_KEYS)
-        row['velocity_mean_m_s'] = 0.5 * (row['kick+1']['velocity_m_s'] + row['kick-1']['velocity_m_s'])
-        grid.append(row)
-    return grid
+def _tilt_grids(tick: Callable[[], None], tilts, settings: list[dict]) -> list[list[dict]]:
+    """The walker at each tilt from both initial kicks, for each dict of scenario overrides in
+    ``settings`` (one batch of runs); each row has the two summaries and their mean velocity (at
+    phi = 0 the kicks are mirror images)."""
+    keys = [(i, phi, sign) for i in range(len(settings)) for phi in tilts for sign in (1, -1)]
+    jobs = [('walker', dict({k: str(v) for k, v in settings[i].items()}, tilt=str(phi),
+                            initial_kick=str(sign * 1e-3)), LOCOMOTION_KEYS) for i, phi, sign in keys]
+    runs = dict(zip(keys, _map(_summary_of, jobs, tick)))
+    grids = []
+    for i in range(len(settings)):
+        grid = []
+        for phi in tilts:
+            row = {'tilt_rad': phi, 'kick+1': runs[i, phi, 1], 'kick-1': runs[i, phi, -1]}
+            row['velocity_mean_m_s'] = 0.5 * (row['kick+1']['velocity_m_s'] + row['kick-1']['velocity_m_s'])
+            grid.append(row)
+        grids.append(grid)
+    return grids
 
 
 def _increasing_up_to(grid: list[dict]) -> float:
@@ -210,7 +258,7 @@ def _increasing_up_to(grid: list[dict]) -> float:
 
 
 def walker(tick: Callable[[], None]) -> dict:
-    grid = _tilt_grid(tick, WALKER_TILT)
+    grid = _tilt_grids(tick, WALKER_TILT, [{}])[0]
     scn = load('walker', {})
     return {'grid': grid, 'ko_nm_per_rad': float(scn.chain.ko), 'stick_velocity_m_s': float(scn.chain.stick_velocity),
             'increasing_with_phi': _increasing_up_to(grid) == WALKER_TILT[-1],
@@ -219,25 +267,23 @@ def walker(tick: Callable[[], None]) -> dict:
 
 def walker_window(tick: Callable[[], None]) -> dict:
     """v(phi) at the (ko, mu) of WALKER_WINDOW, both kicks."""
-    rows = []
-    for ko, mu in WALKER_WINDOW:
-        grid = _tilt_grid(tick, WALKER_WINDOW_TILT, ko=ko, friction_coefficient=mu, **WALKER_WINDOW_RUN)
-        rows.append({'ko_nm_per_rad': ko, 'friction_coefficient': mu, 'grid': grid,
-                     'at_zero_tilt_m_s': max(abs(grid[0][k]['velocity_m_s']) for k in ('kick+1', 'kick-1')),
-                     'increasing_up_to_rad': _increasing_up_to(grid)})
+    grids = _tilt_grids(tick, WALKER_WINDOW_TILT, [dict(ko=ko, friction_coefficient=mu, **WALKER_WINDOW_RUN)
+                                                   for ko, mu in WALKER_WINDOW])
+    rows = [{'ko_nm_per_rad': ko, 'friction_coefficient': mu, 'grid': grid,
+             'at_zero_tilt_m_s': max(abs(grid[0][k]['velocity_m_s']) for k in ('kick+1', 'kick-1')),
+             'increasing_up_to_rad': _increasing_up_to(grid)} for (ko, mu), grid in zip(WALKER_WINDOW, grids)]
     return {'rows': rows, 'run': WALKER_WINDOW_RUN}
 
 
 def walker_regimes(tick: Callable[[], None]) -> dict:
     """Free rail: stroke and speed vs ko; held rail at the paper's ko: speed, stroke, foot slip vs phi."""
-    def one(**ov) -> dict:
-        tick()
-        ov = dict(WALKER_REGIME_RUN, **{k: str(v) for k, v in ov.items()})
-        return _keep(run_local(load('walker', ov)).summary, *LOCOMOTION_KEYS)
-    free = [dict(ko_nm_per_rad=ko, tilt_rad=phi, **one(ko=ko, tilt=phi))
-            for phi in WALKER_REGIME_TILT for ko in WALKER_REGIME_KO]
-    held = [dict(tilt_rad=phi, **one(ko=PAPER_WALKER_KO, tilt=phi, slide_friction=WALKER_HELD_RAIL))
-            for phi in WALKER_HELD_TILT]
+    def job(**ov) -> tuple:
+        return 'walker', dict(WALKER_REGIME_RUN, **{k: str(v) for k, v in ov.items()}), LOCOMOTION_KEYS
+    free_at = [(ko, phi) for phi in WALKER_REGIME_TILT for ko in WALKER_REGIME_KO]
+    runs = _map(_summary_of, [job(ko=ko, tilt=phi) for ko, phi in free_at]
+                + [job(ko=PAPER_WALKER_KO, tilt=phi, slide_friction=WALKER_HELD_RAIL) for phi in WALKER_HELD_TILT], tick)
+    free = [dict(ko_nm_per_rad=ko, tilt_rad=phi, **s) for (ko, phi), s in zip(free_at, runs)]
+    held = [dict(tilt_rad=phi, **s) for phi, s in zip(WALKER_HELD_TILT, runs[len(free_at):])]
     moving = [r['ko_nm_per_rad'] for r in free if r['tilt_rad'] == 0 and r['com_stroke_m'] > WALKER_MOVES_STROKE]
     return {'free_rail': free, 'held_rail': held, 'held_rail_friction_n': WALKER_HELD_RAIL,
             'paper_ko_nm_per_rad': PAPER_WALKER_KO, 'run': WALKER_REGIME_RUN,
@@ -245,18 +291,25 @@ def walker_regimes(tick: Callable[[], None]) -> dict:
             'held_rail_max_slip_m': max(r['ground_slip_m'] for r in held)}
 
 
+def _stability_scan(ov: dict) -> tuple[list, float]:
+    """A worker's job: the engine settles the walker (tilt WALKER_STABILITY_TILT unless ``ov`` sets it) at
+    the paper's ko, then the rigid-arm model follows that lean over WALKER_STABILITY_KO; (rows, Gamma)."""
+    from .stability import settle_and_scan
+    ov = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in ov.items()}
+    scn = load('walker', {'tilt': str(WALKER_STABILITY_TILT), **ov})
+    rows, _ = settle_and_scan(scn, PAPER_WALKER_KO, WALKER_STABILITY_KO, WALKER_STABILITY_SETTLE_S)
+    return rows, scn.chain.hinge_damping
+
+
 def walker_stability(tick: Callable[[], None]) -> dict:
     """The lean's leading eigenvalue vs ko (rigid-arm model, started from the engine's lean at the
     paper's ko), the onset of its instability vs the hinge damping, and for single-parameter changes."""
     from sim_bridge.physics.standing import onset
-    from .stability import settle_and_scan
-
-    def scan(**ov) -> tuple[list, float]:
-        tick()
-        ov = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in ov.items()}
-        scn = load('walker', {'tilt': str(WALKER_STABILITY_TILT), **ov})
-        rows, _ = settle_and_scan(scn, PAPER_WALKER_KO, WALKER_STABILITY_KO, WALKER_STABILITY_SETTLE_S)
-        return rows, scn.chain.hinge_damping
+    mu_w = WALKER_WINDOW[1][1]          # against the tilt at the window's foot friction (walker_window.png)
+    settings = ([{}] + [{'hinge_damping': g} for g in WALKER_STABILITY_GAMMA]
+                + [{name: value} for name, value in WALKER_STABILITY_VARIANTS]
+                + [{'tilt': phi, 'friction_coefficient': mu_w} for phi in WALKER_STABILITY_TILTS])
+    scans = iter(_map(_stability_scan, settings, tick))
 
     def on(rows) -> dict:
         o = onset(rows)
@@ -264,17 +317,13 @@ def walker_stability(tick: Callable[[], None]) -> dict:
         return {'onset_ko_nm_per_rad': o[0] if o else None, 'onset_omega_per_s': o[1] if o else None,
                 'leading_at_paper_ko_per_s': at.leading.real if at.converged else None,
                 'converged': all(r.converged for r in rows)}
-    rows, gamma0 = scan()
+    rows, gamma0 = next(scans)
     base = dict(on(rows), hinge_damping=gamma0,
                 rows=[{'ko_nm_per_rad': r.ko, 're_per_s': r.leading.real, 'im_per_s': abs(r.leading.imag),
                        'dtheta_rad': [float(x) for x in r.dtheta], 'converged': r.converged} for r in rows])
-    gammas = [dict(on(scan(hinge_damping=g)[0]), hinge_damping=g) for g in WALKER_STABILITY_GAMMA]
-    variants = [dict(on(scan(**{name: value})[0]), parameter=name, value=value)
-                for name, value in WALKER_STABILITY_VARIANTS]
-    # Against the tilt at the window's foot friction, to set beside walker_window.png.
-    mu_w = WALKER_WINDOW[1][1]
-    tilts = [dict(on(scan(tilt=phi, friction_coefficient=mu_w)[0]), tilt_rad=phi, friction_coefficient=mu_w)
-             for phi in WALKER_STABILITY_TILTS]
+    gammas = [dict(on(next(scans)[0]), hinge_damping=g) for g in WALKER_STABILITY_GAMMA]
+    variants = [dict(on(next(scans)[0]), parameter=name, value=value) for name, value in WALKER_STABILITY_VARIANTS]
+    tilts = [dict(on(next(scans)[0]), tilt_rad=phi, friction_coefficient=mu_w) for phi in WALKER_STABILITY_TILTS]
     # The hinge damping at which the onset comes down to the paper's ko (first crossing on the grid).
     g_paper = None
     pts = [(g['hinge_damping'], g['onset_ko_nm_per_rad']) for g in gammas if g['onset_ko_nm_per_rad']]
@@ -299,46 +348,58 @@ def kicks(tick: Callable[[], None]) -> dict:
 def follower(tick: Callable[[], None]) -> dict:
     """The follower truss per force, each beside the rigid-arm four-bar analysis (physics/fourbar.py):
     its rest points, and how far the engine's final shape is from the nearest stable one [l0]."""
-    from sim_bridge.physics.fourbar import balance, flat_jacobian
-    rows, work, zeros, k_over_b = [], None, None, None
-    for fa in FOLLOWER_FORCES:
-        tick()
-        scn = load('follower', {'follower_force': str(fa)})
-        run = run_local(scn)
-        c = scn.chain
-        f = fa * c.arm_length / c.hinge_stiffness                    # F l0 / B
-        rigid = balance(c.strain, f)
-        work, zeros = rigid.work_per_turn, rigid.force_sign_changes
-        k_over_b = c.k_bond * c.arm_length ** 2 / c.hinge_stiffness
-        J = flat_jacobian(c.strain, f, k_over_b, c.hinge_damping / (c.substrate_friction * c.arm_length ** 2))
-        flat = np.linalg.eigvals(J)
-        pos = np.asarray(run.recording.positions[-1]).reshape(-1, 2) if run.recording.positions else None
-        gap = (min(float(np.abs(st - (pos - pos[0]) / c.arm_length).max()) for st in rigid.stable)
-               if pos is not None and rigid.stable else None)
-        rows.append(dict(follower_force_n=fa, **_keep(run.summary, 'snapping', 'snap_frequency_hz',
-                                                       'theta_s_peak_to_peak_rad', 'theta_s_mean_rad', 'error'),
-                         rigid_rest_points=rigid.rest_points, rigid_stable=len(rigid.stable), rest_gap_l0=gap,
-                         flat_coupling_product=float(J[0, 1] * J[1, 0]),
-                         flat_max_imag_per_s=float(np.abs(flat.imag).max() * c.hinge_stiffness
-                                                   / (c.substrate_friction * c.arm_length ** 2))))
+    runs = _map(_follower_one, FOLLOWER_FORCES, tick)
+    rows = [r[0] for r in runs]
+    _, work, zeros, k_over_b = runs[-1]
     return {'grid': rows, 'rigid_work_per_turn_l0': work, 'rigid_force_sign_changes': zeros,
             'arm_stiffness_k_l0sq_over_b': k_over_b}
 
 
-def _digger_runs(ko: float, tick: Callable[[], None], keep_shapes: bool = False, **overrides: str) -> list[dict]:
-    """The digger at ``ko`` over the DIGGER_SEEDS packings (scenario overrides as strings); with
-    ``keep_shapes`` the first packing's final beads and chain are kept for the figure."""
-    runs = []
-    for seed in DIGGER_SEEDS:
-        tick()
-        res = run_local(load('digger', {'ko': str(ko), 'bed_seed': str(seed), **overrides}))
-        row = _keep(res.summary, 'hole_width_m', 'beads_displaced', 'excavated_width_m', 'shape_wave_direction',
-                    'bed_surface_m', 'error')
-        if keep_shapes and seed == DIGGER_SEEDS[0]:
-            row['beads'] = res.beads.tolist()
-            row['chain'] = np.asarray(res.recording.positions[-1]).tolist()
-        runs.append(row)
-    return runs
+def _follower_one(fa: float) -> tuple[dict, float, int, float]:
+    """A worker's job: the follower truss at force ``fa`` [N] beside the four-bar analysis; (row, work
+    per turn, sign changes of the generalised force, k l0^2 / B)."""
+    from sim_bridge.physics.fourbar import balance, flat_jacobian
+    scn = load('follower', {'follower_force': str(fa)})
+    run = run_local(scn)
+    c = scn.chain
+    f = fa * c.arm_length / c.hinge_stiffness                    # F l0 / B
+    rigid = balance(c.strain, f)
+    k_over_b = c.k_bond * c.arm_length ** 2 / c.hinge_stiffness
+    J = flat_jacobian(c.strain, f, k_over_b, c.hinge_damping / (c.substrate_friction * c.arm_length ** 2))
+    flat = np.linalg.eigvals(J)
+    pos = np.asarray(run.recording.positions[-1]).reshape(-1, 2) if run.recording.positions else None
+    gap = (min(float(np.abs(st - (pos - pos[0]) / c.arm_length).max()) for st in rigid.stable)
+           if pos is not None and rigid.stable else None)
+    row = dict(follower_force_n=fa, **_keep(run.summary, 'snapping', 'snap_frequency_hz',
+                                            'theta_s_peak_to_peak_rad', 'theta_s_mean_rad', 'error'),
+               rigid_rest_points=rigid.rest_points, rigid_stable=len(rigid.stable), rest_gap_l0=gap,
+               flat_coupling_product=float(J[0, 1] * J[1, 0]),
+               flat_max_imag_per_s=float(np.abs(flat.imag).max() * c.hinge_stiffness
+                                         / (c.substrate_friction * c.arm_length ** 2)))
+    return row, rigid.work_per_turn, rigid.force_sign_changes, k_over_b
+
+
+def _digger_one(job: tuple) -> dict:
+    """A worker's job: (ko, seed, overrides, keep_shapes) -> the digger's hole and bed; with
+    ``keep_shapes`` also the final beads and chain, for the figure."""
+    ko, seed, overrides, keep_shapes = job
+    res = run_local(load('digger', {'ko': str(ko), 'bed_seed': str(seed), **overrides}))
+    row = _keep(res.summary, 'hole_width_m', 'beads_displaced', 'excavated_width_m', 'shape_wave_direction',
+                'bed_surface_m', 'error')
+    if keep_shapes:
+        row['beads'] = res.beads.tolist()
+        row['chain'] = np.asarray(res.recording.positions[-1]).tolist()
+    return row
+
+
+def _digger_runs(settings: list[tuple[float, dict]], tick: Callable[[], None],
+                 keep_shapes: bool = False) -> list[list[dict]]:
+    """The digger for each (ko, scenario overrides as strings) over the DIGGER_SEEDS packings, one
+    batch; with ``keep_shapes`` the first packing's final beads and chain are kept for the figure."""
+    jobs = [(ko, seed, ov, keep_shapes and seed == DIGGER_SEEDS[0]) for ko, ov in settings for seed in DIGGER_SEEDS]
+    runs = _map(_digger_one, jobs, tick)
+    n = len(DIGGER_SEEDS)
+    return [runs[i * n:(i + 1) * n] for i in range(len(settings))]
 
 
 def _hole_stats(runs: list[dict]) -> dict:
@@ -348,8 +409,7 @@ def _hole_stats(runs: list[dict]) -> dict:
 
 def digger(tick: Callable[[], None]) -> dict:
     out = {}
-    for ko in DIGGER_KO:
-        runs = _digger_runs(ko, tick, keep_shapes=True)
+    for ko, runs in zip(DIGGER_KO, _digger_runs([(ko, {}) for ko in DIGGER_KO], tick, keep_shapes=True)):
         out[f'{ko:+.4f}'] = {'ko_nm_per_rad': ko, 'runs': runs, **_hole_stats(runs)}
     return out
 
@@ -357,10 +417,12 @@ def digger(tick: Callable[[], None]) -> dict:
 def digger_depths(tick: Callable[[], None]) -> dict:
     """Hole width for both signs of ko in shallower beds (DIGGER_DEPTH_BEADS), DIGGER_SEEDS packings each."""
     out = {}
+    settings = [(ko, {'bed_beads': str(nb)}) for nb in DIGGER_DEPTH_BEADS for ko in DIGGER_KO[:2]]
+    batch = iter(_digger_runs(settings, tick))
     for nb in DIGGER_DEPTH_BEADS:
         by_ko, surface = {}, []
         for ko in DIGGER_KO[:2]:
-            runs = _digger_runs(ko, tick, bed_beads=str(nb))
+            runs = next(batch)
             surface += [r['bed_surface_m'] for r in runs]
             by_ko[f'{ko:+.4f}'] = {'ko_nm_per_rad': ko, 'hole_widths_m': [r['hole_width_m'] for r in runs],
                                    **_hole_stats(runs)}
@@ -931,6 +993,7 @@ def main_args(args) -> int:
     if args.reuse and cache.is_file():
         results = json.loads(cache.read_text())
         print(f'oddchain report: reusing {cache} (revision {results.get("revision")})', file=sys.stderr)
+    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if results is None:
         t0 = time.monotonic()
         runs = [0]
@@ -939,21 +1002,22 @@ def main_args(args) -> int:
             runs[0] += 1
             if runs[0] % 10 == 0:
                 print(f'\r  {runs[0]} runs, {time.monotonic() - t0:.0f} s', end='', file=sys.stderr, flush=True)
-        truss = []
-        for mat, b in TRUSS_MATERIALS:
-            print(f'truss {mat} (B = {b * 1e3:g} mN m/rad): onset, frequencies, exponent', file=sys.stderr)
-            truss.append(truss_series(mat, b, tick))
-        print('\ntruss phase diagram (ko, strain)', file=sys.stderr)
-        pd = phase_diagram(tick)
-        print('\nbuckled chain (recorded, analysed from MCAP)', file=sys.stderr)
-        bc = buckled_chain(out_dir, tick)
-        print('waves, both signs of ko', file=sys.stderr)
-        wv = waves(tick)
-        print('crawler, walker, kicks, follower forces, digger', file=sys.stderr)
-        results = {'revision': rev, 'truss': truss, 'phase_diagram': pd, 'buckled_chain': bc, 'waves': wv,
-                   'crawler': crawler(tick), 'walker': walker(tick), 'kicks': kicks(tick),
-                   'follower': follower(tick), 'digger': digger(tick), 'digger_depths': digger_depths(tick)}
-        results.update(runs=runs[0], wall_s=time.monotonic() - t0)
+        with worker_pool(jobs):
+            truss = []
+            for mat, b in TRUSS_MATERIALS:
+                print(f'truss {mat} (B = {b * 1e3:g} mN m/rad): onset, frequencies, exponent', file=sys.stderr)
+                truss.append(truss_series(mat, b, tick))
+            print('\ntruss phase diagram (ko, strain)', file=sys.stderr)
+            pd = phase_diagram(tick)
+            print('\nbuckled chain (recorded, analysed from MCAP)', file=sys.stderr)
+            bc = buckled_chain(out_dir, tick)
+            print('waves, both signs of ko', file=sys.stderr)
+            wv = waves(tick)
+            print('crawler, walker, kicks, follower forces, digger', file=sys.stderr)
+            results = {'revision': rev, 'truss': truss, 'phase_diagram': pd, 'buckled_chain': bc, 'waves': wv,
+                       'crawler': crawler(tick), 'walker': walker(tick), 'kicks': kicks(tick),
+                       'follower': follower(tick), 'digger': digger(tick), 'digger_depths': digger_depths(tick)}
+        results.update(runs=runs[0], wall_s=time.monotonic() - t0, jobs=jobs)
         cache.write_text(json.dumps(results))
     figs = _plots(results, out_dir)
     md = write_markdown(results, out_dir)

@@ -71,19 +71,11 @@ def _point(args: tuple) -> tuple[float, dict]:
     return value, _run_point(scenario, overrides, transport)
 
 
-def _worker_signals() -> None:
+def worker_signals() -> None:
     """Pool workers leave Ctrl-C to the sweep, which terminates them (SIGTERM, which must end a
     worker at once, not run the sweep's handler it inherited): no traceback from each."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-class SweepInterrupted(KeyboardInterrupt):
-    """The sweep was stopped by a signal (``signal_name``); completed points are in points.jsonl."""
-
-    def __init__(self, signal_name: str = 'SIGINT'):
-        super().__init__(signal_name)
-        self.signal_name = signal_name
 
 
 def _key(v: float) -> str:
@@ -142,10 +134,11 @@ def sweep(scenario: str, param: str, values: list[float], out_dir: Path, base: d
             if not (stopped and summary.get('error')):      # a point cut short is not done
                 record(v, summary)
             if stopped:
-                raise SweepInterrupted(stopped)
+                from .cli import Interrupted
+                raise Interrupted(stopped)
     else:
         jobs_args = [(v, scenario, dict(base, **{param: str(v)}), transport) for v in todo]
-        with multiprocessing.Pool(jobs, initializer=_worker_signals) as pool:   # leaving it terminates them
+        with multiprocessing.Pool(jobs, initializer=worker_signals) as pool:   # leaving it terminates them
             for v, summary in pool.imap_unordered(_point, jobs_args):
                 record(v, summary)
     rows = [done[_key(v)] for v in values]
@@ -187,10 +180,6 @@ def main_args(args) -> int:
         if done == total:
             sys.stderr.write('\n')
         sys.stderr.flush()
-
-    def on_term(_sig, _frame):
-        raise SweepInterrupted('SIGTERM')
-    old_term = signal.signal(signal.SIGTERM, on_term)   # stop as on Ctrl-C: the workers too
     out = Path(args.out or f'sweeps/{Path(args.scenario).stem}-{args.param}')
     try:
         values = parse_values(args.values, args.range)
@@ -209,8 +198,9 @@ def main_args(args) -> int:
     except ParameterError as exc:
         print(f'oddchain sweep: {exc}', file=sys.stderr)
         return 1
-    except KeyboardInterrupt as exc:
-        name = exc.signal_name if isinstance(exc, SweepInterrupted) else 'SIGINT'
+    except KeyboardInterrupt as exc:          # Ctrl-C, or SIGTERM (cli.main raises Interrupted for it)
+        from .cli import signal_name
+        name = signal_name(exc)
         if args.protocol:
             kept = f'the finished branches are kept in {out / "protocol.jsonl"}'
         else:
@@ -219,8 +209,6 @@ def main_args(args) -> int:
         print(f'\noddchain sweep: interrupted ({name}): {kept}; the same command goes on from there',
               file=sys.stderr)
         return 128 + signal.Signals[name].value
-    finally:
-        signal.signal(signal.SIGTERM, old_term)
     if args.json:
         print(json.dumps(json.loads((out / 'table.json').read_text()), indent=1))
     else:

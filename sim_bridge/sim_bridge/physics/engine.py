@@ -704,10 +704,18 @@ class ChainEngine:
             if abs(duration - self.p.control_period) > 1e-9 * self.p.control_period:
                 duration = self.p.control_period     # off the tick grid (explicit durations were used)
         self._lower()
-        if self.bed is not None:       # the beads move over this tick; their mean push is held on the chain
-            X = self.node_positions()
-            self.f_ext = self.bed.step(X, self.node_velocities(), duration).reshape(-1)
-        self.advance(duration)
+        try:
+            if self.bed is not None:   # the beads move over this tick; their mean push is held on the chain
+                X = self.node_positions()
+                self.f_ext = self.bed.step(X, self.node_velocities(), duration).reshape(-1)
+            self.advance(duration)
+        except SystemError as exc:
+            # Ctrl-C inside a compiled kernel: numba's dispatcher may return its result with the
+            # KeyboardInterrupt pending, which Python reports as a SystemError caused by it. Raise the
+            # interrupt itself, so that whoever runs the engine stops as on any Ctrl-C.
+            if isinstance(exc.__cause__, KeyboardInterrupt):
+                raise exc.__cause__ from None
+            raise
         self.tick += 1
 
     def _lower(self) -> None:
