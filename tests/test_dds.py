@@ -7,6 +7,7 @@ import signal
 import socket
 import struct
 import subprocess
+import sys
 import threading
 import time
 
@@ -84,7 +85,6 @@ def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_ru
 
 
 def _fifo_allowed() -> bool:
-    import sys
     probe = 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))'
     return subprocess.run([sys.executable, '-c', probe], capture_output=True).returncode == 0
 
@@ -186,7 +186,6 @@ def test_no_dds_traffic_leaves_loopback():
 
 
 def test_a_run_without_keep_files_removes_its_work_dir_but_a_failed_run_keeps_its_logs():
-    import sys
     import tempfile
     from pathlib import Path
 
@@ -237,3 +236,51 @@ def test_a_run_stopped_with_ctrl_c_keeps_its_ticks_and_exits_130(tmp_path):
     assert 0 < s['ticks'] < 60000 and 0 < s['sim_time_s'] < 600
     assert 'snapping' in s                              # the part that ran is analysed
     assert_no_leftovers(nodes)
+
+
+STOPPED_LISTENER = """
+import sys, rclpy
+from oddchain_msgs.msg import ChainState
+from sim_bridge.topics import STATE_TOPIC, state_qos
+rclpy.init()
+node = rclpy.create_node('stopped_listener')
+last = [-1]
+node.create_subscription(ChainState, STATE_TOPIC, lambda m: last.__setitem__(0, max(last[0], m.tick)), state_qos())
+try:
+    rclpy.spin(node)
+except BaseException:
+    pass
+finally:
+    open(sys.argv[1], 'w').write(str(last[0]))
+"""
+
+
+def test_a_subscriber_a_moment_behind_still_gets_the_last_state(tmp_path):
+    """The bridge waits, after its last tick, until its last reliable samples are acknowledged: a
+    writer's samples die with its process. A state subscriber stopped (SIGSTOP) through the end of
+    the run and let go on 1 s later still gets the final state. The old bridge exited at once, and a
+    recorder a moment behind missed the last state (a loaded machine, about 1 run in 20)."""
+    from oddchain_nodes.launcher import NodeSpec
+    marker, logs = tmp_path / 'last_tick', tmp_path / 'logs'
+    listener = NodeSpec('/stopped_listener', [sys.executable, '-c', STOPPED_LISTENER, str(marker)])
+    bridge_log = logs / 'chain_bridge.log'
+
+    def says(text):
+        return lambda: bridge_log.is_file() and text in bridge_log.read_text()
+
+    def hold_the_listener(launcher):
+        pid = launcher.pids()['/stopped_listener']
+        wait_for(says('tick loop started'), 120, what='the tick loop')
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            wait_for(says('tick loop ended'), 120, what='the last tick')
+            time.sleep(1.0)                          # the bridge is at its end now, the listener still stopped
+        finally:
+            os.kill(pid, signal.SIGCONT)
+    ov = {'duration': '2'}
+    out = run_dds(load('truss', ov), ov, clock='lockstep', say=lambda s: None, state_listeners=1,
+                  extra_specs=[listener], on_start=hold_the_listener, log_dir=logs)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert 'unacknowledged_topics' not in out, out['unacknowledged_topics']
+    assert int(marker.read_text()) == out['ticks'] == 200
+    assert_no_leftovers(out['pids'].values())

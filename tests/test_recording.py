@@ -151,31 +151,47 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
     pos = np.array([np.column_stack([s.x, s.y]) for s in states[:-1]])
     assert np.array_equal(pos, traj['positions'][1:])
 
-    # Replay at 2x into a fresh recorder: the same bytes, in the same order, in half the time.
-    second = tmp_path / 'replayed.mcap'
+    # Replay at 2x into a fresh recorder: the same bytes, in the same order (a replay at 2x under load
+    # used to record every topic out of order, README Recordings).
     tops = [t for t in counts if counts[t]]
-    with open(tmp_path / 'rec2.log', 'w') as log:
-        rec2 = _start('oddchain_nodes.recorder_node', f'output:={second}', 'discover:=false',
-                      'topics:=[' + ','.join(f'{t}={got.topics[t]}' for t in tops) + ']',
-                      f'stats_path:={tmp_path / "stats2.json"}', log=log)
+    fast = _replayed(tmp_path, first, got, tops, rate=2)
+    for t in tops:
+        assert _data(fast, t) == _data(got, t), t
+    # The rate, at 0.5x: twice the time. Not at 2x: a lockstep recording is dense (4000 messages in
+    # ~0.5 s), so at 2x the replay runs at one process's publish limit, and one stall of this machine
+    # (up to ~80 ms, bench response) moves the 0.25 s span by a third: a fresh-clone CI run got 0.175 s.
+    slow = _replayed(tmp_path, first, got, tops, rate=0.5)
+    assert all(_data(slow, t) == _data(got, t) for t in tops)
+    assert _span(slow) == pytest.approx(_span(got) * 2, rel=0.15, abs=0.05)
+
+
+def _data(c, topic: str) -> list[bytes]:
+    return [m.data for m in c.messages if m.topic == topic]
+
+
+def _span(c) -> float:
+    return (c.messages[-1].log_time_ns - c.messages[0].log_time_ns) * 1e-9
+
+
+def _replayed(tmp_path, recording, contents, tops, rate: float):
+    """``oddchain replay`` of ``recording`` at ``rate`` into a fresh recorder; what that recorded."""
+    out = tmp_path / f'replayed-{rate:g}x.mcap'
+    with open(tmp_path / f'rec-{rate:g}x.log', 'w') as log:
+        rec = _start('oddchain_nodes.recorder_node', f'output:={out}', 'discover:=false',
+                     'topics:=[' + ','.join(f'{t}={contents.topics[t]}' for t in tops) + ']',
+                     f'stats_path:={tmp_path / f"stats-{rate:g}x.json"}', log=log)
         try:
-            rp = oddchain('replay', str(first), '--rate', '2', '--wait', '30', '--json')
+            rp = oddchain('replay', str(recording), '--rate', f'{rate:g}', '--wait', '30', '--json')
             assert rp.returncode == 0, rp.stderr
             assert json.loads(rp.stdout)['unacknowledged_topics'] == [], rp.stderr   # all delivered before it exits
-            rec2.send_signal(signal.SIGINT)
-            assert rec2.wait(timeout=20) == 0
+            rec.send_signal(signal.SIGINT)
+            assert rec.wait(timeout=20) == 0
         finally:
-            if rec2.poll() is None:
-                rec2.kill()
-                rec2.wait()
-    again = read_recording(second)
-    for t in tops:
-        a = [m.data for m in got.messages if m.topic == t]
-        b = [m.data for m in again.messages if m.topic == t]
-        assert a == b, t
-    span = lambda c: (c.messages[-1].log_time_ns - c.messages[0].log_time_ns) * 1e-9   # noqa: E731
-    assert span(again) == pytest.approx(span(got) / 2, rel=0.15, abs=0.05)
-    assert_no_leftovers([rec2.pid])
+            if rec.poll() is None:
+                rec.kill()
+                rec.wait()
+    assert_no_leftovers([rec.pid])
+    return read_recording(out)
 
 
 def _listening_ports(domain: int) -> dict[int, int]:

@@ -17,6 +17,7 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     r = oddchain('report', str(out), timeout=600)
     assert r.returncode == 0, r.stderr
     md = (out / 'report.md').read_text()
+    assert not (out / 'partial.json').exists()             # results.json replaces it at the end
     for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
                 'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
                 'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'walker_lean_stability.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png', 'digger_depth.png'):
@@ -103,3 +104,36 @@ def test_ctrl_c_stops_the_report_and_its_workers(tmp_path):
     assert 'Traceback' not in err, err
     assert took < 20, f'{took:.1f} s from Ctrl-C to the exit'
     assert_no_leftovers(workers)
+
+
+def test_an_interrupted_report_goes_on_with_the_next_experiment(tmp_path, monkeypatch):
+    """Each experiment is kept in partial.json as it ends; started again at the same clean revision the
+    report runs only the ones left (not with local changes or another revision: the code may differ)."""
+    from oddchain_nodes import report
+    calls = []
+
+    def section(name, fail=None):
+        def run(tick, out):
+            calls.append(name)
+            tick()
+            if fail and fail[0]:
+                raise KeyboardInterrupt
+            return {'name': name}
+        return run
+    stop = [True]
+    monkeypatch.setattr(report, 'SECTIONS', (('a', 'first', section('a')), ('b', 'second', section('b', stop)),
+                                             ('c', 'third', section('c'))))
+    with pytest.raises(KeyboardInterrupt):
+        report._run_sections(tmp_path, 'abc123', jobs=1)
+    assert calls == ['a', 'b']
+    assert json.loads((tmp_path / report.PARTIAL_FILE).read_text())['sections'] == {'a': {'name': 'a'}}
+    stop[0] = False
+    calls.clear()
+    res = report._run_sections(tmp_path, 'abc123', jobs=1)
+    assert calls == ['b', 'c'] and [res[k]['name'] for k in 'abc'] == ['a', 'b', 'c'] and res['runs'] == 3
+    calls.clear()
+    report._run_sections(tmp_path, 'def456', jobs=1)              # another revision: everything again
+    assert calls == ['a', 'b', 'c']
+    calls.clear()
+    report._run_sections(tmp_path, 'def456+dirty', jobs=1)        # local changes: everything again
+    assert calls == ['a', 'b', 'c']

@@ -28,7 +28,9 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
   DIGGER_SEEDS initial packings each.
 
 Results are cached in OUT_DIR/results.json keyed by the settings and the code revision; a second
-run with ``--reuse`` only rewrites the figures and the Markdown.
+run with ``--reuse`` only rewrites the figures and the Markdown. Each experiment (SECTIONS) is saved
+in OUT_DIR/partial.json as it ends, so that an interrupted report started again at the same clean
+revision goes on with the next one.
 
 Parallel runs: the runs are independent (each a fresh engine with fixed seeds), so each experiment
 hands its runs as one batch to :func:`_map`, which spreads them over ``--jobs`` worker processes
@@ -983,6 +985,65 @@ def _follower_markdown(res: dict) -> list[str]:
     return L
 
 
+#: The report's experiments in the order they run: (key in results.json, what the progress line says, run).
+SECTIONS: tuple[tuple[str, str, Callable], ...] = (
+    ('truss', 'truss: onset, frequencies, exponent for B = 20, 8.5, 6.8 mN m/rad',
+     lambda tick, out: [truss_series(m, b, tick) for m, b in TRUSS_MATERIALS]),
+    ('phase_diagram', 'truss phase diagram (ko, strain)', lambda tick, out: phase_diagram(tick)),
+    ('buckled_chain', 'buckled chain (recorded, analysed from MCAP)', lambda tick, out: buckled_chain(out, tick)),
+    ('waves', 'waves, both signs of ko', lambda tick, out: waves(tick)),
+    ('crawler', 'crawler: speed and gait vs ko', lambda tick, out: crawler(tick)),
+    ('walker', 'walker: velocity vs tilt, regimes, window, stability of the lean', lambda tick, out: walker(tick)),
+    ('kicks', 'crawler kicked three times', lambda tick, out: kicks(tick)),
+    ('follower', 'follower forces', lambda tick, out: follower(tick)),
+    ('digger', 'digger: hole width, both signs of ko and passive', lambda tick, out: digger(tick)),
+    ('digger_depths', 'digger in shallower beds', lambda tick, out: digger_depths(tick)),
+)
+#: The experiments finished so far (OUT_DIR/partial.json): an interrupted report started again at the
+#: same clean revision goes on from there; results.json replaces it at the end.
+PARTIAL_FILE = 'partial.json'
+
+
+def _run_sections(out_dir: Path, rev: str, jobs: int) -> dict:
+    """Run every section of SECTIONS not already finished in OUT_DIR/partial.json (kept only for the same
+    revision without local changes: otherwise the code may have changed), saving each as it ends."""
+    partial_path = out_dir / PARTIAL_FILE
+    done: dict = {}
+    old: dict = {}
+    if partial_path.is_file():
+        try:
+            old = json.loads(partial_path.read_text())
+        except ValueError:
+            old = {}
+        clean = not rev.endswith('+dirty') and rev != 'unknown'
+        if clean and old.get('revision') == rev:
+            done = old.get('sections', {})
+            print(f'oddchain report: going on from {partial_path}: {", ".join(done)} already done', file=sys.stderr)
+        else:
+            why = ('this checkout has local changes' if not clean
+                   else f'it is from revision {old.get("revision")}, this is {rev}')
+            print(f'oddchain report: not going on from {partial_path} ({why}): running everything', file=sys.stderr)
+    t0 = time.monotonic()
+    runs = [0]
+    n_before = int(old.get('runs', 0)) if done else 0
+
+    def tick():
+        runs[0] += 1
+        if runs[0] % 10 == 0:
+            print(f'\r  {runs[0]} runs, {time.monotonic() - t0:.0f} s', end='', file=sys.stderr, flush=True)
+    with worker_pool(jobs):
+        for k, (key, label, run) in enumerate(SECTIONS):
+            if key in done:
+                continue
+            print(f'\r[{k + 1}/{len(SECTIONS)}] {label}', file=sys.stderr, flush=True)
+            done[key] = run(tick, out_dir)
+            tmp = partial_path.with_suffix('.tmp')
+            tmp.write_text(json.dumps({'revision': rev, 'sections': done, 'runs': n_before + runs[0]}))
+            tmp.replace(partial_path)                 # atomic: a kill leaves the old file or the new one
+    print('', file=sys.stderr)
+    return {'revision': rev, **done, 'runs': n_before + runs[0], 'wall_s': time.monotonic() - t0, 'jobs': jobs}
+
+
 def main_args(args) -> int:
     from .dds_run import git_revision
     out_dir = Path(args.out_dir)
@@ -995,30 +1056,9 @@ def main_args(args) -> int:
         print(f'oddchain report: reusing {cache} (revision {results.get("revision")})', file=sys.stderr)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if results is None:
-        t0 = time.monotonic()
-        runs = [0]
-
-        def tick():
-            runs[0] += 1
-            if runs[0] % 10 == 0:
-                print(f'\r  {runs[0]} runs, {time.monotonic() - t0:.0f} s', end='', file=sys.stderr, flush=True)
-        with worker_pool(jobs):
-            truss = []
-            for mat, b in TRUSS_MATERIALS:
-                print(f'truss {mat} (B = {b * 1e3:g} mN m/rad): onset, frequencies, exponent', file=sys.stderr)
-                truss.append(truss_series(mat, b, tick))
-            print('\ntruss phase diagram (ko, strain)', file=sys.stderr)
-            pd = phase_diagram(tick)
-            print('\nbuckled chain (recorded, analysed from MCAP)', file=sys.stderr)
-            bc = buckled_chain(out_dir, tick)
-            print('waves, both signs of ko', file=sys.stderr)
-            wv = waves(tick)
-            print('crawler, walker, kicks, follower forces, digger', file=sys.stderr)
-            results = {'revision': rev, 'truss': truss, 'phase_diagram': pd, 'buckled_chain': bc, 'waves': wv,
-                       'crawler': crawler(tick), 'walker': walker(tick), 'kicks': kicks(tick),
-                       'follower': follower(tick), 'digger': digger(tick), 'digger_depths': digger_depths(tick)}
-        results.update(runs=runs[0], wall_s=time.monotonic() - t0, jobs=jobs)
+        results = _run_sections(out_dir, rev, jobs)
         cache.write_text(json.dumps(results))
+        (out_dir / PARTIAL_FILE).unlink(missing_ok=True)
     figs = _plots(results, out_dir)
     md = write_markdown(results, out_dir)
     print(f'wrote {md} and {len(figs)} figures')

@@ -25,8 +25,12 @@ Parameters: scenario (name or path), overrides_file (JSON of --set values), cloc
 start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits for that many extra
 /chain/state subscribers), spin (``waitset``: the torque subscriptions are taken from the bridge's
 own wait set, :mod:`oddchain_nodes.take_loop`; ``executor``: spin_once of a SingleThreadedExecutor,
-the naive design). At the end the bridge writes ``result_path`` (JSON) and ``result_path``.npz (the
-recorded trajectory), then exits 0.
+the naive design). At the end the bridge waits until every matched reader has acknowledged its
+last reliable samples (state, clock, the readings of the vertices still there; at most
+``FLUSH_TIMEOUT_S``): a writer's samples die with its process, and a recorder a moment behind used to
+miss the last state (a loaded machine, 1 run in ~20). Then it writes ``result_path`` (JSON; topics
+still unacknowledged in ``unacknowledged_topics``) and ``result_path``.npz (the recorded trajectory),
+and exits 0.
 """
 from __future__ import annotations
 
@@ -38,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -52,6 +57,10 @@ from sim_bridge.ros_params import declare_number
 from sim_bridge.stamps import seconds, time_msg
 from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, STATE_TOPIC, angle_topic, control_qos,
                                encoder_topic, latched_qos, state_qos, torque_topic, vertex_name)
+
+
+#: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
+FLUSH_TIMEOUT_S = 5.0
 
 
 class BridgeNode(Node):
@@ -404,6 +413,22 @@ class BridgeNode(Node):
             out['error'] = error
         return out
 
+    def flush_published(self, timeout: float = FLUSH_TIMEOUT_S) -> list[str]:
+        """Wait until every matched reader has acknowledged the last samples of the state, the clock and
+        the readings of the vertices still there; returns the topics that were not (best-effort writers,
+        realtime readings, count as acknowledged)."""
+        pubs = [self._state_pub, self._clock_pub] + [p for i, p in self._enc_pub.items() if i not in self.absent]
+        deadline = time.monotonic() + timeout
+        unacked = []
+        for p in pubs:
+            left = max(0.0, deadline - time.monotonic())
+            if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                unacked.append(p.topic_name)
+        if unacked:
+            self.get_logger().warning(f'after {timeout:g} s, the last samples on {", ".join(unacked)} are not '
+                                      'acknowledged by every subscriber')
+        return unacked
+
     def write_result(self, summary: dict) -> None:
         if not self.result_path:
             return
@@ -419,7 +444,11 @@ class BridgeNode(Node):
 def _run_and_write(node: 'BridgeNode') -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    node.write_result(node.run(executor))
+    summary = node.run(executor)
+    unacked = node.flush_published()
+    if unacked:
+        summary['unacknowledged_topics'] = unacked
+    node.write_result(summary)
 
 
 def main(args=None) -> None:
