@@ -72,8 +72,9 @@ def _point(args: tuple) -> tuple[float, dict]:
 
 
 def worker_signals() -> None:
-    """Pool workers leave Ctrl-C to the sweep, which terminates them (SIGTERM, which must end a
-    worker at once, not run the sweep's handler it inherited): no traceback from each."""
+    """Pool workers (the sweep's and the report's) leave Ctrl-C to the command, which terminates them
+    with SIGTERM; that must end a worker at once, not run the handler it inherited from ``cli.main``.
+    So no worker prints a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 

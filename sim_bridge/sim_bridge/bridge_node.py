@@ -44,6 +44,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.subscription import RCLError
 from rclpy.node import Node
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -445,10 +446,15 @@ def _run_and_write(node: 'BridgeNode') -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     summary = node.run(executor)
-    unacked = node.flush_published()
-    if unacked:
-        summary['unacknowledged_topics'] = unacked
-    node.write_result(summary)
+    try:
+        if node.context.ok():        # after a signal rclpy has shut the context down: the run is stopping
+            unacked = node.flush_published()
+            if unacked:
+                summary['unacknowledged_topics'] = unacked
+    except RCLError as exc:          # the context went down during the wait (a signal): keep the result
+        summary['unacknowledged_topics'] = [f'not checked: {exc}'.splitlines()[0]]
+    finally:
+        node.write_result(summary)
 
 
 def main(args=None) -> None:
