@@ -242,3 +242,24 @@ def test_a_launch_stopped_while_it_waits_for_the_graph_stops_at_once(tmp_path):
     assert launcher.ready_time is None
     assert time.monotonic() - t0 < 30, 'waited for the graph timeout'
     assert_no_leftovers(launcher.pids().values())
+
+
+def test_a_run_stopped_by_a_signal_raises_interrupted_so_that_a_benchmark_stops_too():
+    """run_dds takes the signal (its launcher does) and stops the nodes. A caller doing many runs (a
+    benchmark) used to get a summary back and go on with the next run; now it gets Interrupted, unless
+    it asks for the summary (oddchain run and sweep do)."""
+    from oddchain_nodes.launcher import Interrupted
+    pids = {}
+    ov = {'duration': '600'}
+    timer = threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(Interrupted) as exc:
+            run_dds(load('truss', ov), ov, clock='lockstep', say=lambda s: None, keep_files=False,
+                    on_start=lambda launcher: pids.update(launcher.pids()))
+    finally:
+        timer.cancel()
+    assert exc.value.signal_name == 'SIGINT' and time.monotonic() - t0 < 60
+    assert len(pids) == 5
+    assert_no_leftovers(pids.values())

@@ -372,7 +372,7 @@ MIN_OFFERED = 0.95
 def _recorder_sweep(tmp, tops: dict, n: int, dur: float, scales, load_1x: float, reliable: bool) -> list[dict]:
     """Load generator + recorder at each scale until the first step that loses or is not offered."""
     from .dds_profile import fresh_domain_id
-    from .launcher import Launcher, NodeSpec
+    from .launcher import Interrupted, Launcher, NodeSpec
     rows = []
     flag = 'true' if reliable else 'false'
     for scale in scales:
@@ -388,7 +388,10 @@ def _recorder_sweep(tmp, tops: dict, n: int, dur: float, scales, load_1x: float,
         # A closed experiment: its own domain, on ports no earlier (killed) process left behind.
         domain = fresh_domain_id()
         lg.env['ROS_DOMAIN_ID'] = rc.env['ROS_DOMAIN_ID'] = str(domain)
-        code = Launcher([lg, rc], tmp / 'logs', say=lambda s: None).run(timeout=dur * 4 + 60)
+        launcher = Launcher([lg, rc], tmp / 'logs', say=lambda s: None)
+        code = launcher.run(timeout=dur * 4 + 60)
+        if launcher.interrupted_by:                      # Ctrl-C: the benchmark stops, not just this step
+            raise Interrupted(launcher.interrupted_by)
         if code != 0 or not lg_res.is_file() or not rec_res.is_file():
             rows.append({'scale': scale, 'error': f'launch failed (exit {code}); logs in {tmp / "logs"}'})
             break

@@ -14,21 +14,9 @@ from typing import Any
 
 from sim_bridge.physics import ParameterError, SingularDynamics
 
+from .launcher import Interrupted, signal_name
+
 PAPER_KO_C_OVER_B = 1.0 / (2.0 * 5 ** 0.5)
-
-
-class Interrupted(KeyboardInterrupt):
-    """Ctrl-C (SIGINT) or SIGTERM: the command stops, tidies up as on Ctrl-C (worker pools are
-    terminated, launches stopped) and exits with 128 + the signal's number."""
-
-    def __init__(self, signal_name: str = 'SIGINT'):
-        super().__init__(signal_name)
-        self.signal_name = signal_name
-
-
-def signal_name(exc: KeyboardInterrupt) -> str:
-    """The signal behind an interruption (a plain KeyboardInterrupt is Ctrl-C)."""
-    return exc.signal_name if isinstance(exc, Interrupted) else 'SIGINT'
 
 
 def _on_sigterm(_sig, _frame):
@@ -89,7 +77,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         summary = run_dds(scn, overrides, clock=args.clock,
                           say=(lambda s: None) if args.json else None, record=record,
                           record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds},
-                          keep_files=False, work_dir=args.work_dir)
+                          keep_files=False, work_dir=args.work_dir, return_interrupted=True)
         summary.pop('pids', None)
     if record and not args.json:
         r = summary.get('recording', {})

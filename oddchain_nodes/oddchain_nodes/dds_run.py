@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 from .core.scenario import Scenario
-from .launcher import Launcher, NodeSpec
+from .launcher import Interrupted, Launcher, NodeSpec
 
 PY = sys.executable
 
@@ -155,7 +155,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
             netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset',
-            keep_files: bool = True, work_dir: Optional[Path] = None) -> dict:
+            keep_files: bool = True, work_dir: Optional[Path] = None, return_interrupted: bool = False) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -171,8 +171,11 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     ``work_dir``: a run that succeeded removes that directory before returning (the
     summary then has no ``trajectory_npz``, ``work_dir`` or ``log_dir`` inside it); a failed run
     always keeps it, so that its logs are not lost.
-    A launch stopped by SIGINT/SIGTERM returns the bridge's summary of the ticks it did (if any) with
-    ``interrupted`` (the signal's name) and an ``error`` that says how far it got.
+    A launch stopped by SIGINT/SIGTERM (the launcher takes the signal and stops the nodes) raises
+    :class:`~oddchain_nodes.launcher.Interrupted` once the run's files are kept, so that a caller doing
+    many runs (a benchmark) stops too; with ``return_interrupted`` it returns the bridge's summary of
+    the ticks it did (if any) instead, with ``interrupted`` (the signal's name) and an ``error`` that
+    says how far it got.
     """
     if work_dir is not None:
         work = Path(work_dir).resolve()
@@ -213,7 +216,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     out['launcher_events'] = launcher.events
     out['log_dir'] = str(log_dir)
     out['work_dir'] = str(work)
-    if rc != 0 and launcher.interrupted_by:    # stopped by the user: what the bridge did is kept above
+    if launcher.interrupted_by:     # stopped by the user (maybe as the run ended): what the bridge did is kept
         out['interrupted'] = launcher.interrupted_by
         if out.get('error'):
             out['error'] = f'{launcher.interrupted_by}: {out["error"]}'
@@ -226,4 +229,6 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         shutil.rmtree(work, ignore_errors=True)
         for key in ('trajectory_npz', 'work_dir') + (('log_dir',) if log_dir.is_relative_to(work) else ()):
             out.pop(key, None)
+    if out.get('interrupted') and not return_interrupted:
+        raise Interrupted(out['interrupted'])
     return out

@@ -57,6 +57,20 @@ class NodeSpec:
     env: dict[str, str] = field(default_factory=dict)
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM: a command stops, tidies up as on Ctrl-C (worker pools are
+    terminated, launches stopped) and exits with 128 + the signal's number."""
+
+    def __init__(self, signal_name: str = 'SIGINT'):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+def signal_name(exc: KeyboardInterrupt) -> str:
+    """The signal behind an interruption (a plain KeyboardInterrupt is Ctrl-C)."""
+    return exc.signal_name if isinstance(exc, Interrupted) else 'SIGINT'
+
+
 class LaunchError(RuntimeError):
     def __init__(self, message: str, node: str = '', code: int = 1):
         super().__init__(message)

@@ -59,7 +59,8 @@ def _run_point(scenario: str, overrides: dict[str, str], transport: str) -> dict
     if transport == 'local':
         return run_local(scn).summary
     from .dds_run import run_dds
-    out = run_dds(scn, overrides, say=lambda s: None, keep_files=False)   # a failed point keeps its log_dir
+    out = run_dds(scn, overrides, say=lambda s: None, keep_files=False,    # a failed point keeps its log_dir
+                  return_interrupted=True)                                  # the sweep keeps what is done
     for k in ('pids', 'launcher_events'):
         out.pop(k, None)
     return out
@@ -135,7 +136,7 @@ def sweep(scenario: str, param: str, values: list[float], out_dir: Path, base: d
             if not (stopped and summary.get('error')):      # a point cut short is not done
                 record(v, summary)
             if stopped:
-                from .cli import Interrupted
+                from .launcher import Interrupted
                 raise Interrupted(stopped)
     else:
         jobs_args = [(v, scenario, dict(base, **{param: str(v)}), transport) for v in todo]
@@ -200,7 +201,7 @@ def main_args(args) -> int:
         print(f'oddchain sweep: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:          # Ctrl-C, or SIGTERM (cli.main raises Interrupted for it)
-        from .cli import signal_name
+        from .launcher import signal_name
         name = signal_name(exc)
         if args.protocol:
             kept = f'the finished branches are kept in {out / "protocol.jsonl"}'
