@@ -68,7 +68,7 @@ def test_lockstep_dds_reproduces_local_run_and_state_messages_carry_the_chain():
 def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_run(tmp_path):
     # tick_resend = 1 ms: a tick takes about that long, so the readings of many ticks go out again
     # before all torques are in (83 resends in 300 ticks in a fresh-clone CI run), every vertex answers repeated
-    # readings and gets repeated angles, and resent torques arrive after their tick (stale). Nothing may
+    # readings and gets repeated angles, and resent torques arrive after their tick (repeated). Nothing may
     # change: the same torques, no timeouts, no neighbour taken for silent.
     overrides = {'duration': '3.0', 'tick_resend': '0.001'}
     scn = load('truss', overrides)
@@ -77,6 +77,9 @@ def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_ru
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     assert out['ticks'] == 300 and out['tick_timeouts'] == 0 and out['tick_resends'] >= 30, \
         {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'tick_resends', 'dropped')}
+    # A vertex answers a resent reading before the next tick's, on the same writer, so its repeat reaches
+    # the bridge before the tick after: counted as repeated (159-401 here), never as stale.
+    assert out['dropped']['stale'] == 0, out['dropped']
     diff = np.max(np.abs(np.load(out['trajectory_npz'])['dtheta'] - np.array(local.recording.dtheta)))
     assert diff < LOCKSTEP_ANGLE_TOL, diff
     for log in tmp_path.glob('chain_v*.log'):

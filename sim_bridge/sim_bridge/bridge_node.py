@@ -117,10 +117,12 @@ class BridgeNode(Node):
         self.torque = np.zeros(self.n)
         self.last_cmd = {i: None for i in self.enabled}      # wall time of the last valid command
         self._tick_torques: dict[int, float] = {}
+        self._answered_last: set[int] = set()          # vertices whose torque of the last tick came in
         self._torque_msgs = 0
         self.current_tick = 0
         self.absent: set[int] = set()
-        self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'tick_timeouts': 0,
+        self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'repeated': 0,
+                       'tick_timeouts': 0,
                        'tick_resends': 0,
                        'watchdog_events': 0, 'kicks': 0, 'overruns': 0, 'parameter_pushes': 0,
                        'parameter_push_failures': 0}
@@ -159,8 +161,10 @@ class BridgeNode(Node):
         if self.clock_mode == 'lockstep':
             if int(msg.tick) == self.current_tick:
                 self._tick_torques[v] = tau
+            elif int(msg.tick) == self.current_tick - 1 and v in self._answered_last:
+                self.counts['repeated'] += 1            # a resent torque whose first copy was in time
             else:
-                self.counts['stale'] += 1
+                self.counts['stale'] += 1               # an answer after its tick was given up on
         else:
             self.latencies.append(now - seconds(msg.stamp))
             self.latency_ticks.append(self.loop.engine.tick)
@@ -319,6 +323,7 @@ class BridgeNode(Node):
         for n in range(self.loop.n_ticks):
             self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
             self.current_tick = n
+            self._answered_last = set(self._tick_torques)
             self._tick_torques = {}
             stamp = time_msg(n * p.control_period)
             counts = self._publish_encoders(n, stamp)       # a kick served meanwhile must not change a resend
@@ -396,7 +401,7 @@ class BridgeNode(Node):
                'tick_timeouts': self.counts['tick_timeouts'], 'tick_resends': self.counts['tick_resends'],
                'watchdog_events': self.counts['watchdog_events'],
                'absent_vertices': sorted(self.absent),
-               'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale')},
+               'dropped': {k: self.counts[k] for k in ('clamped', 'non_finite', 'unknown_vertex', 'stale', 'repeated')},
                'kicks': self.counts['kicks'] + self.loop.kicks_applied, 'integrator_steps': eng.stats.steps,
                'parameter_pushes': self.counts['parameter_pushes'],
                'parameter_push_failures': self.counts['parameter_push_failures']}
