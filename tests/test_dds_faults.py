@@ -156,7 +156,10 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     # lockstep speeds; the run must go on well past the rejoin. The new process takes seconds to
     # start and join, and meanwhile the run goes on at full speed (a dead vertex costs one timeout):
     # a 10 s run (1000 ticks) once ended before it was back.
-    ov = {'duration': '40.0', 'respawn': 'true', 'tick_timeout': '1.0'}
+    # No tick_resend within the timeout: a resent reading lets a process respawned in under a second
+    # answer the very tick its predecessor died in (a fresh-clone CI run: no timeout at all). This test is
+    # about rejoining after the bridge has given up on the dead vertex; the resend is tested on its own.
+    ov = {'duration': '40.0', 'respawn': 'true', 'tick_timeout': '1.0', 'tick_resend': '100'}
     scn = load('truss', ov)
     killed: dict = {}
     out = run_dds(scn, ov, clock='lockstep', log_dir=tmp_path, on_start=_kill_later(tmp_path, 0.5, '/chain/v02', killed),
@@ -179,10 +182,12 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
     assert np.count_nonzero(tq[ends[k]:, 2]) >= 0.9 * (len(tq) - ends[k]), runs
     # Its neighbours computed those ticks with dtheta_2 = 0, and say so, and when it is back. (Not "once":
     # while the new process joins, a reading can reach it before its angle writer knows a neighbour,
-    # which then waits for that angle once more.)
-    for nb in ('v01', 'v03'):
-        text = (tmp_path / f'chain_{nb}.log').read_text()
-        assert 'no angle from neighbour 2 within 0.5 s' in text and 'neighbour 2 answers again' in text, text[-2000:]
+    # which then waits for that angle once more. Not "both": the new process can send its first angle
+    # to one neighbour within that neighbour's 0.5 s wait, which then never takes it for silent; a
+    # run here had v03 so, with v01 waiting.)
+    logs = {nb: (tmp_path / f'chain_{nb}.log').read_text() for nb in ('v01', 'v03')}
+    assert any('no angle from neighbour 2 within 0.5 s' in t and 'neighbour 2 answers again' in t
+               for t in logs.values()), logs
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 

@@ -27,7 +27,7 @@ start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits
 own wait set, :mod:`oddchain_nodes.take_loop`; ``executor``: spin_once of a SingleThreadedExecutor,
 the naive design). At the end the bridge waits until every matched reader has acknowledged its
 last reliable samples (state, clock, the readings of the vertices still there; at most
-``FLUSH_TIMEOUT_S``): a writer's samples die with its process, and a recorder a moment behind used to
+``FLUSH_TIMEOUT_S``; the readings only when recorded): a writer's samples die with its process, and a recorder a moment behind used to
 miss the last state (a loaded machine, 1 run in ~20). Then it writes ``result_path`` (JSON; topics
 still unacknowledged in ``unacknowledged_topics``) and ``result_path``.npz (the recorded trajectory),
 and exits 0.
@@ -420,10 +420,14 @@ class BridgeNode(Node):
         return out
 
     def flush_published(self, timeout: float = FLUSH_TIMEOUT_S) -> list[str]:
-        """Wait until every matched reader has acknowledged the last samples of the state, the clock and
-        the readings of the vertices still there; returns the topics that were not (best-effort writers,
-        realtime readings, count as acknowledged)."""
-        pubs = [self._state_pub, self._clock_pub] + [p for i, p in self._enc_pub.items() if i not in self.absent]
+        """Wait until every matched reader has acknowledged the last samples of the state, the clock and,
+        when a recorder records the run, the readings of the vertices still there; returns the topics
+        that were not (best-effort writers, realtime readings, count as acknowledged). Without a recorder
+        the readings are left out: the vertices have answered them, and the reader of a killed vertex
+        stays matched until Fast DDS notices it is gone, which made a respawn run wait the whole timeout."""
+        pubs = [self._state_pub, self._clock_pub]
+        if self.wait_for_recorder:
+            pubs += [p for i, p in self._enc_pub.items() if i not in self.absent]
         deadline = time.monotonic() + timeout
         unacked = []
         for p in pubs:
