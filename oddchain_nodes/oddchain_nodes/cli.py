@@ -14,7 +14,7 @@ from typing import Any
 
 from sim_bridge.physics import ParameterError, SingularDynamics
 
-from .launcher import Interrupted, signal_name
+from .launcher import Interrupted, signal_exit_code, signal_name
 
 PAPER_KO_C_OVER_B = 1.0 / (2.0 * 5 ** 0.5)
 
@@ -99,8 +99,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                     if summary.get('interrupted') else '')
             print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}{part}; paper: snapping above '
                   f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}')
-    if summary.get('interrupted'):                 # the shell's convention for a run stopped by a signal
-        return 128 + signal.Signals[summary['interrupted']].value
+    if summary.get('interrupted'):
+        return signal_exit_code(summary['interrupted'])
     return 1 if summary.get('error') else 0
 
 
@@ -324,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         name = signal_name(exc)
         print(f'\noddchain {args.command}: interrupted ({name})', file=sys.stderr)
-        return 128 + signal.Signals[name].value
+        return signal_exit_code(name)
     finally:
         signal.signal(signal.SIGTERM, old_term)
 

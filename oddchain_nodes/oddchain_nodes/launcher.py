@@ -71,6 +71,11 @@ def signal_name(exc: KeyboardInterrupt) -> str:
     return exc.signal_name if isinstance(exc, Interrupted) else 'SIGINT'
 
 
+def signal_exit_code(name: str) -> int:
+    """The shell's exit code for a command stopped by the signal ``name`` (SIGINT: 130, SIGTERM: 143)."""
+    return 128 + signal.Signals[name].value
+
+
 class LaunchError(RuntimeError):
     def __init__(self, message: str, node: str = '', code: int = 1):
         super().__init__(message)

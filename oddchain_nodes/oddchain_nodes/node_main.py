@@ -44,6 +44,21 @@ def wait_for_subscribers(pubs: list, timeout: float, settle: float = 0.3) -> int
         time.sleep(0.02)
 
 
+def wait_for_acks(pubs: list, timeout: float) -> list[str]:
+    """Wait (at most ``timeout`` s in all) until every matched reader has acknowledged the samples of
+    each publisher; returns the topics whose samples are not all acknowledged. A writer's samples die
+    with its process, so a process that ends right after its last publish must wait for this. Best-effort
+    writers count as acknowledged."""
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout
+    unacked = []
+    for p in pubs:
+        left = max(0.0, deadline - time.monotonic())
+        if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            unacked.append(p.topic_name)
+    return unacked
+
+
 def use_rt_priority() -> int:
     """Apply ODDCHAIN_RT_PRIORITY (SCHED_FIFO); returns the priority in effect (0: normal)."""
     prio = int(os.environ.get('ODDCHAIN_RT_PRIORITY', '0') or 0)

@@ -59,12 +59,11 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
            say: Callable[[str], None] | None = None) -> dict:
     import rclpy
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.duration import Duration
     from rosgraph_msgs.msg import Clock
 
     from sim_bridge.stamps import time_msg
 
-    from .node_main import wait_for_subscribers
+    from .node_main import wait_for_acks, wait_for_subscribers
     from .recorder_node import msg_class
     if not rate > 0:
         raise ValueError(f'--rate = {rate} is not allowed: > 0')
@@ -124,11 +123,8 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
                 break
         # Reliable delivery of the tail: a writer's samples die with its process, so wait until every
         # matched reader has acknowledged them (a fixed 0.3 s lost 100 of 200 states on a loaded VM).
-        deadline = time.monotonic() + ACK_TIMEOUT_S
-        for t, p in sorted(pubs.items()) + ([('/clock', clock_pub)] if clock_pub else []):
-            left = max(0.0, deadline - time.monotonic())
-            if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                unacked.append(t)
+        unacked = wait_for_acks([p for _t, p in sorted(pubs.items())] + ([clock_pub] if clock_pub else []),
+                                ACK_TIMEOUT_S)
         if unacked:
             say(f'oddchain replay: warning: after {ACK_TIMEOUT_S:g} s, not every subscriber has acknowledged '
                 f'the last messages on {", ".join(unacked)}')

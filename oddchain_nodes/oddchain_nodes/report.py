@@ -176,7 +176,7 @@ def truss_series(material: str, b: float, tick: Callable[[], None]) -> dict:
 def phase_diagram(tick: Callable[[], None]) -> list[dict]:
     material, b = TRUSS_MATERIALS[0]
     points = [(strain, r) for strain in STRAINS for r in KO_GRID[:16]]
-    runs = _map(_summary_of, [('truss', _truss_overrides(material, r, b, strain), None) for strain, r in points], tick)
+    runs = _map(_summary_of, [job for strain in STRAINS for job in _truss_jobs(material, b, KO_GRID[:16], strain)], tick)
     return [{'strain': strain, 'ko_over_b': r, 'snapping': bool(s['snapping']),
              'omega_gamma_over_b': s['omega_gamma_over_b']} for (strain, r), s in zip(points, runs)]
 

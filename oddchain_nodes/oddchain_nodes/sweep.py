@@ -201,7 +201,7 @@ def main_args(args) -> int:
         print(f'oddchain sweep: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:          # Ctrl-C, or SIGTERM (cli.main raises Interrupted for it)
-        from .launcher import signal_name
+        from .launcher import signal_exit_code, signal_name
         name = signal_name(exc)
         if args.protocol:
             kept = f'the finished branches are kept in {out / "protocol.jsonl"}'
@@ -210,7 +210,7 @@ def main_args(args) -> int:
             kept = f'{n} completed point{" is" if n == 1 else "s are"} kept in {out / "points.jsonl"}'
         print(f'\noddchain sweep: interrupted ({name}): {kept}; the same command goes on from there',
               file=sys.stderr)
-        return 128 + signal.Signals[name].value
+        return signal_exit_code(name)
     if args.json:
         print(json.dumps(json.loads((out / 'table.json').read_text()), indent=1))
     else:

@@ -26,9 +26,9 @@ start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits
 /chain/state subscribers), spin (``waitset``: the torque subscriptions are taken from the bridge's
 own wait set, :mod:`oddchain_nodes.take_loop`; ``executor``: spin_once of a SingleThreadedExecutor,
 the naive design). At the end the bridge waits until every matched reader has acknowledged its
-last reliable samples (state, clock, the readings of the vertices still there; at most
-``FLUSH_TIMEOUT_S``; the readings only when recorded): a writer's samples die with its process, and a recorder a moment behind used to
-miss the last state (a loaded machine, 1 run in ~20). Then it writes ``result_path`` (JSON; topics
+last reliable samples (state and clock, and, when the run is recorded, the readings of the vertices
+still there; at most ``FLUSH_TIMEOUT_S``): a writer's samples die with its process, and a recorder a
+moment behind used to miss the last state (a loaded machine, 1 run in ~20). Then it writes ``result_path`` (JSON; topics
 still unacknowledged in ``unacknowledged_topics``) and ``result_path``.npz (the recorded trajectory),
 and exits 0.
 """
@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.subscription import RCLError
 from rclpy.node import Node
@@ -425,15 +424,11 @@ class BridgeNode(Node):
         that were not (best-effort writers, realtime readings, count as acknowledged). Without a recorder
         the readings are left out: the vertices have answered them, and the reader of a killed vertex
         stays matched until Fast DDS notices it is gone, which made a respawn run wait the whole timeout."""
+        from oddchain_nodes.node_main import wait_for_acks
         pubs = [self._state_pub, self._clock_pub]
         if self.wait_for_recorder:
             pubs += [p for i, p in self._enc_pub.items() if i not in self.absent]
-        deadline = time.monotonic() + timeout
-        unacked = []
-        for p in pubs:
-            left = max(0.0, deadline - time.monotonic())
-            if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                unacked.append(p.topic_name)
+        unacked = wait_for_acks(pubs, timeout)
         if unacked:
             self.get_logger().warning(f'after {timeout:g} s, the last samples on {", ".join(unacked)} are not '
                                       'acknowledged by every subscriber')
