@@ -12,6 +12,7 @@ import signal
 import sys
 from typing import Any
 
+from sim_bridge.controller import ControllerError
 from sim_bridge.physics import ParameterError, SingularDynamics
 
 from .launcher import Interrupted, signal_exit_code, signal_name
@@ -318,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     old_term = signal.signal(signal.SIGTERM, _on_sigterm)    # SIGTERM stops a command as Ctrl-C does
     try:
         return int(args.func(args) or 0)
-    except (ParameterError, SingularDynamics) as exc:
+    except (ParameterError, ControllerError, SingularDynamics) as exc:
         print(f'oddchain {args.command}: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:

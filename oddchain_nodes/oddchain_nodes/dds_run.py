@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Optional
 
+from sim_bridge.controller import check as check_controller, source_text
+
 from .core.scenario import Scenario
 from .launcher import Interrupted, Launcher, NodeSpec
 
@@ -25,11 +27,23 @@ PY = sys.executable
 #: the recorder's and the tracker's stats. A ``work_dir`` given again is cleared of them first.
 RESULT_FILE, RECORDING_STATS, TRACKER_STATS = 'result.json', 'recording.json', 'tracker.json'
 RUN_FILES = (RESULT_FILE, RESULT_FILE + '.npz', RECORDING_STATS, TRACKER_STATS)
+#: The scenario's controller and its arguments, for the vertex processes.
+CONTROLLER_FILE = 'controller.json'
 
 
 def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
-                 netns: Optional[dict[int, str]] = None, spin: str = 'waitset', recorders: int = 0) -> list[NodeSpec]:
+                 netns: Optional[dict[int, str]] = None, spin: str = 'waitset', recorders: int = 0,
+                 work: Optional[Path] = None) -> list[NodeSpec]:
+    """One vertex process per vertex. A scenario's ``controller`` reaches them in ``work``/controller.json
+    (its ``controller_args`` are a mapping, which a --ros-args value cannot carry)."""
     hinged_idx, _ = _vertex_roles(scn)
+    controller_file = ''
+    if scn.run['controller']:
+        if work is None:
+            raise ValueError('vertex_specs: a scenario with a controller needs the run\'s work dir')
+        controller_file = str(Path(work) / CONTROLLER_FILE)
+        Path(controller_file).write_text(json.dumps({'controller': scn.run['controller'],
+                                                     'controller_args': scn.run['controller_args']}))
     p = scn.chain
     hinged = [i in hinged_idx for i in range(p.n_vertices)]
     specs = []
@@ -40,6 +54,8 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
                 'digital_stiffness': float(p.digital_stiffness), 'enabled': enabled, 'has_hinge': hinged[i],
                 'control_rate': 1.0 / p.control_period, 'theta0': float(p.theta0), 'clock': clock,
                 'spin': spin, 'recorders': recorders}
+        if controller_file:
+            args['controller_file'] = controller_file
         cmd = [PY, '-m', 'oddchain_nodes.vertex_node', '--ros-args', '-r', f'__node:=v{i:02d}',
                '-r', '__ns:=/chain']
         for k, v in args.items():
@@ -112,8 +128,10 @@ def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
 
 
 def run_metadata(scn: Scenario, overrides: dict[str, Any], clock: str) -> dict[str, Any]:
-    """What a recording says about its run: scenario, every parameter, git revision, seed."""
-    return {'scenario': scn.name, 'scenario_source': scn.source or scn.name, 'description': scn.description,
+    """What a recording says about its run: scenario, every parameter, git revision, seed, and the
+    source of a user's controller (``controller_source``)."""
+    extra = {'controller_source': source_text(scn.run['controller'])} if scn.run['controller'] else {}
+    return {**extra, 'scenario': scn.name, 'scenario_source': scn.source or scn.name, 'description': scn.description,
             'parameters': scn.all_parameters(), 'overrides': overrides,
             'schedule': [{'t': e.t, e.kind: e.args} for e in scn.schedule], 'transport': 'dds', 'clock': clock,
             'seed': scn.run['seed'], 'git_revision': git_revision(), 'command': ' '.join(sys.argv),
@@ -177,6 +195,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     the ticks it did (if any) instead, with ``interrupted`` (the signal's name) and an ``error`` that
     says how far it got.
     """
+    if scn.run['controller']:          # a broken controller is refused before any process starts
+        p = scn.chain
+        check_controller(scn.run['controller'], scn.run['controller_args'], p.n_vertices, p.control_period)
     if work_dir is not None:
         work = Path(work_dir).resolve()
         work.mkdir(parents=True, exist_ok=True)
@@ -189,7 +210,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     result = work / RESULT_FILE
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
                          wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin)]
-    specs += vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None)) + list(extra_specs or [])
+    specs += vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None),
+                          work=work) + list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)
     if record is not None:
@@ -223,7 +245,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         elif not result.is_file():
             out['error'] = f'{launcher.interrupted_by}: interrupted before the first tick'
     elif rc != 0:
-        out['error'] = out.get('error') or f'launch failed (exit {rc}); node: {launcher.failed_node}'
+        last = launcher.last_log_line(launcher.failed_node)      # how the node that failed said why
+        why = f'launch failed (exit {rc}); node: {launcher.failed_node}' + (f': {last}' if last else '')
+        out['error'] = why + (f' (bridge: {out["error"]})' if out.get('error') else '')
         out['failed_node'] = launcher.failed_node
     if not keep_files and not out.get('error'):
         shutil.rmtree(work, ignore_errors=True)

@@ -121,6 +121,14 @@ class Launcher:
         self.procs[spec.name] = proc
         return proc
 
+    def last_log_line(self, name: str) -> str:
+        """The last non-empty line a node wrote (how a node that failed said why), or ''."""
+        pr = self.procs.get(name)
+        if pr is None or not pr.log.is_file():
+            return ''
+        lines = [ln.strip() for ln in pr.log.read_text(errors='replace').splitlines() if ln.strip()]
+        return lines[-1] if lines else ''
+
     def pids(self) -> dict[str, int]:
         return {name: pr.popen.pid for name, pr in self.procs.items()}
 

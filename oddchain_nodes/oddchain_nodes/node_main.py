@@ -2,7 +2,8 @@
 small ROS helpers the nodes share (waiting for matched subscribers, real-time scheduling).
 
 A node whose parameters are refused at construction (a ValueError naming the parameter) prints that
-one line on stderr and exits with status 2. Ctrl-C / SIGTERM (rclpy's handlers) end the run
+one line on stderr and exits with status 2. A vertex whose controller fails during the run
+(``sim_bridge.controller.ControllerError``) prints that one line and exits with status 3. Ctrl-C / SIGTERM (rclpy's handlers) end the run
 quietly; ``on_exit`` runs before the node is destroyed (e.g. the tracker writes its stats), also
 after an interrupt.
 
@@ -25,6 +26,8 @@ from typing import Callable, Optional
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException
+
+from sim_bridge.controller import ControllerError
 
 
 def wait_for_subscribers(pubs: list, timeout: float, settle: float = 0.3) -> int:
@@ -88,6 +91,9 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
         (body or rclpy.spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ControllerError as exc:                   # a user's control law failed: say so, no traceback
+        print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)
+        sys.exit(3)
     finally:
         if node is not None:
             if on_exit is not None:

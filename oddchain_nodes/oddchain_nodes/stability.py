@@ -31,6 +31,9 @@ def settle_and_scan(scn: Scenario, from_ko: float, ko_grid: Sequence[float] = ()
     seconds, followed through the ko of ``ko_grid`` above and below ``from_ko`` (rows in increasing ko,
     the start included)."""
     from sim_bridge.physics.standing import stability_scan
+    if scn.run['controller']:
+        raise ParameterError(f"controller = {scn.run['controller']!r} is not allowed here: the rigid-arm model "
+                             "linearises the paper's odd torque law, not a user's controller")
     chain = scn.chain.replace(ko=float(from_ko))
     run = run_local(dataclasses.replace(scn, chain=chain, run=dict(scn.run, duration=float(settle)), schedule=[]))
     if run.error:

@@ -2,7 +2,8 @@
 
 Data flow per control tick (DESIGN.md):
   /chain/vNN/encoder (from the bridge) -> publish /chain/vNN/angle (to both neighbours)
-  neighbours' /chain/v(NN+-1)/angle    -> torque law (sim_bridge.torque_law.odd_torque)
+  neighbours' /chain/v(NN+-1)/angle    -> torque law (sim_bridge.torque_law.odd_torque, or the
+                                           scenario's controller: sim_bridge.controller)
                                         -> /chain/vNN/torque (to the bridge's motor model)
 
 The vertex is driven by the arrival of its encoder reading (the ESP32 sampling loop), not by an
@@ -18,6 +19,8 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
 
 Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
 tau_max, digital_stiffness, enabled, has_hinge, control_rate, theta0, clock, neighbor_timeout.
+``controller_file`` (fixed at start; '' = the odd torque): a JSON file holding the scenario's
+``controller`` and ``controller_args``; the law is built once, at start, and called once per tick.
 ``spin`` (fixed at start): ``waitset`` (default) takes the three subscriptions from the vertex's own
 wait set (:mod:`oddchain_nodes.take_loop`; the parameter services are served through the executor
 when they are called); ``executor`` spins a SingleThreadedExecutor, the naive design the benchmark
@@ -35,8 +38,8 @@ from rcl_interfaces.msg import SetParametersResult
 from oddchain_msgs.msg import EncoderReading, TorqueCommand, VertexAngle
 from oddchain_nodes.node_main import run_node
 from oddchain_nodes.take_loop import TakeLoop
+from sim_bridge.controller import VertexInfo, default_law, vertex_law
 from sim_bridge.ros_params import declare_number, number_or_none
-from sim_bridge.torque_law import odd_torque
 from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
 
 
@@ -60,6 +63,7 @@ class VertexNode(Node):
         # Neighbours that share an angle (those with a hinge); [-1] = both adjacent indices.
         neighbors = list(self.declare_parameter('neighbors', [-1]).value)
         self._validate()
+        self._law = self._build_law(str(self.declare_parameter('controller_file', '').value))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         qos = control_qos(self.clock_mode)
@@ -102,6 +106,16 @@ class VertexNode(Node):
         if self.tau_max <= 0 or self.control_rate <= 0:
             raise ValueError('tau_max and control_rate must be > 0')
 
+    def _build_law(self, controller_file: str):
+        """The vertex's control law: the odd torque, or the controller the file names (a ControllerError,
+        a ValueError, says what is wrong with it: one line, exit 2)."""
+        if not controller_file:
+            return default_law
+        import json
+        cfg = json.loads(open(controller_file).read())
+        return vertex_law(cfg['controller'], cfg['controller_args'],
+                          VertexInfo(int(self.index), int(self.n_vertices), 1.0 / self.control_rate))
+
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
             if p.name in ('ko', 'tau_max', 'digital_stiffness', 'theta0', 'control_rate', 'neighbor_timeout'):
@@ -114,7 +128,7 @@ class VertexNode(Node):
                 setattr(self, p.name, v)
             elif p.name in ('enabled', 'has_hinge'):
                 setattr(self, p.name, bool(p.value))
-            elif p.name in ('index', 'n_vertices', 'clock', 'spin'):
+            elif p.name in ('index', 'n_vertices', 'clock', 'spin', 'controller_file'):
                 return SetParametersResult(successful=False, reason=f'{p.name} cannot change at run time')
         return SetParametersResult(successful=True)
 
@@ -238,7 +252,7 @@ class VertexNode(Node):
             return
         prev = nb.get(self.index - 1, 0.0)
         nxt = nb.get(self.index + 1, 0.0)
-        torque, saturated = odd_torque(prev, dev, nxt, self.ko, self.tau_max, self.digital_stiffness, True)
+        torque, saturated = self._law(tick, prev, dev, nxt, self.ko, self.tau_max, self.digital_stiffness)
         msg = TorqueCommand()
         msg.stamp = stamp
         msg.tick = tick

@@ -51,6 +51,11 @@ def odd_torque(dtheta_prev: float, dtheta_self: float, dtheta_next: float, ko: f
     raw = ko * (dtheta_next - dtheta_prev) + digital_stiffness * dtheta_self
     if not math.isfinite(raw):
         return 0.0, True
+    return saturate(raw, tau_max)
+
+
+def saturate(raw: float, tau_max: float) -> tuple[float, bool]:
+    """The motor's saturation: ``raw`` clipped to +-tau_max, and whether clipping was active."""
     if raw > tau_max:
         return tau_max, True
     if raw < -tau_max:
@@ -58,12 +63,13 @@ def odd_torque(dtheta_prev: float, dtheta_self: float, dtheta_next: float, ko: f
     return raw, False
 
 
-def chain_torques(dtheta, has_hinge, ko, tau_max, digital_stiffness=0.0, enabled=None):
+def chain_torques(dtheta, has_hinge, ko, tau_max, digital_stiffness=0.0, enabled=None, laws=None, tick=0):
     """All vertices' torques at once, by calling :func:`odd_torque` per vertex (local transport).
 
     ``dtheta`` and ``has_hinge`` are sequences over vertices; ``ko``, ``tau_max``,
-    ``digital_stiffness`` and ``enabled`` may be scalars or per-vertex sequences.
-    Returns (torques list, saturated list).
+    ``digital_stiffness`` and ``enabled`` may be scalars or per-vertex sequences. ``laws``, if given,
+    holds each vertex's law (:mod:`sim_bridge.controller`), called with ``tick`` instead of
+    :func:`odd_torque`, with the same end rules. Returns (torques list, saturated list).
     """
     n = len(dtheta)
 
@@ -75,6 +81,10 @@ def chain_torques(dtheta, has_hinge, ko, tau_max, digital_stiffness=0.0, enabled
         prev = dtheta[i - 1] if i > 0 and has_hinge[i - 1] else 0.0
         nxt = dtheta[i + 1] if i + 1 < n and has_hinge[i + 1] else 0.0
         on = bool(has_hinge[i]) and (True if enabled is None else bool(per(enabled, i)))
-        torques[i], saturated[i] = odd_torque(prev, dtheta[i], nxt, per(ko, i), per(tau_max, i),
-                                              per(digital_stiffness, i), on)
+        if laws is not None and on:
+            torques[i], saturated[i] = laws[i](tick, prev, dtheta[i], nxt, per(ko, i), per(tau_max, i),
+                                               per(digital_stiffness, i))
+        else:
+            torques[i], saturated[i] = odd_torque(prev, dtheta[i], nxt, per(ko, i), per(tau_max, i),
+                                                  per(digital_stiffness, i), on)
     return torques, saturated

@@ -13,6 +13,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from sim_bridge.controller import ControllerError, VertexInfo, vertex_law
 from sim_bridge.encoder import angle_to_counts, counts_to_angle
 from sim_bridge.physics import ChainEngine, SimulationDiverged
 from sim_bridge.physics import ParameterError
@@ -68,6 +69,14 @@ class TickLoop:
         self.ko = scn.chain.ko
         self.tau_max = scn.chain.tau_max
         self.digital_stiffness = scn.chain.digital_stiffness
+        # Each vertex's control law, built as a vertex process builds it (None: the odd torque, called
+        # directly). The control period reaches the law as a vertex's does: 1 / (1 / control_period).
+        self.laws = None
+        if scn.run['controller']:
+            period = 1.0 / (1.0 / scn.chain.control_period)
+            self.laws = [vertex_law(scn.run['controller'], scn.run['controller_args'],
+                                    VertexInfo(i, scn.chain.n_vertices, period)) if on else None
+                         for i, on in enumerate(self.enabled)]
 
     def apply_schedule(self, on_set: Callable[[dict], None] | None = None) -> None:
         """Apply every scheduled event due at the current tick's start time."""
@@ -171,11 +180,11 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
             loop.apply_schedule()
             dth = loop.quantised_dtheta(loop.encoder_counts())
             torques, _ = chain_torques(dth, loop.engine.has_hinge, loop.ko, loop.tau_max,
-                                       loop.digital_stiffness, loop.enabled)
+                                       loop.digital_stiffness, loop.enabled, loop.laws, loop.engine.tick)
             loop.advance(torques)
             if progress and (n % 100 == 0 or n == loop.n_ticks - 1):
                 progress(n + 1, loop.n_ticks)
-    except SimulationDiverged as exc:
+    except (SimulationDiverged, ControllerError) as exc:      # the ticks done so far are kept and analysed
         error = str(exc)
     wall = time.perf_counter() - t0
     summary = {'scenario': scn.name, 'transport': 'local', 'clock': 'lockstep',

@@ -28,6 +28,7 @@ from typing import Any
 
 import yaml
 
+from sim_bridge.controller import ControllerError, check_spec, resolve
 from sim_bridge.physics.params import ChainParams, ParameterError, material
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / 'scenarios'
@@ -54,6 +55,10 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'camera_noise': (float, 2.0, 'camera sensor noise sigma [grey levels], >= 0'),
     'analysis': (str, 'generic', 'which observables the run reports'),
     'recovery_window': (float, 6.0, 'kick_recovery: limit-cycle amplitude window [s] before a kick and at the end of its recovery'),
+    'controller': (str, '', "the vertices' control law: 'FILE.py:NAME' or 'package.module:NAME' "
+                   "(sim_bridge/controller.py); '' = the paper's saturated odd torque"),
+    'controller_args': (dict, {}, 'keyword arguments for the controller (a mapping of names to numbers, '
+                        'strings, booleans or lists)'),
 }
 
 _CHAIN_FIELDS = {f.name: f for f in dataclasses.fields(ChainParams)}
@@ -119,6 +124,12 @@ def _coerce(key: str, value: Any, kind: type) -> Any:
             if isinstance(value, (int, float)) and not isinstance(value, bool):
                 raise TypeError
             return list(value) if kind is list else tuple(float(x) for x in value)
+        if kind is dict:
+            if value is None:
+                return {}
+            if not isinstance(value, dict):
+                raise TypeError
+            return dict(value)
         if kind is str:
             return str(value)
     except (TypeError, ValueError):
@@ -192,9 +203,29 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
                     ('camera_metres_per_pixel', 1e-12), ('camera_noise', 0.0)):
         if not run[key] >= lo or not math.isfinite(run[key]):
             raise ParameterError(f'{key} = {run[key]!r} is not allowed: must be >= {lo}')
+    _check_controller(run)
     events = [_event(i, e, chain, d) for i, e in enumerate(schedule or [])]
     events.sort(key=lambda e: e.t)
     return Scenario(name, description, chain, run, events, source)
+
+
+def _check_controller(run: dict[str, Any]) -> None:
+    """The controller's spec (its syntax; the file and its law are checked before a run starts, by
+    ``sim_bridge.controller.check``) and its arguments: names, and values that travel as JSON."""
+    try:
+        check_spec(run['controller'])
+    except ControllerError as exc:
+        raise ParameterError(str(exc)) from None
+    args = run['controller_args']
+    for k, v in args.items():
+        ok = isinstance(v, (int, float, str, bool)) or (isinstance(v, list) and all(
+            isinstance(x, (int, float, str, bool)) for x in v))
+        if not (isinstance(k, str) and k.isidentifier()) or not ok or (isinstance(v, float) and not math.isfinite(v)):
+            raise ParameterError(f'controller_args.{k} = {v!r} is not allowed: a keyword (identifier) with a '
+                                 'finite number, a string, a boolean or a list of them')
+    if args and not run['controller']:
+        raise ParameterError(f'controller_args = {args!r} is not allowed without a controller '
+                             "(the paper's odd torque takes none)")
 
 
 def _event(i: int, raw: Any, chain: ChainParams, duration: float) -> ScheduleEvent:
@@ -252,9 +283,22 @@ def load(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario
         raise ParameterError(f'{key} = {raw[key]!r} is not allowed: unknown top-level key '
                              '(name, description, paper, parameters, schedule)')
     params = dict(raw.get('parameters') or {})
+    if isinstance(params.get('controller'), str) and params['controller']:
+        params['controller'] = _resolve_controller(params['controller'], path.resolve().parent)
     params.update(overrides or {})
+    if (overrides or {}).get('controller'):
+        params['controller'] = _resolve_controller(str(overrides['controller']), Path.cwd())
     return build(str(raw.get('name', path.stem)), str(raw.get('description', '')), params,
                  raw.get('schedule') or [], str(path))
+
+
+def _resolve_controller(spec: str, base: Path) -> str:
+    """A controller file named in a scenario file is found beside that file, one given with --set in
+    the current directory: either way every process gets its absolute path."""
+    try:
+        return resolve(spec, base)
+    except ControllerError as exc:
+        raise ParameterError(str(exc)) from None
 
 
 def parse_set(items: list[str]) -> dict[str, str]:

@@ -1,0 +1,199 @@
+"""User controllers (sim_bridge/controller.py): loaded the same way in the local run and in every vertex
+process, called once per tick, their torques saturated, their failures named."""
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import assert_no_leftovers, oddchain
+from oddchain_nodes.core.local_run import run_local
+from oddchain_nodes.core.scenario import load
+from sim_bridge.controller import ControllerError, VertexInfo, check, vertex_law
+from sim_bridge.physics import ParameterError
+
+DELAYED = 'oddchain_nodes.controllers.delayed_odd:DelayedOdd'
+LOCKSTEP_ANGLE_TOL = 1e-9        # rad: as tests/test_dds.py (lockstep DDS == local)
+
+#: A test controller: the paper's law written again, each call's tick logged per vertex (controller_args
+#: log_dir), a torque of ``scale`` times it, and a failure at vertex ``fail_vertex`` from ``fail_tick`` on.
+LAWS = textwrap.dedent('''
+    import os
+
+    def odd(vertex, log_dir='', scale=1.0, fail_vertex=-1, fail_tick=-1, nan_tick=-1):
+        log = open(os.path.join(log_dir, f'v{vertex.index:02d}.ticks'), 'a') if log_dir else None
+
+        def law(inp):
+            if log is not None:
+                log.write(f'{inp.tick}\\n')
+                log.flush()
+            if vertex.index == fail_vertex and inp.tick >= fail_tick:
+                raise ZeroDivisionError('the test asked for it')
+            if inp.tick == nan_tick:
+                return float('nan')
+            return scale * (inp.ko * (inp.dtheta_next - inp.dtheta_prev) + inp.digital_stiffness * inp.dtheta_self)
+        return law
+
+    def not_a_law(vertex):
+        return 42
+''')
+
+
+@pytest.fixture
+def laws(tmp_path) -> Path:
+    path = tmp_path / 'laws.py'
+    path.write_text(LAWS)
+    return path
+
+
+def _ticks(log_dir: Path) -> dict[int, list[int]]:
+    return {int(p.stem[1:]): [int(x) for x in p.read_text().split()] for p in sorted(log_dir.glob('v*.ticks'))}
+
+
+def test_a_user_law_equal_to_the_papers_reproduces_the_default_run_and_runs_once_per_tick(laws, tmp_path):
+    log_dir = tmp_path / 'calls'
+    log_dir.mkdir()
+    over = {'duration': '2', 'disabled_vertices': '[2]'}
+    default = run_local(load('truss', over))
+    user = run_local(load('truss', {**over, 'controller': f'{laws}:odd',
+                                    'controller_args': json.dumps({'log_dir': str(log_dir)})}))
+    assert user.error is None
+    assert np.array_equal(np.array(user.recording.dtheta), np.array(default.recording.dtheta))
+    assert np.array_equal(np.array(user.recording.torques), np.array(default.recording.torques))
+    calls = _ticks(log_dir)
+    # The truss's end vertices are measured against the clamp bar, so every vertex has a hinge; vertex 2's
+    # motor is off and its law is never called.
+    hinged = [i for i, h in enumerate(user.has_hinge) if h and i != 2]
+    assert sorted(calls) == hinged and hinged
+    assert all(calls[i] == list(range(200)) for i in hinged), {i: len(c) for i, c in calls.items()}
+
+
+def test_the_motor_saturates_whatever_the_law_asks(laws):
+    user = run_local(load('truss', {'duration': '1', 'controller': f'{laws}:odd',
+                                    'controller_args': '{scale: 1000.0}'}))
+    tq = np.abs(np.array(user.recording.torques))
+    tau_max = load('truss').chain.tau_max
+    assert tq.max() == pytest.approx(tau_max) and (tq <= tau_max).all()
+
+
+def test_a_delay_changes_the_run_and_zero_delay_is_the_papers_law():
+    base = {'duration': '4'}
+    default = run_local(load('truss', base))
+    zero = run_local(load('truss', {**base, 'controller': DELAYED, 'controller_args': '{delay_ticks: 0}'}))
+    five = run_local(load('truss', {**base, 'controller': DELAYED, 'controller_args': '{delay_ticks: 5}'}))
+    assert np.array_equal(np.array(zero.recording.dtheta), np.array(default.recording.dtheta))
+    assert not np.allclose(np.array(five.recording.dtheta), np.array(default.recording.dtheta), atol=1e-3)
+    assert np.all(np.array(five.recording.torques)[:5] == 0.0)      # no angles 5 ticks old yet
+
+
+def test_a_failing_law_stops_the_local_run_and_keeps_its_ticks(laws):
+    res = run_local(load('truss', {'duration': '2', 'controller': f'{laws}:odd',
+                                   'controller_args': '{fail_vertex: 1, fail_tick: 30}'}))
+    assert res.summary['ticks'] == 30 and len(res.recording.t) == 30
+    assert 'raised at vertex 1, tick 30: ZeroDivisionError: the test asked for it' in res.error
+    res = run_local(load('truss', {'duration': '2', 'controller': f'{laws}:odd', 'controller_args': '{nan_tick: 7}'}))
+    assert res.summary['ticks'] == 7 and 'returned nan at vertex 0, tick 7: a torque must be a finite number' in res.error
+
+
+@pytest.mark.parametrize('spec, args, message', [
+    ('missing.py:odd', {}, 'no such file'),
+    ('LAWS:nothing', {}, "has no callable 'nothing'"),
+    ('LAWS:odd', {'no_such_arg': 1}, "unexpected keyword argument 'no_such_arg'"),
+    ('LAWS:not_a_law', {}, 'expected a callable law'),
+    ('no_such_package.mod:f', {}, 'cannot import no_such_package.mod'),
+    (DELAYED, {'delay_ticks': -1}, 'delay_ticks = -1 is not allowed'),
+])
+def test_a_controller_that_cannot_be_built_is_refused_before_the_run(laws, spec, args, message):
+    spec = spec.replace('LAWS', str(laws))
+    with pytest.raises(ControllerError, match=message):
+        check(spec, args, 4, 0.01)
+
+
+@pytest.mark.parametrize('over, message', [
+    ({'controller': 'laws.py'}, "'FILE.py:NAME' or 'package.module:NAME'"),
+    ({'controller': 'a b:c'}, 'neither a .py file nor a dotted module name'),
+    ({'controller_args': '{a: 1}'}, 'not allowed without a controller'),
+    ({'controller': DELAYED, 'controller_args': '{a: {b: 1}}'}, 'controller_args.a'),
+    ({'controller': DELAYED, 'controller_args': '[1, 2]'}, 'controller_args'),
+])
+def test_bad_controller_fields_are_refused_with_the_field(over, message):
+    with pytest.raises(ParameterError, match=message):
+        load('truss', over)
+
+
+def test_a_controller_file_is_found_beside_its_scenario_or_in_the_current_directory(laws, tmp_path, monkeypatch):
+    scn_file = tmp_path / 'mine.yaml'
+    scn_file.write_text('name: mine\nparameters: {n_vertices: 4, controller: laws.py:odd}\n')
+    elsewhere = tmp_path / 'elsewhere'
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert load(str(scn_file)).run['controller'] == f'{laws.resolve()}:odd'
+    assert load('truss', {'controller': '../laws.py:odd'}).run['controller'] == f'{laws.resolve()}:odd'
+    assert load('truss', {'controller': DELAYED}).run['controller'] == DELAYED
+
+
+def test_the_default_law_is_the_papers_odd_torque():
+    from sim_bridge.torque_law import odd_torque
+    law = vertex_law('', {}, VertexInfo(1, 4, 0.01))
+    assert law(3, 0.1, -0.2, 0.3, 0.006, 0.012, 0.001) == odd_torque(0.1, -0.2, 0.3, 0.006, 0.012, 0.001, True)
+
+
+def test_cli_refuses_a_missing_controller_in_one_line():
+    r = oddchain('run', 'truss', '--set', 'controller=missing.py:law', '--transport', 'local')
+    assert r.returncode == 1
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'controller' in lines[0] and 'no such file' in lines[0], r.stderr
+
+
+@pytest.mark.integration
+def test_lockstep_dds_with_a_stateful_controller_equals_the_local_run_and_calls_it_once_per_tick(laws, tmp_path):
+    """Every vertex process builds the controller; a tick_resend every millisecond (readings sent again,
+    the same torque answered again) must not call a law twice for one tick."""
+    from oddchain_nodes.dds_run import run_dds
+    log_dir = tmp_path / 'calls'
+    log_dir.mkdir()
+    over = {'duration': '3', 'controller': DELAYED, 'controller_args': '{delay_ticks: 3}'}
+    local = run_local(load('truss', over))
+    out = run_dds(load('truss', over), over, say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and out['ticks'] == 300, out.get('error')
+    diff = np.max(np.abs(np.load(out['trajectory_npz'])['dtheta'] - np.array(local.recording.dtheta)))
+    assert diff < LOCKSTEP_ANGLE_TOL, diff
+    assert_no_leftovers(out['pids'].values())
+
+    over = {'duration': '1', 'tick_resend': '0.001', 'controller': f'{laws}:odd',
+            'controller_args': json.dumps({'log_dir': str(log_dir)})}
+    out = run_dds(load('truss', over), over, say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and out['ticks'] == 100, out.get('error')
+    assert out['tick_resends'] > 0, 'no resend happened: the test would not test the once-per-tick rule'
+    calls = _ticks(log_dir)
+    assert sorted(calls) == [0, 1, 2, 3]
+    assert all(c == list(range(100)) for c in calls.values()), {i: len(c) for i, c in calls.items()}
+    assert_no_leftovers(out['pids'].values())
+
+
+@pytest.mark.integration
+def test_a_law_failing_in_a_vertex_process_stops_the_dds_run_and_says_why(laws):
+    from oddchain_nodes.dds_run import run_dds
+    over = {'duration': '5', 'controller': f'{laws}:odd', 'controller_args': '{fail_vertex: 2, fail_tick: 40}'}
+    out = run_dds(load('truss', over), over, say=lambda s: None)
+    assert out['launcher_exit_code'] == 3 and out['failed_node'] == '/chain/v02', out
+    assert 'raised at vertex 2, tick 40: ZeroDivisionError: the test asked for it' in out['error'], out['error']
+    assert out['ticks'] <= 41
+    assert_no_leftovers(out['pids'].values())
+
+
+def test_a_recording_keeps_the_controller_and_its_source(laws, tmp_path):
+    from oddchain_nodes.core.mcap_io import read_recording
+    from oddchain_nodes.dds_run import run_metadata
+    from oddchain_nodes.local_record import record_local
+    over = {'duration': '0.5', 'controller': f'{laws}:odd', 'controller_args': '{scale: 0.5}'}
+    scn = load('truss', over)
+    path = tmp_path / 'run.mcap'
+    record_local(path, scn, run_local(scn), run_metadata(scn, over, 'lockstep'))
+    meta = read_recording(path).run_metadata()
+    assert meta['parameters']['controller'] == f'{laws.resolve()}:odd'
+    assert meta['parameters']['controller_args'] == {'scale': 0.5}
+    assert meta['controller_source'] == LAWS
