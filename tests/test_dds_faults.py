@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import textwrap
 import threading
 import time
 
@@ -268,3 +269,55 @@ def test_a_run_stopped_by_a_signal_raises_interrupted_so_that_a_benchmark_stops_
     assert exc.value.signal_name == 'SIGINT' and time.monotonic() - t0 < 60
     assert len(pids) == 5
     assert_no_leftovers(pids.values())
+
+
+def test_a_run_stopped_during_start_up_leaves_no_traceback_in_the_node_logs(tmp_path):
+    """Stopped while its nodes import (0.3 s after they start): the launcher sends SIGTERM first during
+    start-up, which ends an importing process quietly. With SIGINT every node's log ended in a
+    KeyboardInterrupt traceback."""
+    from oddchain_nodes.launcher import Interrupted
+    timer = []
+
+    def on_start(launcher):
+        pids.update(launcher.pids())
+        timer.append(threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)))
+        timer[0].start()
+    ov = {'duration': '600'}
+    pids = {}
+    try:
+        with pytest.raises(Interrupted):
+            run_dds(load('truss', ov), ov, say=lambda s: None, work_dir=tmp_path / 'run', on_start=on_start)
+    finally:
+        for t in timer:
+            t.cancel()
+    logs = sorted((tmp_path / 'run' / 'logs').glob('*.log'))
+    assert len(logs) == 5
+    tracebacks = {p.name: p.read_text().strip().splitlines()[-1] for p in logs if 'Traceback' in p.read_text()}
+    assert not tracebacks, tracebacks
+    assert_no_leftovers(pids.values())
+
+
+def test_a_node_whose_context_a_signal_shut_down_ends_quietly():
+    """A signal can shut rclpy's context down while a node is still being built: creating its next
+    publisher raises RCLError ("context is invalid"). That is the signal's consequence: one line, exit 0,
+    no traceback. The same error with the context up is a fault and keeps its traceback."""
+    import subprocess
+    code = textwrap.dedent("""
+        import sys
+        import rclpy
+        from std_msgs.msg import Empty
+        from oddchain_nodes.node_main import run_node
+
+        def factory():
+            node = rclpy.create_node('builds')
+            if sys.argv[1] == 'signal':
+                rclpy.shutdown()                      # what rclpy's SIGTERM handler does
+                node.create_publisher(Empty, 'x', 1)
+            raise RuntimeError('a real fault')
+        run_node(factory)
+    """)
+    quiet = subprocess.run([sys.executable, '-c', code, 'signal'], capture_output=True, text=True, timeout=60)
+    assert quiet.returncode == 0 and 'Traceback' not in quiet.stderr, quiet.stderr
+    assert 'stopped (context shut down by a signal)' in quiet.stderr
+    fault = subprocess.run([sys.executable, '-c', code, 'fault'], capture_output=True, text=True, timeout=60)
+    assert fault.returncode == 1 and 'RuntimeError: a real fault' in fault.stderr, fault.stderr

@@ -141,8 +141,12 @@ class Launcher:
                     pass
 
     def stop(self, grace: float = 1.0) -> None:
-        """SIGINT everyone, then SIGTERM, then SIGKILL; reap every process."""
-        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 1.0), (signal.SIGKILL, 1.0)):
+        """SIGINT everyone, then SIGTERM, then SIGKILL; reap every process. Stopped during start-up
+        (before every node was on the graph), SIGTERM first: a process still importing ends quietly
+        with it (Python's default action; a SIGINT there wrote a KeyboardInterrupt traceback into each
+        node's log), and one that has started rclpy takes it as it takes SIGINT."""
+        first = signal.SIGINT if self.ready_time is not None else signal.SIGTERM
+        for sig, wait in ((first, grace), (signal.SIGTERM, 1.0), (signal.SIGKILL, 1.0)):
             self._signal_all(sig)
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline and any(pr.popen.poll() is None for pr in self.procs.values()):

@@ -2,7 +2,8 @@
 small ROS helpers the nodes share (waiting for matched subscribers, real-time scheduling).
 
 A node whose parameters are refused at construction (a ValueError naming the parameter) prints that
-one line on stderr and exits with status 2. A vertex whose controller fails during the run
+one line on stderr and exits with status 2. An error raised because a signal shut the context down
+(while the node was being built, say) ends it quietly too, with one line. A vertex whose controller fails during the run
 (``sim_bridge.controller.ControllerError``) prints that one line and exits with status 3. Ctrl-C / SIGTERM (rclpy's handlers) end the run
 quietly; ``on_exit`` runs before the node is destroyed (e.g. the tracker writes its stats), also
 after an interrupt.
@@ -94,6 +95,12 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
     except ControllerError as exc:                   # a user's control law failed: say so, no traceback
         print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)
         sys.exit(3)
+    except Exception:
+        if rclpy.ok():
+            raise
+        # A signal shut the context down while the node was being built or was publishing (the
+        # launcher stopped a start-up): "context is invalid" is its consequence, not a fault.
+        print(f'{Path(sys.argv[0]).stem}: stopped (context shut down by a signal)', file=sys.stderr, flush=True)
     finally:
         if node is not None:
             if on_exit is not None:
