@@ -71,11 +71,12 @@ def test_the_engines_follower_truss_rests_at_a_stable_rest_point(force, stiffer)
     assert min(np.abs(s - rel).max() for s in b.stable) < TOL_ENGINE_REST
 
 
-def _engine_flat_modes(strain: float, force: float) -> tuple[np.ndarray, object]:
+def _engine_flat_modes(strain: float, force: float, **ends: str) -> tuple[np.ndarray, object]:
     """Eigenvalues [1/s] of the engine's follower truss about its flat equilibrium, transverse modes:
     the equilibrium by a root solve of the x components (the y ones vanish on the line), the Jacobian
-    by central differences of the engine's right-hand side (numpy backend)."""
-    scn = load('follower', {'strain': str(strain), 'follower_force': str(force), 'initial_kick': '0'})
+    by central differences of the engine's right-hand side (numpy backend). ``ends``: other
+    ``left_end``/``right_end`` than the scenario's pins."""
+    scn = load('follower', {'strain': str(strain), 'follower_force': str(force), 'initial_kick': '0', **ends})
     eng = ChainEngine(scn.chain, backend='numpy')
     X = eng.positions()
     n = scn.chain.n_vertices
@@ -126,3 +127,19 @@ def test_the_flat_truss_buckles_at_the_euler_strain_of_its_arms():
         above = np.linalg.eigvals(flat_jacobian(1.01 * e_crit, 0.0, kt)).real
         assert np.sum(above > 0) == np.sum(below > 0) + 1
     assert np.sort(_engine_flat_modes(0.9 / kt, 0.0)[0].real)[-1] < 0 < np.sort(_engine_flat_modes(1.1 / kt, 0.0)[0].real)[-1]
+
+
+def test_with_a_free_end_the_follower_chain_flutters_through_a_hopf_apart_from_its_exceptional_point():
+    """One end clamped, the other free (not the SI's pinned truss; strain 0). The two transverse modes
+    merge into a complex pair at ~0.31 N (an exceptional point, both still decaying), and the pair
+    turns unstable at ~1.08 N (a Hopf, 2.85 Hz): flutter, as in Beck's column, with the exceptional
+    point and the instability apart. At a critical exceptional point they would coincide."""
+    free = {'left_end': 'clamped', 'right_end': 'free'}
+    real, _ = _engine_flat_modes(0.0, 0.25, **free)
+    assert np.abs(real.imag).max() == 0 and real.real.max() < 0, real
+    for force, growing in ((0.4, False), (1.0, False), (1.2, True)):
+        w, _ = _engine_flat_modes(0.0, force, **free)
+        lead = w[np.argmax(w.real)]
+        assert abs(lead.imag) > 1.0 and (lead.real > 0) == growing, (force, w)
+    w, _ = _engine_flat_modes(0.0, 1.1, **free)
+    assert abs(w[np.argmax(w.real)].imag) / (2 * np.pi) == pytest.approx(2.85, abs=0.05)

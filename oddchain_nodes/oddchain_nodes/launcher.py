@@ -76,6 +76,14 @@ def signal_exit_code(name: str) -> int:
     return 128 + signal.Signals[name].value
 
 
+def worker_signals() -> None:
+    """Pool workers (the sweep's and the report's) leave Ctrl-C to the command, which terminates them
+    with SIGTERM; that must end a worker at once, not run the handler it inherited from ``cli.main``.
+    So no worker prints a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 class LaunchError(RuntimeError):
     def __init__(self, message: str, node: str = '', code: int = 1):
         super().__init__(message)

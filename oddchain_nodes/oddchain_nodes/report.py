@@ -104,7 +104,7 @@ _POOL: Optional[multiprocessing.pool.Pool] = None
 def worker_pool(jobs: int) -> Iterator[None]:
     """Run the batches of :func:`_map` in ``jobs`` worker processes (1: in this process)."""
     global _POOL
-    from .sweep import worker_signals
+    from .launcher import worker_signals
     if jobs < 1:
         from sim_bridge.physics import ParameterError
         raise ParameterError(f'--jobs = {jobs} is not allowed: >= 1')

@@ -22,13 +22,14 @@ import csv
 import json
 import math
 import multiprocessing
-import signal
 import sys
 import time
 from pathlib import Path
 from typing import Optional
 
 from sim_bridge.physics import ParameterError
+
+from .launcher import worker_signals
 
 
 def parse_values(values: Optional[str], rng: Optional[list[float]]) -> list[float]:
@@ -70,14 +71,6 @@ def _point(args: tuple) -> tuple[float, dict]:
     """A pool worker's job: (value, summary) of one point."""
     value, scenario, overrides, transport = args
     return value, _run_point(scenario, overrides, transport)
-
-
-def worker_signals() -> None:
-    """Pool workers (the sweep's and the report's) leave Ctrl-C to the command, which terminates them
-    with SIGTERM; that must end a worker at once, not run the handler it inherited from ``cli.main``.
-    So no worker prints a traceback."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _key(v: float) -> str:
