@@ -197,3 +197,16 @@ def test_a_recording_keeps_the_controller_and_its_source(laws, tmp_path):
     assert meta['parameters']['controller'] == f'{laws.resolve()}:odd'
     assert meta['parameters']['controller_args'] == {'scale': 0.5}
     assert meta['controller_source'] == LAWS
+
+
+def test_one_controller_argument_can_be_set_and_swept(tmp_path):
+    from oddchain_nodes.sweep import sweep
+    scn = load('truss', {'controller': DELAYED, 'controller_args': '{delay_ticks: 5, other: 1}',
+                         'controller_args.delay_ticks': '2'})
+    assert scn.run['controller_args'] == {'delay_ticks': 2, 'other': 1}
+    rows = sweep('truss', 'controller_args.delay_ticks', [0.0, 10.0], tmp_path / 'sweep',
+                 {'controller': DELAYED, 'duration': '4'})
+    freq = [r['summary']['snap_frequency_hz'] for r in rows]
+    default = run_local(load('truss', {'duration': '4'})).summary['snap_frequency_hz']
+    assert freq[0] == default and 0 < freq[1] < freq[0], freq      # a 100 ms delay slows the snapping
+    assert 'controller_args.delay_ticks' in (tmp_path / 'sweep' / 'table.csv').read_text().splitlines()[0]

@@ -15,7 +15,8 @@ A scenario file looks like::
       - {t: 10.0, set: {ko: 8.0e-3}}
     analysis: truss        # which observables the run reports
 
-``--set key=value`` overrides any parameter (SI units). An unknown key, a value of the wrong type
+``--set key=value`` overrides any parameter (SI units), ``--set controller_args.NAME=VALUE`` one
+argument of the scenario's controller (which a sweep can sweep). An unknown key, a value of the wrong type
 or one out of range is refused with the field, the value and the reason.
 """
 from __future__ import annotations
@@ -62,6 +63,8 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
 }
 
 _CHAIN_FIELDS = {f.name: f for f in dataclasses.fields(ChainParams)}
+#: ``controller_args.NAME=VALUE`` (--set, or a sweep's --param) sets one argument of the controller.
+ARG_PREFIX = 'controller_args.'
 SCHEDULE_ACTIONS = ('kick', 'set')
 #: Analyses a scenario may name in its ``analysis`` field (core/local_run.observables).
 ANALYSES = ('generic', 'truss', 'wave', 'locomotion', 'kick_recovery', 'response_time', 'digger')
@@ -288,6 +291,11 @@ def load(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario
     params.update(overrides or {})
     if (overrides or {}).get('controller'):
         params['controller'] = _resolve_controller(str(overrides['controller']), Path.cwd())
+    for key in [k for k in params if k.startswith(ARG_PREFIX)]:     # one controller argument (a sweep's --param)
+        args = _coerce('controller_args', params.get('controller_args') or {}, dict)
+        value = params.pop(key)
+        args[key[len(ARG_PREFIX):]] = yaml.safe_load(value) if isinstance(value, str) else value
+        params['controller_args'] = args
     return build(str(raw.get('name', path.stem)), str(raw.get('description', '')), params,
                  raw.get('schedule') or [], str(path))
 
