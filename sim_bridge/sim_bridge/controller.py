@@ -12,9 +12,12 @@ How the pieces fit:
 * ``NAME`` is called once per vertex with a :class:`VertexInfo` and the ``controller_args`` as
   keyword arguments, and returns the vertex's law: a callable taking a :class:`ControlInput` and
   returning the motor torque [N m]. A class with ``__init__(self, vertex, **args)`` and
-  ``__call__(self, inp)`` does; so does a function returning a closure. The law may keep state
-  (filters, delays): it is called exactly once per control tick in lockstep (a tick the bridge sends
-  again gets the same torque again, without a call) and once per reading in realtime.
+  ``__call__(self, inp)`` does; so does a function returning a closure.
+* The law may keep state (filters, delays): it is called exactly once per control tick in lockstep
+  (a tick the bridge sends again gets the same torque again, without a call) and once per reading
+  in realtime. State belongs in the law, not in module globals: a local run builds every vertex's
+  law in one process (a FILE.py is executed once per vertex, a package.module imported once), where
+  a DDS run has one process per vertex.
 * What a vertex knows is what the robot's vertex knows: its own hinge angle deviation, its two
   neighbours' (0.0 for a missing neighbour or one without a hinge, the paper's end rule), the tick
   and the live values of ``ko``, ``tau_max`` and ``digital_stiffness`` (a sweep or a scheduled
