@@ -21,3 +21,11 @@ def test_fifo_probe_restores_normal_scheduling():
     assert w['priority'] in (0, FIFO_PRIORITY)          # 0 where FIFO is refused (no CAP_SYS_NICE)
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
     assert os.sched_getparam(0).sched_priority == 0
+
+
+def test_bench_physics_times_the_user_controller_beside_the_papers_law():
+    from oddchain_nodes.bench import BENCH_CONTROLLER, _controller_cost
+    c = _controller_cost(True, [{'n_vertices': 22, 'ticks_per_s': 1000.0}])
+    assert c['controller'] == BENCH_CONTROLLER and c['n_vertices'] == 22
+    assert c['paper_law_us_per_tick'] > 0 and c['user_law_us_per_tick'] > 0 and c['engine_us_per_tick'] == 1000.0
+    assert c['ratio'] == c['user_law_us_per_tick'] / c['paper_law_us_per_tick']

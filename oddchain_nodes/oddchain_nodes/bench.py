@@ -98,8 +98,35 @@ def bench_physics(quick: bool) -> dict:
                      'max_angle_diff_rad': diff, 'steps_per_tick': eng.stats.steps / ticks_ours,
                      'rtol': p.rtol})
     return {'bench': 'physics', 'scenario': BENCH_SCENARIO, 'rows': rows, 'backend': backend,
-            'kernel_load_s': load_s,
+            'kernel_load_s': load_s, 'controller': _controller_cost(quick, rows),
             'targets': {'speedup_vs_radau_at_12': 20.0, 'ticks_per_s_at_22': 1000.0}}
+
+
+#: The user controller whose cost ``bench physics`` sets beside the paper's law called directly.
+BENCH_CONTROLLER = 'oddchain_nodes.controllers.delayed_odd:DelayedOdd'
+
+
+def _controller_cost(quick: bool, rows: list[dict]) -> dict:
+    """What a user controller costs per tick at N = 22 (a local run calls every vertex's law; a vertex
+    process calls its own once), beside the paper's law called directly and the engine's own tick."""
+    from sim_bridge.controller import VertexInfo, vertex_law
+    from sim_bridge.torque_law import chain_torques
+    n, calls = 22, 500 if quick else 5000
+    p = _chain(n, 0.01).chain
+    rng = np.random.default_rng(0)
+    angles = [list(rng.normal(0.0, 0.2, n)) for _ in range(64)]
+    hinge = [True] * n
+    laws = [vertex_law(BENCH_CONTROLLER, {'delay_ticks': 5}, VertexInfo(i, n, p.control_period)) for i in range(n)]
+    out = {'controller': BENCH_CONTROLLER, 'n_vertices': n}
+    for name, kw in (('paper_law', {}), ('user_law', {'laws': laws})):
+        t0 = time.perf_counter()
+        for k in range(calls):
+            chain_torques(angles[k % 64], hinge, p.ko, p.tau_max, tick=k, **kw)
+        out[f'{name}_us_per_tick'] = (time.perf_counter() - t0) / calls * 1e6
+    out['ratio'] = out['user_law_us_per_tick'] / out['paper_law_us_per_tick']
+    engine = next(r for r in rows if r['n_vertices'] == n)
+    out['engine_us_per_tick'] = 1e6 / engine['ticks_per_s']
+    return out
 
 
 #: Lockstep runs at these N, naive (an executor in every process) beside ours (own wait sets).
@@ -592,6 +619,10 @@ def _print(res: dict) -> None:
                   f'{r["max_angle_diff_rad"]:>17.2e} {r["steps_per_tick"]:>10.1f}')
         print(f'engine backend {res["backend"]} (compiled kernels loaded in {res["kernel_load_s"]:.2f} s, '
               f'before timing)')
+        c = res['controller']
+        print(f'torques of N = {c["n_vertices"]} per tick: paper law {c["paper_law_us_per_tick"]:.1f} us, user '
+              f'controller ({c["controller"].rpartition(".")[2]}) {c["user_law_us_per_tick"]:.1f} us '
+              f'({c["ratio"]:.1f}x), beside the engine\'s tick {c["engine_us_per_tick"]:.0f} us')
         rows = {r['n_vertices']: r for r in res['rows']}
         ok12 = rows[12]['speedup_vs_radau'] >= 20
         ok22 = rows[22]['ticks_per_s'] >= 1000

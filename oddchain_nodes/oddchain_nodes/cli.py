@@ -176,7 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep',
                      help='lockstep: deterministic, as fast as DDS allows; realtime: wall clock (DDS only)')
     run.add_argument('--set', action='append', metavar='KEY=VALUE',
-                     help='override a scenario parameter, SI units (repeatable), e.g. --set ko=6e-3')
+                     help='override a scenario parameter, SI units (repeatable), e.g. --set ko=6e-3; '
+                          '--set controller=FILE.py:NAME runs your own control law in every vertex '
+                          '(README, Controllers), --set controller_args.NAME=VALUE one of its arguments')
     run.add_argument('--duration', type=float, help='simulated time [s] (same as --set duration=...)')
     run.add_argument('--json', action='store_true', help='print one JSON object with the results')
     run.add_argument('--record', metavar='PATH.mcap',
