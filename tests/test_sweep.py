@@ -31,6 +31,28 @@ def test_sweep_table_and_resume(tmp_path):
     assert [row['snapping'] for row in table] == [False, False, True, True]    # ko_c/B ~ 0.23, B = 20 mN m/rad
     with open(out / 'table.csv') as fh:
         assert len(list(csv.DictReader(fh))) == 4
+    assert _is_png(out / 'sweep.png')
+    again = oddchain('sweep', 'truss', '--param', 'ko', '--range', '0.003', '0.0075', '0.0015', '--duration', '6',
+                     '--out', str(out))                # every point done: the table and figure again
+    assert again.returncode == 0 and f'figure {out / "sweep.png"}' in again.stdout, again.stdout
+
+
+def _is_png(path) -> bool:
+    return path.is_file() and path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_the_figure_draws_the_observables_that_change(tmp_path):
+    from oddchain_nodes.sweep import MAX_PANELS, figure_columns, write_rows
+    rows = [{'ko': k, 'snapping': k > 1, 'snap_frequency_hz': 0.5 * k, 'ko_over_b': 0.3, 'wall_time_s': 0.1 * k,
+             'snap_frequency_source': 'FFT', 'error': None if k else 'x'} for k in (0, 1, 2)]
+    # snapping (a bool that changes) and the frequency; not the constant, the bookkeeping, the string.
+    assert figure_columns(rows, 'ko') == ['snapping', 'snap_frequency_hz']
+    write_rows(rows, tmp_path, 'ko')
+    assert _is_png(tmp_path / 'sweep.png')
+    write_rows([{**r, 'snapping': False, 'snap_frequency_hz': 0.0} for r in rows], tmp_path, 'ko')
+    assert not (tmp_path / 'sweep.png').exists()          # nothing changes: no figure, and no stale one
+    many = [{'ko': k, **{f'c{i}': k * i for i in range(1, 20)}} for k in (0, 1)]
+    assert figure_columns(many, 'ko') == [f'c{i}' for i in range(1, MAX_PANELS + 1)]
 
 
 def test_sweep_bad_input_is_one_line(tmp_path):
@@ -58,6 +80,7 @@ def test_protocol_steps_ko_within_one_run_per_branch_and_resumes(tmp_path):
                    ('down', 0.0, False), ('down', -0.003, False), ('down', -0.006, True)]
     assert [x['t_start_s'] for x in rows] == [0.0, 10.0, 20.0] * 2
     assert len((out / 'protocol.jsonl').read_text().splitlines()) == 2
+    assert _is_png(out / 'sweep.png')                 # one line per branch
     again = oddchain(*args)                           # both branches done: nothing reruns
     assert again.returncode == 0 and json.loads(again.stdout) == rows
     assert len((out / 'protocol.jsonl').read_text().splitlines()) == 2

@@ -146,11 +146,12 @@ def write_table(rows: list[dict], param: str, out_dir: Path) -> None:
     for r in sorted(rows, key=lambda r: r['value']):
         s = r['summary']
         flat.append({param: r['value'], **{k: v for k, v in s.items() if k not in ('scenario', 'transport', 'clock')}})
-    write_rows(flat, out_dir)
+    write_rows(flat, out_dir, param)
 
 
-def write_rows(rows: list[dict], out_dir: Path) -> None:
-    """OUT/table.csv (the scalar columns, in order of first appearance) and OUT/table.json."""
+def write_rows(rows: list[dict], out_dir: Path, param: str = '') -> None:
+    """OUT/table.csv (the scalar columns, in order of first appearance), OUT/table.json and, with the
+    swept ``param``, the figure OUT/sweep.png (:func:`plot_rows`)."""
     flat = [{k: v for k, v in r.items() if isinstance(v, (int, float, bool, str))} for r in rows]
     keys: list[str] = []
     for row in flat:
@@ -160,6 +161,70 @@ def write_rows(rows: list[dict], out_dir: Path) -> None:
         w.writeheader()
         w.writerows(flat)
     (out_dir / 'table.json').write_text(json.dumps(flat, indent=1))
+    if param:
+        (out_dir / FIGURE).unlink(missing_ok=True)          # an earlier run's
+        plot_rows(flat, param, out_dir / FIGURE)
+
+
+#: The sweep's figure, beside its table.
+FIGURE = 'sweep.png'
+#: Columns that say how a run went rather than what it found: not drawn.
+BOOKKEEPING = frozenset({
+    'sim_time_s', 'wall_time_s', 'ticks', 'n_vertices', 'kicks', 'integrator_steps', 'processes', 't_start_s',
+    'tick_timeouts', 'tick_resends', 'watchdog_events', 'parameter_pushes', 'parameter_push_failures',
+    'bridge_cpu_s', 'rt_priority', 'launcher_exit_code', 'overruns', 'torques_delivered_fraction'})
+MAX_PANELS = 12
+
+
+def _number(v) -> Optional[float]:
+    return float(v) if isinstance(v, (int, float)) and (isinstance(v, bool) or math.isfinite(v)) else None
+
+
+def figure_columns(rows: list[dict], param: str) -> list[str]:
+    """The columns the sweep's figure draws: numeric (or boolean) observables that take more than one
+    value over the sweep, in table order, at most MAX_PANELS; not the swept parameter, the protocol's
+    branch or the run's bookkeeping."""
+    cols: list[str] = []
+    for row in rows:
+        cols += [k for k in row if k not in cols and k not in (param, 'branch') and k not in BOOKKEEPING]
+    return [k for k in cols if all(isinstance(r.get(k), (int, float)) or r.get(k) is None for r in rows)
+            and len({_number(r.get(k)) for r in rows} - {None}) > 1][:MAX_PANELS]
+
+
+def plot_rows(rows: list[dict], param: str, path: Path) -> Optional[Path]:
+    """Each column of :func:`figure_columns` against the swept parameter, one panel each (booleans drawn
+    as no/yes), one line per protocol branch. Returns the figure's path, or None when no observable
+    changes over the sweep."""
+    cols = figure_columns(rows, param)
+    if not cols:
+        return None
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    ncol = min(3, len(cols))
+    nrow = math.ceil(len(cols) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 2.8 * nrow), squeeze=False)
+    branches = sorted({r.get('branch', '') for r in rows})
+    for ax, col in zip(axes.flat, cols):
+        for b in branches:
+            pts = sorted((r[param], _number(r.get(col))) for r in rows if r.get('branch', '') == b
+                         and _number(r.get(col)) is not None)
+            if pts:
+                ax.plot(*zip(*pts), 'o-', ms=3, label=b or None)
+        if all(isinstance(r.get(col), bool) for r in rows if r.get(col) is not None):
+            ax.set_yticks([0, 1], ['no', 'yes'])
+        ax.set_title(col, fontsize=9)
+        ax.set_xlabel(param, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        if branches != ['']:
+            ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(cols):]:
+        ax.axis('off')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def main_args(args) -> int:
@@ -207,7 +272,9 @@ def main_args(args) -> int:
     if args.json:
         print(json.dumps(json.loads((out / 'table.json').read_text()), indent=1))
     else:
-        print(f'{len(rows)} points -> {out / "table.csv"}, {out / "table.json"} (per-point runs: {out / "points.jsonl"})')
+        fig = out / FIGURE
+        print(f'{len(rows)} points -> {out / "table.csv"}, {out / "table.json"}'
+              + (f', figure {fig}' if fig.is_file() else '') + f' (per-point runs: {out / "points.jsonl"})')
     return 0
 
 
@@ -264,5 +331,5 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
         rows += branch_rows
         if progress:
             progress(i + 1, len(branches))
-    write_rows(rows, out_dir)
+    write_rows(rows, out_dir, param)
     return rows
