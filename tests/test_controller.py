@@ -210,3 +210,16 @@ def test_one_controller_argument_can_be_set_and_swept(tmp_path):
     default = run_local(load('truss', {'duration': '4'})).summary['snap_frequency_hz']
     assert freq[0] == default and 0 < freq[1] < freq[0], freq      # a 100 ms delay slows the snapping
     assert 'controller_args.delay_ticks' in (tmp_path / 'sweep' / 'table.csv').read_text().splitlines()[0]
+
+
+def test_controller_arguments_read_numbers_as_yaml_1_2_does(tmp_path):
+    """PyYAML reads 3e-4 as the string '3e-4' (YAML 1.1 wants 3.0e-4): a controller got a string and
+    failed at tick 0 ("can't multiply sequence by non-int of type 'float'")."""
+    assert load('truss', {'controller': DELAYED, 'controller_args.gain': '3e-4'}).run['controller_args'] == {'gain': 3e-4}
+    assert load('truss', {'controller': DELAYED, 'controller_args': '{gain: 3e-4, xs: [1e-3, 2]}'}).run[
+        'controller_args'] == {'gain': 3e-4, 'xs': [1e-3, 2]}
+    scn_file = tmp_path / 'mine.yaml'
+    scn_file.write_text(f'parameters: {{n_vertices: 4, ko: 6e-3, controller: "{DELAYED}", '
+                        'controller_args: {gain: 3e-4}}\n')
+    scn = load(str(scn_file))
+    assert scn.run['controller_args'] == {'gain': 3e-4} and scn.chain.ko == 6e-3

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,6 +62,20 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
     'controller_args': (dict, {}, 'keyword arguments for the controller (a mapping of names to numbers, '
                         'strings, booleans or lists)'),
 }
+
+class _Loader(yaml.SafeLoader):
+    """YAML that reads numbers as YAML 1.2 does: ``3e-4`` is a float (PyYAML's YAML 1.1 wants ``3.0e-4``
+    and gives the string '3e-4', which a controller argument would receive as it is)."""
+
+
+_Loader.add_implicit_resolver('tag:yaml.org,2002:float', re.compile(
+    r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$'), list('-+0123456789.'))
+
+
+def read_yaml(text: str) -> Any:
+    """A scenario file or a --set value, as :class:`_Loader` reads it."""
+    return yaml.load(text, Loader=_Loader)
+
 
 _CHAIN_FIELDS = {f.name: f for f in dataclasses.fields(ChainParams)}
 #: ``controller_args.NAME=VALUE`` (--set, or a sweep's --param) sets one argument of the controller.
@@ -106,7 +121,7 @@ def _coerce(key: str, value: Any, kind: type) -> Any:
     """Convert a YAML or --set value to the field's type, or say why not."""
     if isinstance(value, str) and kind is not str:
         try:
-            value = yaml.safe_load(value)
+            value = read_yaml(value)
         except yaml.YAMLError:
             raise ParameterError(f'{key} = {value!r} is not allowed: cannot be parsed')
     try:
@@ -180,7 +195,7 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
         kind = _field_kind(k)
         if kind is object:
             if isinstance(v, str):
-                v = yaml.safe_load(v)
+                v = read_yaml(v)
             chain_kw[k] = [float(x) for x in v] if isinstance(v, (list, tuple)) else _coerce(k, v, float)
         else:
             chain_kw[k] = _coerce(k, v, kind)
@@ -275,7 +290,7 @@ def load(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario
         raise ParameterError(f'scenario = {name_or_path!r} is not allowed: no such scenario file '
                              f'(shipped: {", ".join(list_scenarios())})')
     try:
-        raw = yaml.safe_load(path.read_text()) or {}
+        raw = read_yaml(path.read_text()) or {}
     except yaml.YAMLError as exc:
         raise ParameterError(f'scenario file {path} is not valid YAML: {exc}'.splitlines()[0])
     if not isinstance(raw, dict):
@@ -294,7 +309,7 @@ def load(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario
     for key in [k for k in params if k.startswith(ARG_PREFIX)]:     # one controller argument (a sweep's --param)
         args = _coerce('controller_args', params.get('controller_args') or {}, dict)
         value = params.pop(key)
-        args[key[len(ARG_PREFIX):]] = yaml.safe_load(value) if isinstance(value, str) else value
+        args[key[len(ARG_PREFIX):]] = read_yaml(value) if isinstance(value, str) else value
         params['controller_args'] = args
     return build(str(raw.get('name', path.stem)), str(raw.get('description', '')), params,
                  raw.get('schedule') or [], str(path))
