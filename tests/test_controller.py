@@ -223,3 +223,10 @@ def test_controller_arguments_read_numbers_as_yaml_1_2_does(tmp_path):
                         'controller_args: {gain: 3e-4}}\n')
     scn = load(str(scn_file))
     assert scn.run['controller_args'] == {'gain': 3e-4} and scn.chain.ko == 6e-3
+
+
+def test_stability_refuses_a_controller_before_it_settles_anything():
+    r = oddchain('stability', 'walker', '--set', f'controller={DELAYED}')
+    assert r.returncode == 1 and r.stderr.strip().splitlines() == [
+        f"oddchain stability: controller = '{DELAYED}' is not allowed here: the rigid-arm model linearises the "
+        "paper's odd torque law, not a user's controller"], r.stderr

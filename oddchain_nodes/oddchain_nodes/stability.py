@@ -31,9 +31,7 @@ def settle_and_scan(scn: Scenario, from_ko: float, ko_grid: Sequence[float] = ()
     seconds, followed through the ko of ``ko_grid`` above and below ``from_ko`` (rows in increasing ko,
     the start included)."""
     from sim_bridge.physics.standing import stability_scan
-    if scn.run['controller']:
-        raise ParameterError(f"controller = {scn.run['controller']!r} is not allowed here: the rigid-arm model "
-                             "linearises the paper's odd torque law, not a user's controller")
+    _refuse_controller(scn)
     chain = scn.chain.replace(ko=float(from_ko))
     run = run_local(dataclasses.replace(scn, chain=chain, run=dict(scn.run, duration=float(settle)), schedule=[]))
     if run.error:
@@ -71,11 +69,18 @@ def _row(r) -> dict:
             'dtheta_rad': [float(x) for x in r.dtheta]}
 
 
+def _refuse_controller(scn: Scenario) -> None:
+    if scn.run['controller']:
+        raise ParameterError(f"controller = {scn.run['controller']!r} is not allowed here: the rigid-arm model "
+                             "linearises the paper's odd torque law, not a user's controller")
+
+
 def main_args(args) -> int:
     from sim_bridge.physics.standing import StandingChain, onset
     overrides = parse_set(args.set or [])
     scn = load(args.scenario, overrides)
     StandingChain(scn.chain)                      # refuses a setup outside the model, by field
+    _refuse_controller(scn)
     from_ko = scn.chain.ko if args.from_ko is None else float(args.from_ko)
     if not math.isfinite(from_ko):
         raise ParameterError(f'--from-ko = {from_ko!r} is not allowed: must be finite [N m/rad]')
