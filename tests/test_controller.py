@@ -230,3 +230,11 @@ def test_stability_refuses_a_controller_before_it_settles_anything():
     assert r.returncode == 1 and r.stderr.strip().splitlines() == [
         f"oddchain stability: controller = '{DELAYED}' is not allowed here: the rigid-arm model linearises the "
         "paper's odd torque law, not a user's controller"], r.stderr
+
+
+@pytest.mark.parametrize('delay', [0, 3, 5])
+def test_the_papers_response_time_test_measures_a_controllers_delay(delay):
+    """The 2-unit impulse test (scenario response-time) sees a sense-to-actuate delay of ``delay`` ticks
+    as exactly that much more response time (lockstep: the paper's law answers within its tick)."""
+    s = run_local(load('response-time', {'controller': DELAYED, 'controller_args.delay_ticks': str(delay)})).summary
+    assert s['response_time_s'] == pytest.approx(delay * 0.01, abs=1e-9), s
