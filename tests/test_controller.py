@@ -173,6 +173,18 @@ def test_lockstep_dds_with_a_stateful_controller_equals_the_local_run_and_calls_
     assert all(c == list(range(100)) for c in calls.values()), {i: len(c) for i, c in calls.items()}
     assert_no_leftovers(out['pids'].values())
 
+    # Realtime: once per reading received (best effort: a reading may be lost, none handled twice).
+    rt_dir = tmp_path / 'realtime'
+    rt_dir.mkdir()
+    over = {'duration': '1', 'controller': f'{laws}:odd', 'controller_args': json.dumps({'log_dir': str(rt_dir)})}
+    out = run_dds(load('truss', over), over, clock='realtime', say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and out['ticks'] == 100, out.get('error')
+    calls = _ticks(rt_dir)
+    assert sorted(calls) == [0, 1, 2, 3]
+    for c in calls.values():
+        assert c == sorted(set(c)) and len(c) >= 50 and c[-1] <= 99, c     # none twice; most of them
+    assert_no_leftovers(out['pids'].values())
+
 
 @pytest.mark.integration
 def test_a_law_failing_in_a_vertex_process_stops_the_dds_run_and_says_why(laws):
