@@ -61,3 +61,17 @@ def test_robust_growth_counts_a_build_up_not_a_late_spike():
     assert abs(robust_growth(flat)) < 2.0
     assert robust_growth(spiky) < 10.0                   # the quartile medians would read ~40 ms
     assert robust_growth([1.0, 2.0]) == 0.0
+
+
+def test_saturated_fraction_counts_the_motor_ticks_at_tau_max_in_the_analysis_window():
+    from oddchain_nodes.core.analysis import generic_observables
+    tr = _sliding_chain(v=0.0, amp=0.0, freq=0.1, duration=10.0)
+    w = tr.window()
+    n = len(tr.t) - w.start
+    tr.torques[:, 0] = 0.012                       # at the saturation all the time (also before the window)
+    tr.torques[w.start:w.start + n // 4, 1] = -0.012   # a quarter of the window, the other sign
+    tr.torques[w.start + n // 4:, 1] = 0.011999        # just below it: not saturated
+    assert generic_observables(tr, 0.012, [0, 1])['saturated_fraction'] == (n + n // 4) / (2 * n)
+    assert generic_observables(tr, 0.012, [2])['saturated_fraction'] == 0.0
+    assert generic_observables(tr, 0.012)['saturated_fraction'] == (n + n // 4) / (3 * n)
+    assert 'saturated_fraction' not in generic_observables(tr)

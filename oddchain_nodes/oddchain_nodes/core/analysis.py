@@ -98,17 +98,27 @@ def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: flo
     }
 
 
-def generic_observables(tr: Trajectory) -> dict:
+def generic_observables(tr: Trajectory, tau_max: float | None = None, motors=None) -> dict:
+    """Centre-of-mass displacement, rms hinge angle and dominant frequency (analysis window), the
+    largest torque; with ``tau_max`` [N m] also ``saturated_fraction``: the share of (tick, motor) pairs
+    of the analysis window whose torque is at the saturation (|tau| >= tau_max), over ``motors`` (the
+    vertices whose motors run; default all), as the paper says its walker's and digger's motors are
+    saturated during their strokes."""
     w = tr.window()
     com = tr.positions[:, :, :].mean(axis=1)
     dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 0.0
     normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
-    return {
+    out = {
         'com_displacement_m': [float(c) for c in (com[-1] - com[0])] if len(com) else [0.0, 0.0],
         'dtheta_rms_rad': float(np.sqrt(np.mean(tr.dtheta[w] ** 2))) if len(tr.t) else 0.0,
         'dominant_frequency_hz': dominant_frequency(com[w] @ normal, dt) if dt > 0 else 0.0,
         'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if len(tr.t) else 0.0,
     }
+    if tau_max is not None and len(tr.t):
+        cols = list(range(tr.torques.shape[1])) if motors is None else list(motors)
+        tq = np.abs(tr.torques[w][:, cols])
+        out['saturated_fraction'] = float(np.mean(tq >= tau_max * (1 - 1e-12))) if tq.size else 0.0
+    return out
 
 
 #: A wave "travels" when the centroid of dtheta^2 moves by more than this many vertices.

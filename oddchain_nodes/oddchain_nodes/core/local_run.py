@@ -146,7 +146,8 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
     if scn.analysis == 'truss':
         return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
                                  scn.chain.ko, (hinges[0], hinges[-1]))
-    out = generic_observables(tr)
+    motors = [i for i in hinges if i not in scn.run['disabled_vertices']]
+    out = generic_observables(tr, scn.chain.tau_max, motors)
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
