@@ -219,7 +219,8 @@ def _keep(summary: dict, *keys: str) -> dict:
 
 
 LOCOMOTION_KEYS = ('velocity_m_s', 'velocity_bl_s', 'airborne_fraction', 'gait', 'frequency_hz',
-                   'shape_wave_direction', 'shape_wave_phase_rad', 'com_stroke_m', 'ground_slip_m', 'error')
+                   'shape_wave_direction', 'shape_wave_phase_rad', 'com_stroke_m', 'ground_slip_m',
+                   'saturated_fraction', 'error')
 
 
 def crawler(tick: Callable[[], None]) -> dict:
@@ -782,21 +783,28 @@ def _digger_markdown(results: dict) -> list[str]:
     return L
 
 
+def _percent(summary: dict) -> str:
+    """A run's saturated_fraction in percent ('n/a' in results written before it was measured)."""
+    f = summary.get('saturated_fraction')
+    return 'n/a' if f is None else f'{100 * f:.0f}'
+
+
 def _walker_regimes_markdown(rg: dict, stick_velocity: float) -> list[str]:
     run = rg['run']
     L = ['### Why the walker differs from the paper', '',
          f"Runs of {run['duration']} s with stick velocity {stick_velocity:g} m/s (creep of the "
          'regularised friction cannot pass for walking). Stroke: 5th-95th percentile of the centre of mass '
-         'about its trend; slip: distance the vertices on the ground slid.', '',
-         '| rail | ko [mN m/rad] | phi [rad] | velocity [mm/s] | stroke [mm] | ground slip [mm] |',
-         '|---|---|---|---|---|---|']
+         'about its trend; slip: distance the vertices on the ground slid; saturated: share of motor-ticks at '
+         'tau_max (the paper runs its walker saturated during the stroke).', '',
+         '| rail | ko [mN m/rad] | phi [rad] | velocity [mm/s] | stroke [mm] | ground slip [mm] | saturated [%] |',
+         '|---|---|---|---|---|---|---|']
     for r in rg['free_rail']:
         L.append(f"| free | {r['ko_nm_per_rad'] * 1e3:g} | {r['tilt_rad']:g} | {r['velocity_m_s'] * 1e3:+.2f} | "
-                 f"{r['com_stroke_m'] * 1e3:.1f} | {r['ground_slip_m'] * 1e3:.1f} |")
+                 f"{r['com_stroke_m'] * 1e3:.1f} | {r['ground_slip_m'] * 1e3:.1f} | {_percent(r)} |")
     for r in rg['held_rail']:
         L.append(f"| friction {rg['held_rail_friction_n']:g} N | {rg['paper_ko_nm_per_rad'] * 1e3:g} | "
                  f"{r['tilt_rad']:g} | {r['velocity_m_s'] * 1e3:+.2f} | {r['com_stroke_m'] * 1e3:.1f} | "
-                 f"{r['ground_slip_m'] * 1e3:.1f} |")
+                 f"{r['ground_slip_m'] * 1e3:.1f} | {_percent(r)} |")
     ko_m = rg.get('free_rail_moves_from_ko')
     held0 = next((r for r in rg['held_rail'] if r['tilt_rad'] == 0), None)
     L += ['', f"Free rail: the centre of mass moves (stroke > {WALKER_MOVES_STROKE * 1e3:g} mm at phi = 0) from ko = "
@@ -818,16 +826,21 @@ def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
          'the lean (mean of the kicks) [mm/s]. ko and mu are our choices, found in a map (README, Known gaps), '
          'not the paper\'s values.', '',
          '| ko [mN m/rad] | mu | ' + ' | '.join(f'phi = {p:g}' for p in phis) + ' | largest |v| at phi = 0 | '
-         'grows with phi up to [rad] |', '|---|---|' + '---|' * len(phis) + '---|---|']
+         'grows with phi up to [rad] | saturated [%] at each phi |',
+         '|---|---|' + '---|' * len(phis) + '---|---|---|']
     for r in wn['rows']:
+        sat = ' '.join(_percent(g['kick+1']) for g in r['grid'])
         L.append(f"| {r['ko_nm_per_rad'] * 1e3:g} | {r['friction_coefficient']:g} | "
                  + ' | '.join(f"{-g['velocity_mean_m_s'] * 1e3:+.2f}" for g in r['grid'])
-                 + f" | {r['at_zero_tilt_m_s'] * 1e3:.2f} | {r['increasing_up_to_rad']:g} |")
+                 + f" | {r['at_zero_tilt_m_s'] * 1e3:.2f} | {r['increasing_up_to_rad']:g} | {sat} |")
     L += ['', 'Paper: no net motion at phi = 0, a walking speed toward the tilt that grows with phi, at '
           'ko = 8.46 mN m/rad. Ours: that gait appears only just above the onset of the stepping cycle '
           '(ko ~ 19 mN m/rad, 2.2x the paper\'s) and with a slippery foot (mu <= 0.2; a silicone foot would '
           'grip harder); a little above, the cycle walks at phi = 0 too; with mu = 1 the foot does not slip. '
-          'See the README, Known gaps.', '', '![walker window](walker_window.png)', '']
+          'The window\'s motors reach tau_max seldom if at all (saturated: share of motor-ticks at tau_max, '
+          'kick +, phi = 0 to the right), where the paper\'s walker strokes with saturated motors. '
+          'See the README, Known gaps.', '',
+          '![walker window](walker_window.png)', '']
     return L
 
 
