@@ -155,3 +155,13 @@ def test_ctrl_c_stops_a_dds_sweep_and_does_not_keep_the_point_cut_short(tmp_path
     assert 'interrupted (SIGINT): 1 completed point is kept' in err, err
     lines = [json.loads(line) for line in pts.read_text().splitlines()]
     assert [x['value'] for x in lines] == [0.003] and not lines[0]['summary'].get('error')
+
+
+def test_protocol_holds_report_how_often_the_motors_saturate(tmp_path):
+    """A non-truss protocol's holds carry saturated_fraction: none at ko = 0, all at a tau_max the odd
+    torque exceeds throughout."""
+    r = oddchain('sweep', 'crawler', '--param', 'ko', '--values', '0.02', '--protocol', '--duration', '4',
+                 '--set', 'tau_max=0.002', '--out', str(tmp_path / 'p'), '--json')
+    assert r.returncode == 0, r.stderr
+    got = [(x['branch'], x['ko'], x['saturated_fraction']) for x in json.loads(r.stdout)]
+    assert got == [('up', 0.0, 0.0), ('up', 0.02, 1.0)], got

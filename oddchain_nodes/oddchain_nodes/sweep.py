@@ -318,13 +318,15 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
         res = run_local(scn)
         tr = res.recording.trajectory(scn.chain.chain_direction)
         b = scn.chain.mean_b + scn.chain.digital_stiffness
+        motors = [i for i, h in enumerate(res.has_hinge) if h and i not in scn.run['disabled_vertices']]
         branch_rows = []
         for k, v in enumerate(seq):
             s = (tr.t >= k * hold - 1e-9) & (tr.t < (k + 1) * hold - 1e-9)
             seg = Trajectory(tr.t[s], tr.positions[s], tr.dtheta[s], tr.torques[s], tr.chain_direction, tr.source)
             ko = v if param == 'ko' else scn.chain.ko
+            tau_max = v if param == 'tau_max' else scn.chain.tau_max
             obs = truss_observables(seg, b, scn.chain.mean_gamma, ko) if scn.analysis == 'truss' \
-                else generic_observables(seg)
+                else generic_observables(seg, tau_max, motors)
             branch_rows.append({'branch': name, param: v, 't_start_s': k * hold, **obs})
         with open(log, 'a') as fh:
             fh.write(json.dumps({'branch': name, 'rows': branch_rows}) + '\n')
