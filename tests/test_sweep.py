@@ -86,6 +86,9 @@ def test_protocol_steps_ko_within_one_run_per_branch_and_resumes(tmp_path):
     assert len((out / 'protocol.jsonl').read_text().splitlines()) == 2
     bad = oddchain('sweep', 'truss', '--param', 'mass', '--values', '0.1', '--protocol', '--out', str(out))
     assert bad.returncode == 1 and 'not allowed with --protocol' in bad.stderr
+    bad = oddchain('sweep', 'truss', '--param', 'tau_max', '--values', '0.01', '--protocol', '--out', str(out))
+    assert bad.returncode == 1 and bad.stderr.strip() == ('oddchain sweep: tau_max = 0.0 is not allowed: must be > 0 '
+                                                          '(each --protocol branch starts from tau_max = 0)'), bad.stderr
 
 
 def test_a_failed_point_runs_again_on_resume(tmp_path):

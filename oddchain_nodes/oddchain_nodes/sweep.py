@@ -312,7 +312,10 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
         if name in done and [r[param] for r in done[name]] == seq:
             rows += done[name]
             continue
-        scn = load(scenario, dict(base, **{param: str(seq[0]), 'duration': str(hold * len(seq))}))
+        try:
+            scn = load(scenario, dict(base, **{param: str(seq[0]), 'duration': str(hold * len(seq))}))
+        except ParameterError as exc:        # seq[0] is 0: say so, the user never asked for it
+            raise ParameterError(f'{exc} (each --protocol branch starts from {param} = 0)') from None
         scn.schedule = sorted(scn.schedule + [ScheduleEvent(k * hold, 'set', {param: v}) for k, v in enumerate(seq)
                                               if k > 0], key=lambda e: e.t)
         res = run_local(scn)
