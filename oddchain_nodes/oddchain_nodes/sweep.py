@@ -301,15 +301,16 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
     out_dir.mkdir(parents=True, exist_ok=True)
     log = out_dir / 'protocol.jsonl'
     done = {}
-    if log.exists():
+    if log.exists():                  # branches of this scenario and parameter (a folder may hold others)
         for line in log.read_text().splitlines():
             if line.strip():
                 r = json.loads(line)
-                done[r['branch']] = r['rows']
+                if r.get('scenario', scenario) == scenario and r.get('param', param) == param:
+                    done[r['branch']] = r['rows']
     branches = protocol_branches(values)
     rows: list[dict] = []
     for i, (name, seq) in enumerate(branches.items()):
-        if name in done and [r[param] for r in done[name]] == seq:
+        if name in done and [r.get(param) for r in done[name]] == seq:
             rows += done[name]
             continue
         try:
@@ -332,7 +333,7 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
                 else generic_observables(seg, tau_max, motors)
             branch_rows.append({'branch': name, param: v, 't_start_s': k * hold, **obs})
         with open(log, 'a') as fh:
-            fh.write(json.dumps({'branch': name, 'rows': branch_rows}) + '\n')
+            fh.write(json.dumps({'branch': name, 'scenario': scenario, 'param': param, 'rows': branch_rows}) + '\n')
         rows += branch_rows
         if progress:
             progress(i + 1, len(branches))
