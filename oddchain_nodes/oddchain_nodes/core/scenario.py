@@ -63,6 +63,7 @@ RUN_FIELDS: dict[str, tuple[type, Any, str]] = {
                         'strings, booleans or lists)'),
 }
 
+
 class _Loader(yaml.SafeLoader):
     """YAML that reads numbers as YAML 1.2 does: ``3e-4`` is a float (PyYAML's YAML 1.1 wants ``3.0e-4``
     and gives the string '3e-4', which a controller argument would receive as it is)."""
