@@ -264,9 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, the '
                         'stability of its lean), kick recovery, the follower-force truss and the digger (hole width '
                         'for both signs of ko), and '
-                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~2.5 min on 2 cores). Each finished experiment is kept in '
-                        'OUT_DIR/partial.json: started again at the same clean git revision, an interrupted report '
-                        'goes on from there.')
+                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~2.5 min on '
+                        '2 cores). Each finished experiment is kept in OUT_DIR/partial.json: started again at the '
+                        'same clean git revision, an interrupted report goes on from there.')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')
     rp.add_argument('--reuse', action='store_true', help='reuse OUT_DIR/results.json instead of rerunning')
     rp.add_argument('--jobs', type=int, default=None, metavar='J',

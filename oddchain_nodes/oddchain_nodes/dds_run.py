@@ -154,9 +154,9 @@ def git_revision() -> str:
 def _vertex_roles(scn: Scenario) -> tuple[list[int], list[int]]:
     """(vertices with a hinge, vertices whose motor is enabled)."""
     from sim_bridge.physics import ChainEngine
+    from .core.local_run import running_motors
     has = ChainEngine(scn.chain).has_hinge
-    hinged = [i for i in range(scn.chain.n_vertices) if has[i]]
-    return hinged, [i for i in hinged if i not in scn.run['disabled_vertices']]
+    return [i for i in range(scn.chain.n_vertices) if has[i]], running_motors(scn, has)
 
 
 def _ros_value(v: Any) -> str:

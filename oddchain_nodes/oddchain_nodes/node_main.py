@@ -2,11 +2,11 @@
 small ROS helpers the nodes share (waiting for matched subscribers, real-time scheduling).
 
 A node whose parameters are refused at construction (a ValueError naming the parameter) prints that
-one line on stderr and exits with status 2. An error raised because a signal shut the context down
-(while the node was being built, say) ends it quietly too, with one line. A vertex whose controller fails during the run
-(``sim_bridge.controller.ControllerError``) prints that one line and exits with status 3. Ctrl-C / SIGTERM (rclpy's handlers) end the run
-quietly; ``on_exit`` runs before the node is destroyed (e.g. the tracker writes its stats), also
-after an interrupt.
+one line on stderr and exits with status 2. A vertex whose controller fails during the run
+(``sim_bridge.controller.ControllerError``) prints that one line and exits with status 3. Ctrl-C /
+SIGTERM (rclpy's handlers) end the run quietly, and so does an error raised because a signal shut
+the context down (while the node was being built, say), with one line; ``on_exit`` runs before the
+node is destroyed (e.g. the tracker writes its stats), also after an interrupt.
 
 Real-time scheduling: with ``ODDCHAIN_RT_PRIORITY=P`` (1-99) in its environment (the launcher sets it
 for the bridge and the vertices when a run has ``rt_priority``), the process switches itself to

@@ -29,7 +29,7 @@ from typing import Optional
 
 from sim_bridge.physics import ParameterError
 
-from .launcher import worker_signals
+from .launcher import Interrupted, signal_exit_code, signal_name, worker_signals
 
 
 def parse_values(values: Optional[str], rng: Optional[list[float]]) -> list[float]:
@@ -129,7 +129,6 @@ def sweep(scenario: str, param: str, values: list[float], out_dir: Path, base: d
             if not (stopped and summary.get('error')):      # a point cut short is not done
                 record(v, summary)
             if stopped:
-                from .launcher import Interrupted
                 raise Interrupted(stopped)
     else:
         jobs_args = [(v, scenario, dict(base, **{param: str(v)}), transport) for v in todo]
@@ -259,7 +258,6 @@ def main_args(args) -> int:
         print(f'oddchain sweep: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:          # Ctrl-C, or SIGTERM (cli.main raises Interrupted for it)
-        from .launcher import signal_exit_code, signal_name
         name = signal_name(exc)
         if args.protocol:
             kept = f'the finished branches are kept in {out / "protocol.jsonl"}'
@@ -292,7 +290,7 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
     events (the state carries over, as on the real truss), each hold analysed on its own second
     half. Local transport. Finished branches are kept in OUT/protocol.jsonl (resumable)."""
     from .core.analysis import Trajectory, generic_observables, truss_observables
-    from .core.local_run import run_local
+    from .core.local_run import run_local, running_motors
     from .core.scenario import SCHEDULE_SET_KEYS, ScheduleEvent, load
     if param not in SCHEDULE_SET_KEYS:
         raise ParameterError(f'--param {param} is not allowed with --protocol: one of {SCHEDULE_SET_KEYS}')
@@ -307,22 +305,25 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
                 r = json.loads(line)
                 if r.get('scenario', scenario) == scenario and r.get('param', param) == param:
                     done[r['branch']] = r['rows']
+    for v in values[:1] + values[-1:]:             # refuse a bad parameter or value before any run
+        load(scenario, dict(base, **{param: str(v)}))
+    try:                                            # the start of every branch, which the user did not give
+        load(scenario, dict(base, **{param: '0.0'}))
+    except ParameterError as exc:
+        raise ParameterError(f'{exc} (each --protocol branch starts from {param} = 0)') from None
     branches = protocol_branches(values)
     rows: list[dict] = []
     for i, (name, seq) in enumerate(branches.items()):
         if name in done and [r.get(param) for r in done[name]] == seq:
             rows += done[name]
             continue
-        try:
-            scn = load(scenario, dict(base, **{param: str(seq[0]), 'duration': str(hold * len(seq))}))
-        except ParameterError as exc:        # seq[0] is 0: say so, the user never asked for it
-            raise ParameterError(f'{exc} (each --protocol branch starts from {param} = 0)') from None
+        scn = load(scenario, dict(base, **{param: str(seq[0]), 'duration': str(hold * len(seq))}))
         scn.schedule = sorted(scn.schedule + [ScheduleEvent(k * hold, 'set', {param: v}) for k, v in enumerate(seq)
                                               if k > 0], key=lambda e: e.t)
         res = run_local(scn)
         tr = res.recording.trajectory(scn.chain.chain_direction)
         b = scn.chain.mean_b + scn.chain.digital_stiffness
-        motors = [i for i, h in enumerate(res.has_hinge) if h and i not in scn.run['disabled_vertices']]
+        motors = running_motors(scn, res.has_hinge)
         branch_rows = []
         for k, v in enumerate(seq):
             s = (tr.t >= k * hold - 1e-9) & (tr.t < (k + 1) * hold - 1e-9)

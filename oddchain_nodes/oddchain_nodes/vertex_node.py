@@ -28,6 +28,7 @@ compares against.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -111,8 +112,8 @@ class VertexNode(Node):
         a ValueError, says what is wrong with it: one line, exit 2)."""
         if not controller_file:
             return default_law
-        import json
-        cfg = json.loads(open(controller_file).read())
+        with open(controller_file) as fh:
+            cfg = json.load(fh)
         return vertex_law(cfg['controller'], cfg['controller_args'],
                           VertexInfo(int(self.index), int(self.n_vertices), 1.0 / self.control_rate))
 

@@ -28,9 +28,9 @@ own wait set, :mod:`oddchain_nodes.take_loop`; ``executor``: spin_once of a Sing
 the naive design). At the end the bridge waits until every matched reader has acknowledged its
 last reliable samples (state and clock, and, when the run is recorded, the readings of the vertices
 still there; at most ``FLUSH_TIMEOUT_S``): a writer's samples die with its process, and a recorder a
-moment behind used to miss the last state (a loaded machine, 1 run in ~20). Then it writes ``result_path`` (JSON; topics
-still unacknowledged in ``unacknowledged_topics``) and ``result_path``.npz (the recorded trajectory),
-and exits 0.
+moment behind used to miss the last state (a loaded machine, 1 run in ~20). Then it writes
+``result_path`` (JSON; topics still unacknowledged in ``unacknowledged_topics``) and
+``result_path``.npz (the recorded trajectory), and exits 0.
 """
 from __future__ import annotations
 
@@ -121,10 +121,8 @@ class BridgeNode(Node):
         self.current_tick = 0
         self.absent: set[int] = set()
         self.counts = {'clamped': 0, 'non_finite': 0, 'unknown_vertex': 0, 'stale': 0, 'repeated': 0,
-                       'tick_timeouts': 0,
-                       'tick_resends': 0,
-                       'watchdog_events': 0, 'kicks': 0, 'overruns': 0, 'parameter_pushes': 0,
-                       'parameter_push_failures': 0}
+                       'tick_timeouts': 0, 'tick_resends': 0, 'watchdog_events': 0, 'kicks': 0, 'overruns': 0,
+                       'parameter_pushes': 0, 'parameter_push_failures': 0}
         self._logged: set[str] = set()
         self.latencies: list[float] = []
         self.latency_ticks: list[int] = []           # the tick during which each torque arrived

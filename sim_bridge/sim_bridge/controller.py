@@ -80,16 +80,16 @@ def default_law(tick: int, prev: float, own: float, nxt: float, ko: float, tau_m
     return odd_torque(prev, own, nxt, ko, tau_max, digital_stiffness, True)
 
 
-def check_spec(spec: str, field: str = 'controller') -> str:
+def check_spec(spec: str) -> str:
     """The spec's syntax: '' (the default), 'FILE.py:NAME' or 'package.module:NAME'."""
     if spec == '':
         return spec
     target, sep, name = spec.rpartition(':')
     if not sep or not target or not name.isidentifier():
-        raise ControllerError(f"{field} = {spec!r} is not allowed: 'FILE.py:NAME' or 'package.module:NAME' "
+        raise ControllerError(f"controller = {spec!r} is not allowed: 'FILE.py:NAME' or 'package.module:NAME' "
                               "(NAME builds a vertex's law), or '' for the paper's odd torque")
     if not target.endswith('.py') and not all(part.isidentifier() for part in target.split('.')):
-        raise ControllerError(f"{field} = {spec!r} is not allowed: {target!r} is neither a .py file nor a "
+        raise ControllerError(f"controller = {spec!r} is not allowed: {target!r} is neither a .py file nor a "
                               'dotted module name')
     return spec
 

@@ -65,7 +65,8 @@ class TickLoop:
                 raise ParameterError(f'kick_vertex = {self.kick_vertex} is not allowed: that vertex is clamped')
             d = scn.run['initial_kick'] * eng._nrm
             eng.kick(self.kick_vertex, 'displacement', d[0], d[1])
-        self.enabled = [bool(h) and i not in scn.run['disabled_vertices'] for i, h in enumerate(eng.has_hinge)]
+        on = set(running_motors(scn, eng.has_hinge))
+        self.enabled = [i in on for i in range(scn.chain.n_vertices)]
         self.ko = scn.chain.ko
         self.tau_max = scn.chain.tau_max
         self.digital_stiffness = scn.chain.digital_stiffness
@@ -128,6 +129,11 @@ def observables(loop: 'TickLoop') -> dict:
                                 loop.engine.bed)
 
 
+def running_motors(scn: Scenario, has_hinge) -> list[int]:
+    """The vertices whose motors run: those with a hinge, less the scenario's ``disabled_vertices``."""
+    return [i for i, h in enumerate(has_hinge) if h and i not in scn.run['disabled_vertices']]
+
+
 def kick_vertex(scn: Scenario, eng: ChainEngine) -> int:
     """The vertex ``initial_kick`` moves: ``kick_vertex``, or for -1 the free vertex in the middle of the
     chain (-1 if none is free)."""
@@ -146,8 +152,7 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
     if scn.analysis == 'truss':
         return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
                                  scn.chain.ko, (hinges[0], hinges[-1]))
-    motors = [i for i in hinges if i not in scn.run['disabled_vertices']]
-    out = generic_observables(tr, scn.chain.tau_max, motors)
+    out = generic_observables(tr, scn.chain.tau_max, running_motors(scn, eng.has_hinge))
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
