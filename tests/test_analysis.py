@@ -1,6 +1,7 @@
 """Observables from synthetic trajectories (pure: no engine, no ROS)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -75,3 +76,21 @@ def test_saturated_fraction_counts_the_motor_ticks_at_tau_max_in_the_analysis_wi
     assert generic_observables(tr, 0.012, [2])['saturated_fraction'] == 0.0
     assert generic_observables(tr, 0.012)['saturated_fraction'] == (n + n // 4) / (3 * n)
     assert 'saturated_fraction' not in generic_observables(tr)
+
+
+def test_saturated_fraction_follows_a_scheduled_tau_max():
+    """A scheduled set of tau_max changes the bound the fraction is counted against, from its tick on."""
+    from oddchain_nodes.core.analysis import generic_observables
+    from oddchain_nodes.core.local_run import tau_max_series
+    from oddchain_nodes.core.scenario import ScheduleEvent, load
+    scn = dataclasses.replace(load('wave', {'duration': '10.0'}), schedule=[ScheduleEvent(7.5, 'set', {'tau_max': 0.006})])
+    tr = _sliding_chain(v=0.0, amp=0.0, freq=0.1, duration=10.0)
+    bound = tau_max_series(scn, tr.t)
+    assert np.all(bound[tr.t < 7.5 - 1e-9] == scn.chain.tau_max) and np.all(bound[tr.t >= 7.5 - 1e-9] == 0.006)
+    w = tr.window()
+    late = tr.t >= 7.5 - 1e-9
+    tr.torques[:, 0] = 0.006                           # at the new bound throughout: saturated only after 7.5 s
+    share = float(np.mean(late[w]))
+    assert 0.4 < share < 0.6
+    assert generic_observables(tr, bound, [0])['saturated_fraction'] == share
+    assert generic_observables(tr, scn.chain.tau_max, [0])['saturated_fraction'] == 0.0

@@ -56,6 +56,26 @@ def test_scheduled_ko_change_reaches_every_vertex_and_lockstep_still_equals_loca
     assert_no_leftovers(out['pids'].values())
 
 
+TAU_STEP = KO_STEP.replace('truss-ko-step', 'truss-tau-step').replace(
+    'ko switched on at t = 1 s (one step of the paper\'s protocol)', 'its motors\' saturation raised at t = 1 s').replace(
+    'ko: 0.0', 'ko: 0.05\n  tau_max: 0.002').replace('set: {ko: 6.0e-3}', 'set: {tau_max: 0.02}')
+
+
+def test_scheduled_tau_max_raise_is_the_bound_of_the_vertices_and_of_the_bridge(tmp_path):
+    """A scheduled tau_max above the scenario's: the vertices saturate at the new value and the bridge
+    does not clamp them back to the old one (it did: its bound was the scenario's, fixed)."""
+    path = tmp_path / 'tau_step.yaml'
+    path.write_text(TAU_STEP)
+    scn = load(str(path))
+    local = run_local(scn)
+    out = run_dds(scn, {}, clock='lockstep', say=lambda s: None)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert out['parameter_pushes'] == 4 and out['dropped']['clamped'] == 0, out['dropped']
+    tq = np.abs(np.load(out['trajectory_npz'])['torques'])
+    assert np.max(tq[:100]) == pytest.approx(0.002) and np.max(tq[100:]) == pytest.approx(0.02)
+    assert np.max(np.abs(tq - np.abs(np.array(local.recording.torques)))) < 1e-12
+    assert_no_leftovers(out['pids'].values())
+
 ROGUE = """
 import math, time, rclpy
 from oddchain_msgs.msg import TorqueCommand

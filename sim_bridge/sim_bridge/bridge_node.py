@@ -18,7 +18,9 @@ so a lockstep DDS run reproduces the local run exactly.
 * Scheduled ``set`` events of ko / tau_max / digital_stiffness are pushed to every vertex through
   its parameter service before the tick starts (lockstep: the tick waits for the answers), as the
   paper's experiment changes ko live; strain changes act on the engine directly.
-* Incoming torques are clamped to +-tau_max, non-finite ones and ones naming another vertex are
+* Incoming torques are clamped to the live +-tau_max (the scenario's, or the last scheduled one's;
+  in realtime a torque computed before a scheduled lowering can arrive after it and is clamped and
+  counted), non-finite ones and ones naming another vertex are
   dropped; each kind is counted and logged once.
 
 Parameters: scenario (name or path), overrides_file (JSON of --set values), clock, result_path,
@@ -92,7 +94,6 @@ class BridgeNode(Node):
         self.loop = TickLoop(self.scn)
         p = self.scn.chain
         self.n = p.n_vertices
-        self.tau_max = p.tau_max
         self.hinged = [i for i in range(self.n) if self.loop.engine.has_hinge[i]]
         self.enabled = [i for i in range(self.n) if self.loop.enabled[i]]
         qos = control_qos(self.clock_mode)
@@ -146,10 +147,11 @@ class BridgeNode(Node):
             self.counts['non_finite'] += 1
             self._once('nan', f'dropped a non-finite torque from vertex {v}')
             return
-        if abs(tau) > self.tau_max:
+        bound = self.loop.tau_max            # the live saturation: a scheduled set changes it
+        if abs(tau) > bound:
             self.counts['clamped'] += 1
-            self._once('clamp', f'clamped torque {tau:.4g} N m from vertex {v} to +-{self.tau_max} N m')
-            tau = math.copysign(self.tau_max, tau)
+            self._once('clamp', f'clamped torque {tau:.4g} N m from vertex {v} to +-{bound} N m')
+            tau = math.copysign(bound, tau)
         now = time.time()
         self.last_cmd[v] = now
         if v in self.absent:

@@ -98,9 +98,10 @@ def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: flo
     }
 
 
-def generic_observables(tr: Trajectory, tau_max: float | None = None, motors=None) -> dict:
+def generic_observables(tr: Trajectory, tau_max=None, motors=None) -> dict:
     """Centre-of-mass displacement, rms hinge angle and dominant frequency (analysis window), the
-    largest torque; with ``tau_max`` [N m] also ``saturated_fraction``: the share of (tick, motor) pairs
+    largest torque; with ``tau_max`` [N m] (one value, or one per tick where a schedule changes it) also
+    ``saturated_fraction``: the share of (tick, motor) pairs
     of the analysis window whose torque is at the saturation (|tau| >= tau_max), over ``motors`` (the
     vertices whose motors run; default all), as the paper says its walker's and digger's motors are
     saturated during their strokes."""
@@ -117,7 +118,8 @@ def generic_observables(tr: Trajectory, tau_max: float | None = None, motors=Non
     if tau_max is not None and len(tr.t):
         cols = list(range(tr.torques.shape[1])) if motors is None else list(motors)
         tq = np.abs(tr.torques[w][:, cols])
-        out['saturated_fraction'] = float(np.mean(tq >= tau_max * (1 - 1e-12))) if tq.size else 0.0
+        bound = np.broadcast_to(np.asarray(tau_max, float), tr.t.shape)[w][:, None]
+        out['saturated_fraction'] = float(np.mean(tq >= bound * (1 - 1e-12))) if tq.size else 0.0
     return out
 
 

@@ -106,7 +106,7 @@ class TickLoop:
 
     def advance(self, torques) -> None:
         eng = self.engine
-        tq = np.clip(np.asarray(torques, float), -self.params.tau_max, self.params.tau_max)
+        tq = np.clip(np.asarray(torques, float), -self.tau_max, self.tau_max)     # the live bound (schedule)
         self.rec.add(eng.t, eng.positions(), eng.dtheta(), tq)
         eng.step(tq)
 
@@ -127,6 +127,18 @@ def observables(loop: 'TickLoop') -> dict:
         return {}
     return scenario_observables(scn, rec.trajectory(scn.chain.direction()), loop.engine, loop.kick_vertex,
                                 loop.engine.bed)
+
+
+def tau_max_series(scn: Scenario, t) -> np.ndarray:
+    """The motors' saturation [N m] in force at each tick start time ``t`` [s]: the scenario's tau_max,
+    changed by its scheduled ``set`` events from the tick they are applied at (as :meth:`TickLoop.apply_schedule`
+    applies them)."""
+    t = np.asarray(t, float)
+    out = np.full(t.shape, float(scn.chain.tau_max))
+    for ev in scn.schedule:
+        if ev.kind == 'set' and 'tau_max' in ev.args:
+            out[t >= ev.t - 1e-12] = float(ev.args['tau_max'])
+    return out
 
 
 def running_motors(scn: Scenario, has_hinge) -> list[int]:
@@ -152,7 +164,7 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
     if scn.analysis == 'truss':
         return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
                                  scn.chain.ko, (hinges[0], hinges[-1]))
-    out = generic_observables(tr, scn.chain.tau_max, running_motors(scn, eng.has_hinge))
+    out = generic_observables(tr, tau_max_series(scn, tr.t), running_motors(scn, eng.has_hinge))
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
