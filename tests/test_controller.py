@@ -135,6 +135,34 @@ def test_a_controller_file_is_found_beside_its_scenario_or_in_the_current_direct
     assert load('truss', {'controller': DELAYED}).run['controller'] == DELAYED
 
 
+GLOBAL_STATE = textwrap.dedent('''
+    from . import helper          # a relative import: the copy keeps its package
+
+    built = []                    # module globals: each vertex's copy has its own
+
+    def make(vertex):
+        built.append(vertex.index)
+        seen = list(built)
+        return lambda inp: helper.SCALE * len(seen)
+''')
+
+
+def test_a_package_modules_globals_are_each_vertexs_own_in_a_local_run(tmp_path, monkeypatch):
+    """One process builds every vertex's law in a local run; a package.module controller's globals are
+    still per vertex there, as in a DDS run's one process per vertex (they were shared: the third
+    vertex's law saw three entries). A package's __init__ is imported once and shared."""
+    pkg = tmp_path / 'ctl_pkg_globals'
+    pkg.mkdir()
+    (pkg / '__init__.py').write_text('built = []\n\ndef make(vertex):\n    built.append(vertex.index)\n'
+                                     '    seen = list(built)\n    return lambda inp: 1e-3 * len(seen)\n')
+    (pkg / 'helper.py').write_text('SCALE = 1e-3\n')
+    (pkg / 'stateful.py').write_text(GLOBAL_STATE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    laws = [vertex_law('ctl_pkg_globals.stateful:make', {}, VertexInfo(i, 3, 0.01)) for i in range(3)]
+    assert [law(0, 0.0, 0.0, 0.0, 0.0, 0.012, 0.0)[0] for law in laws] == [1e-3] * 3
+    shared = [vertex_law('ctl_pkg_globals:make', {}, VertexInfo(i, 3, 0.01)) for i in range(3)]
+    assert [law(0, 0.0, 0.0, 0.0, 0.0, 0.012, 0.0)[0] for law in shared] == pytest.approx([1e-3, 2e-3, 3e-3])
+
 def test_the_default_law_is_the_papers_odd_torque():
     from sim_bridge.torque_law import odd_torque
     law = vertex_law('', {}, VertexInfo(1, 4, 0.01))

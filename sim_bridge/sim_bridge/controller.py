@@ -15,9 +15,10 @@ How the pieces fit:
   ``__call__(self, inp)`` does; so does a function returning a closure.
 * The law may keep state (filters, delays): it is called exactly once per control tick in lockstep
   (a tick the bridge sends again gets the same torque again, without a call) and once per reading
-  in realtime. State belongs in the law, not in module globals: a local run builds every vertex's
-  law in one process (a FILE.py is executed once per vertex, a package.module imported once), where
-  a DDS run has one process per vertex.
+  in realtime. Its module is executed afresh for every vertex, as a DDS run's one process per
+  vertex executes it once: a local run builds every vertex's law in one process, and module
+  globals are then still the vertex's own (a FILE.py and a package.module alike; a package's
+  ``__init__`` or a compiled module is imported once and shared).
 * What a vertex knows is what the robot's vertex knows: its own hinge angle deviation, its two
   neighbours' (0.0 for a missing neighbour or one without a hinge, the paper's end rule), the tick
   and the live values of ``ko``, ``tau_max`` and ``digital_stiffness`` (a sweep or a scheduled
@@ -103,30 +104,51 @@ def resolve(spec: str, base: Path) -> str:
     return f'{(base / Path(target).expanduser()).resolve()}:{name}'
 
 
+def _execute(mod_name: str, path: Path, spec: str, what: str):
+    """A fresh copy of the module in ``path``, executed under ``mod_name`` (registered in sys.modules,
+    where dataclasses and pickling look a module up; a later copy of the same controller replaces it)."""
+    loader_spec = importlib.util.spec_from_file_location(mod_name, path)
+    module = importlib.util.module_from_spec(loader_spec)
+    sys.modules[mod_name] = module
+    try:
+        loader_spec.loader.exec_module(module)
+    except Exception as exc:
+        del sys.modules[mod_name]
+        raise ControllerError(f'controller = {spec!r}: importing {what} failed: '
+                              f'{type(exc).__name__}: {exc}') from exc
+    return module
+
+
 def load_factory(spec: str) -> Callable[..., Any]:
-    """Import the object that ``spec`` names."""
+    """The object that ``spec`` names, from a copy of its module executed for this call (one per
+    vertex): a FILE.py, or the source file of a package.module (imported as usual when it is a
+    package or has no Python source)."""
     check_spec(spec)
     target, _, name = spec.rpartition(':')
     if target.endswith('.py'):
         path = Path(target)
         if not path.is_file():
             raise ControllerError(f'controller = {spec!r} is not allowed: no such file {target}')
-        mod_name = f'oddchain_controller_{abs(hash(str(path.resolve())))}'
-        loader_spec = importlib.util.spec_from_file_location(mod_name, path)
-        module = importlib.util.module_from_spec(loader_spec)
-        sys.modules[mod_name] = module              # dataclasses and pickling look their module up here
-        try:
-            loader_spec.loader.exec_module(module)
-        except Exception as exc:
-            del sys.modules[mod_name]
-            raise ControllerError(f'controller = {spec!r}: importing {target} failed: '
-                                  f'{type(exc).__name__}: {exc}') from exc
+        module = _execute(f'oddchain_controller_{abs(hash(str(path.resolve())))}', path, spec, target)
     else:
         try:
-            module = importlib.import_module(target)
+            found = importlib.util.find_spec(target)          # imports the parent packages
         except Exception as exc:
             raise ControllerError(f'controller = {spec!r} is not allowed: cannot import {target} '
                                   f'({type(exc).__name__}: {exc})') from exc
+        if found is None:
+            raise ControllerError(f'controller = {spec!r} is not allowed: cannot import {target} '
+                                  f'(ModuleNotFoundError: no module named {target!r})')
+        if found.submodule_search_locations is None and found.origin and found.origin.endswith('.py'):
+            parent, _, leaf = target.rpartition('.')           # same parent: relative imports still work
+            module = _execute(f'{parent + "." if parent else ""}_oddchain_vertex_copy_of_{leaf}',
+                              Path(found.origin), spec, target)
+        else:
+            try:
+                module = importlib.import_module(target)
+            except Exception as exc:
+                raise ControllerError(f'controller = {spec!r} is not allowed: cannot import {target} '
+                                      f'({type(exc).__name__}: {exc})') from exc
     factory = getattr(module, name, None)
     if not callable(factory):
         raise ControllerError(f'controller = {spec!r} is not allowed: {target} has no callable {name!r}')
