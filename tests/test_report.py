@@ -137,3 +137,16 @@ def test_an_interrupted_report_goes_on_with_the_next_experiment(tmp_path, monkey
     calls.clear()
     report._run_sections(tmp_path, 'def456+dirty', jobs=1)        # local changes: everything again
     assert calls == ['a', 'b', 'c']
+
+
+def test_the_truss_onsets_step_together_and_equal_one_bisection_per_material():
+    """The three materials' bisections run side by side (one run each per step, over the workers):
+    the same onsets as a bisection of each material alone, with the same number of runs."""
+    from oddchain_nodes import report
+    alone = [report.truss_onsets([mb], lambda: None)[0] for mb in report.TRUSS_MATERIALS]
+    ticks = []
+    with report.worker_pool(2):
+        together = report.truss_onsets(report.TRUSS_MATERIALS, lambda: ticks.append(1))
+    steps = math.ceil(math.log2(0.4 / report.ONSET_RESOLUTION))
+    assert together == alone and len(ticks) == len(alone) * (2 + steps)
+    assert all(abs(r / (1 / (2 * math.sqrt(5))) - 1) < KO_C_TOL for r in together), together

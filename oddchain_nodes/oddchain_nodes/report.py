@@ -35,7 +35,8 @@ revision goes on with the next one.
 Parallel runs: the runs are independent (each a fresh engine with fixed seeds), so each experiment
 hands its runs as one batch to :func:`_map`, which spreads them over ``--jobs`` worker processes
 (default: one per core) and returns the results in order; the results are the same as one process
-gives (tested by comparing the two). Only the truss onset's bisection runs one run after the other.
+gives (tested by comparing the two). The truss onset's bisection is serial within one material; the
+three materials' bisections step together, one run each per step.
 The workers ignore Ctrl-C; the report terminates them.
 """
 from __future__ import annotations
@@ -135,10 +136,6 @@ def _summary_of(job: tuple) -> dict:
     return _keep(s, *keys) if keys else s
 
 
-def _truss(material: str, ko_over_b: float, b: float, strain: float = 0.04) -> dict:
-    return run_local(load('truss', _truss_overrides(material, ko_over_b, b, strain))).summary
-
-
 def _truss_overrides(material: str, ko_over_b: float, b: float, strain: float = 0.04) -> dict:
     return {'material': material, 'ko': str(ko_over_b * b), 'strain': str(strain), 'duration': TRUSS_DURATION}
 
@@ -147,17 +144,27 @@ def _truss_jobs(material: str, b: float, ratios, strain: float = 0.04) -> list[t
     return [('truss', _truss_overrides(material, r, b, strain), None) for r in ratios]
 
 
-def truss_series(material: str, b: float, tick: Callable[[], None]) -> dict:
-    def snaps(r: float) -> bool:
-        tick()
-        return bool(_truss(material, r, b)['snapping'])
+def truss_onsets(materials, tick: Callable[[], None]) -> list[float]:
+    """ko_c/B of each (material, B) by bisection on "snapping" to ONSET_RESOLUTION: the materials'
+    bisections step together, so that each step's runs (one per material) go to the workers at once."""
+    def snapping(points) -> list[bool]:
+        jobs = [('truss', _truss_overrides(m, r, b), ('snapping',)) for (m, b), r in points]
+        return [bool(s['snapping']) for s in _map(_summary_of, jobs, tick)]
     lo, hi = 0.10, 0.50
-    if snaps(lo) or not snaps(hi):
-        raise RuntimeError(f'truss {material}: no static-to-snapping transition in ko/B in [{lo}, {hi}]')
-    while hi - lo > ONSET_RESOLUTION:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if snaps(mid) else (mid, hi)
-    ko_c = 0.5 * (lo + hi)
+    ends = snapping([(mb, r) for mb in materials for r in (lo, hi)])
+    for (material, _b), at_lo, at_hi in zip(materials, ends[0::2], ends[1::2]):
+        if at_lo or not at_hi:
+            raise RuntimeError(f'truss {material}: no static-to-snapping transition in ko/B in [{lo}, {hi}]')
+    brackets = [(lo, hi)] * len(materials)
+    while brackets[0][1] - brackets[0][0] > ONSET_RESOLUTION:
+        mids = [0.5 * (a + b) for a, b in brackets]
+        brackets = [(a, mid) if snaps else (mid, b)
+                    for (a, b), mid, snaps in zip(brackets, mids, snapping(list(zip(materials, mids))))]
+    return [0.5 * (a + b) for a, b in brackets]
+
+
+def truss_series(material: str, b: float, ko_c: float, tick: Callable[[], None]) -> dict:
+    """The truss of one material around its onset ``ko_c`` [ko/B]: the ko grid and the exponent's points."""
     runs = _map(_summary_of, _truss_jobs(material, b, list(KO_GRID) + [ko_c + d for d in EXPONENT_DELTAS]), tick)
     grid = [{'ko_over_b': r, 'ko_nm_per_rad': r * b, 'snapping': bool(s['snapping']),
              'snap_frequency_hz': s['snap_frequency_hz'], 'omega_gamma_over_b': s['omega_gamma_over_b']}
@@ -1001,7 +1008,8 @@ def _follower_markdown(res: dict) -> list[str]:
 #: The report's experiments in the order they run: (key in results.json, what the progress line says, run).
 SECTIONS: tuple[tuple[str, str, Callable], ...] = (
     ('truss', 'truss: onset, frequencies, exponent for B = 20, 8.5, 6.8 mN m/rad',
-     lambda tick, out: [truss_series(m, b, tick) for m, b in TRUSS_MATERIALS]),
+     lambda tick, out: [truss_series(m, b, ko_c, tick)
+                        for (m, b), ko_c in zip(TRUSS_MATERIALS, truss_onsets(TRUSS_MATERIALS, tick))]),
     ('phase_diagram', 'truss phase diagram (ko, strain)', lambda tick, out: phase_diagram(tick)),
     ('buckled_chain', 'buckled chain (recorded, analysed from MCAP)', lambda tick, out: buckled_chain(out, tick)),
     ('waves', 'waves, both signs of ko', lambda tick, out: waves(tick)),
