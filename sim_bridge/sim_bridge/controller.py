@@ -133,22 +133,17 @@ def load_factory(spec: str) -> Callable[..., Any]:
     else:
         try:
             found = importlib.util.find_spec(target)          # imports the parent packages
+            if found is None:
+                raise ModuleNotFoundError(f'no module named {target!r}')
+            fresh = found.submodule_search_locations is None and (found.origin or '').endswith('.py')
+            module = None if fresh else importlib.import_module(target)
         except Exception as exc:
             raise ControllerError(f'controller = {spec!r} is not allowed: cannot import {target} '
                                   f'({type(exc).__name__}: {exc})') from exc
-        if found is None:
-            raise ControllerError(f'controller = {spec!r} is not allowed: cannot import {target} '
-                                  f'(ModuleNotFoundError: no module named {target!r})')
-        if found.submodule_search_locations is None and found.origin and found.origin.endswith('.py'):
-            parent, _, leaf = target.rpartition('.')           # same parent: relative imports still work
+        if fresh:                                             # same parent: relative imports still work
+            parent, _, leaf = target.rpartition('.')
             module = _execute(f'{parent + "." if parent else ""}_oddchain_vertex_copy_of_{leaf}',
                               Path(found.origin), spec, target)
-        else:
-            try:
-                module = importlib.import_module(target)
-            except Exception as exc:
-                raise ControllerError(f'controller = {spec!r} is not allowed: cannot import {target} '
-                                      f'({type(exc).__name__}: {exc})') from exc
     factory = getattr(module, name, None)
     if not callable(factory):
         raise ControllerError(f'controller = {spec!r} is not allowed: {target} has no callable {name!r}')
