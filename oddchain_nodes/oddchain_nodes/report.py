@@ -1048,15 +1048,20 @@ def _run_sections(out_dir: Path, rev: str, jobs: int) -> dict:
     runs = [0]
     n_before = int(old.get('runs', 0)) if done else 0
 
+    counting = [False]                      # a count line is open (rewritten in place by \r)
+
     def tick():
         runs[0] += 1
         if runs[0] % 10 == 0:
             print(f'\r  {runs[0]} runs, {time.monotonic() - t0:.0f} s', end='', file=sys.stderr, flush=True)
+            counting[0] = True
     with worker_pool(jobs):
         for k, (key, label, run) in enumerate(SECTIONS):
             if key in done:
                 continue
-            print(f'\r[{k + 1}/{len(SECTIONS)}] {label}', file=sys.stderr, flush=True)
+            end_count = '\n' if counting[0] else ''
+            print(f'{end_count}[{k + 1}/{len(SECTIONS)}] {label}', file=sys.stderr, flush=True)
+            counting[0] = False
             done[key] = run(tick, out_dir)
             tmp = partial_path.with_suffix('.tmp')
             tmp.write_text(json.dumps({'revision': rev, 'sections': done, 'runs': n_before + runs[0]}))
