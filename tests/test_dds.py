@@ -287,3 +287,15 @@ def test_a_subscriber_a_moment_behind_still_gets_the_last_state(tmp_path):
     assert 'unacknowledged_topics' not in out, out['unacknowledged_topics']
     assert int(marker.read_text()) == out['ticks'] == 200
     assert_no_leftovers(out['pids'].values())
+
+
+def test_a_chain_whose_dynamics_are_singular_is_refused_before_any_process_starts(tmp_path):
+    """An overdamped free chain without substrate friction: one line, before the launch (it took a
+    failed launch of every process and the bridge's traceback)."""
+    path = tmp_path / 'free.yaml'
+    path.write_text('name: free\nparameters:\n  n_vertices: 5\n  left_end: free\n  right_end: free\n'
+                    '  initial_kick: 1.0e-3\n  duration: 1.0\n  analysis: generic\n')
+    r = oddchain('run', str(path), '--transport', 'dds')
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and len(lines) == 1 and 'singular' in lines[0] and 'mass > 0' in lines[0], r.stderr
+    assert 'launch' not in r.stdout + r.stderr

@@ -523,3 +523,14 @@ def test_rail_friction_holds_the_clamp_below_its_force_and_lets_it_slide_above()
 def test_rail_friction_is_refused_without_a_slide_negative_or_overdamped(kw, field):
     with pytest.raises(ParameterError, match=field):
         _inertial(**kw).validate()
+
+
+def test_singular_dynamics_are_found_before_the_first_step():
+    """check_dynamics raises where the first step would (a distributed run calls it before it starts any
+    process), and passes a chain that can move."""
+    free = ChainEngine(ChainParams(n_vertices=5, hinge_stiffness=B, hinge_damping=GAMMA))
+    with pytest.raises(SingularDynamics, match='substrate_friction'):
+        free.check_dynamics()
+    ChainEngine(ChainParams(n_vertices=5, hinge_stiffness=B, hinge_damping=GAMMA, substrate_friction=0.1)).check_dynamics()
+    ChainEngine(ChainParams(n_vertices=5, hinge_stiffness=B, hinge_damping=GAMMA, mass=0.2)).check_dynamics()
+    ChainEngine(truss()).check_dynamics()

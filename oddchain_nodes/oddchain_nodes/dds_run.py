@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 from sim_bridge.controller import check as check_controller, source_text
+from sim_bridge.physics import ChainEngine
 
 from .core.scenario import Scenario
 from .launcher import Interrupted, Launcher, NodeSpec
@@ -195,9 +196,10 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     the ticks it did (if any) instead, with ``interrupted`` (the signal's name) and an ``error`` that
     says how far it got.
     """
-    if scn.run['controller']:          # a broken controller is refused before any process starts
-        p = scn.chain
+    p = scn.chain                      # refused before any process starts: a broken controller, and
+    if scn.run['controller']:          # dynamics the bridge's engine could not solve at its first step
         check_controller(scn.run['controller'], scn.run['controller_args'], p.n_vertices, p.control_period)
+    ChainEngine(p).check_dynamics()
     if work_dir is not None:
         work = Path(work_dir).resolve()
         work.mkdir(parents=True, exist_ok=True)

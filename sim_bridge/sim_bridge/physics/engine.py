@@ -41,11 +41,12 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
-from scipy.linalg import LinAlgError, lu_factor, lu_solve
+from scipy.linalg import LinAlgError, LinAlgWarning, lu_factor, lu_solve
 
 from .params import ChainParams
 
@@ -693,6 +694,15 @@ class ChainEngine:
             if len(idx):
                 return int(idx[0])
         return -1
+
+    def check_dynamics(self) -> None:
+        """Raise :class:`SingularDynamics` now where the first step would: an overdamped chain
+        (mass 0) whose friction and damping leave a motion free (a free chain without substrate
+        friction). A distributed run checks this before it starts any process."""
+        if not self.inertial:
+            with warnings.catch_warnings():           # the singular LU is reported by the error below
+                warnings.simplefilter('ignore', LinAlgWarning)
+                self._rhs(self._y(), True)
 
     def step(self, torques=None, duration: Optional[float] = None) -> None:
         """One control tick: hold ``torques`` (per vertex, N m) for one control period."""
