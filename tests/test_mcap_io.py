@@ -139,3 +139,38 @@ def test_a_recording_gets_its_scenarios_observables(tmp_path, scenario, override
     assert res[direction] == run[direction] != 0
     if scenario == 'walker':
         assert run['velocity_m_s'] < 0 and abs(res['velocity_m_s']) > 1e-4     # walks toward the lean
+
+
+SCHEDULED_SATURATION = """
+name: chain-tau-step
+description: a free 8-vertex chain kicked, its motors' saturation lowered at t = 2 s
+parameters:
+  n_vertices: 8
+  material: agilus-6mm
+  left_end: free
+  right_end: free
+  mass: 0.2
+  ko: 0.034
+  initial_kick: 5.0e-3
+  duration: 4.0
+  analysis: generic
+schedule:
+  - {t: 2.0, set: {tau_max: 0.001}}
+"""
+
+
+def test_a_generic_recording_gets_the_runs_saturated_fraction_against_its_scheduled_tau_max(tmp_path):
+    """A generic run's recording gives its saturated_fraction too (it had none), counted against the
+    tau_max the recorded schedule sets for the analysed half (0.001 N m, not the scenario's 0.012)."""
+    import json
+    scenario = tmp_path / 'tau_step.yaml'
+    scenario.write_text(SCHEDULED_SATURATION)
+    path = tmp_path / 'tau_step.mcap'
+    r = oddchain('run', str(scenario), '--transport', 'local', '--json', '--record', str(path))
+    assert r.returncode == 0, r.stderr
+    run = json.loads(r.stdout)
+    a = oddchain('analyze', str(path), '--json')
+    assert a.returncode == 0, a.stderr
+    res = json.loads(a.stdout)
+    assert run['saturated_fraction'] > 0.2 and run['max_abs_torque_nm'] < 0.012
+    assert res['saturated_fraction'] == pytest.approx(run['saturated_fraction'], rel=0.02)

@@ -154,7 +154,7 @@ def shape_modes(tr: Trajectory, n_modes: int = 4) -> np.ndarray:
 
 
 #: Analyses whose observables a recording gets from the same code as the run (local_run.scenario_observables).
-SCENARIO_ANALYSES = ('wave', 'locomotion', 'kick_recovery', 'digger', 'response_time')
+SCENARIO_ANALYSES = ('generic', 'wave', 'locomotion', 'kick_recovery', 'digger', 'response_time')
 
 
 def _scenario_observables(meta: dict[str, Any], tr: Trajectory) -> dict[str, Any]:
