@@ -100,11 +100,10 @@ def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: flo
 
 def generic_observables(tr: Trajectory, tau_max=None, motors=None) -> dict:
     """Centre-of-mass displacement, rms hinge angle and dominant frequency (analysis window), the
-    largest torque; with ``tau_max`` [N m] (one value, or one per tick where a schedule changes it) also
-    ``saturated_fraction``: the share of (tick, motor) pairs
-    of the analysis window whose torque is at the saturation (|tau| >= tau_max), over ``motors`` (the
-    vertices whose motors run; default all), as the paper says its walker's and digger's motors are
-    saturated during their strokes."""
+    largest torque; with ``tau_max`` [N m] (one value, or one per tick where a schedule changes it)
+    also ``saturated_fraction``: the share of (tick, motor) pairs of the analysis window whose torque
+    is at the saturation (|tau| >= tau_max), over ``motors`` (the vertices whose motors run; default
+    all), as the paper says its walker's and digger's motors are saturated during their strokes."""
     w = tr.window()
     com = tr.positions[:, :, :].mean(axis=1)
     dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 0.0
