@@ -89,6 +89,36 @@ def test_a_delay_changes_the_run_and_zero_delay_is_the_papers_law():
     assert np.all(np.array(five.recording.torques)[:5] == 0.0)      # no angles 5 ticks old yet
 
 
+MAXWELL = 'oddchain_nodes.controllers.maxwell_arm:MaxwellArm'
+
+
+def test_a_maxwell_arm_relaxes_a_held_bend_and_is_a_stiffness_when_it_never_relaxes():
+    """The example Maxwell arm: a bend held from tick 0 meets stiffness * bend * exp(-t / tau) (exact per
+    tick); a zero arm is the paper's law bit for bit; an arm that never relaxes is a digital stiffness of
+    the same sign (the paper's tension convention, which a first scratch law of ours had backwards)."""
+    from oddchain_nodes.controllers.maxwell_arm import MaxwellArm
+    from sim_bridge.controller import ControlInput
+    from sim_bridge.torque_law import odd_torque
+    arm = MaxwellArm(VertexInfo(1, 3, 0.01), stiffness=2e-3, relaxation_time=0.5, odd_max=0.012)
+    got = [arm(ControlInput(k, 0.01 * k, 0.0, 0.1, 0.0, 0.0, 0.012, 0.0)) for k in range(200)]
+    assert np.allclose(got, 2e-3 * 0.1 * np.exp(-0.01 * np.arange(200) / 0.5), rtol=1e-12, atol=0)
+    # Straightened at once: the odd part saturates at odd_max alone, the arm pulls back from q.
+    q = 0.1 * (1 - np.exp(-4.0))
+    assert arm(ControlInput(200, 2.0, -1.0, 0.0, 1.0, 0.05, 0.012, 0.0)) == pytest.approx(0.012 - 2e-3 * q, rel=1e-12)
+    base = {'duration': '4'}
+    default = run_local(load('truss', base))
+    zero = run_local(load('truss', {**base, 'controller': MAXWELL, 'controller_args': '{stiffness: 0.0}'}))
+    assert np.array_equal(np.array(zero.recording.dtheta), np.array(default.recording.dtheta))
+    # An arm that never relaxes is the paper's digital stiffness, sign included (compared law to law:
+    # in a run, a 1e-15 difference of torque flips an encoder count sooner or later).
+    held = MaxwellArm(VertexInfo(1, 3, 0.01), stiffness=2e-3, relaxation_time=1e12)
+    rng = np.random.default_rng(3)
+    for k, (p, o, n) in enumerate(rng.uniform(-0.5, 0.5, (300, 3))):
+        paper, _ = odd_torque(p, o, n, 4e-3, 1.0, 2e-3)
+        assert held(ControlInput(k, 0.01 * k, p, o, n, 4e-3, 1.0, 0.0)) == pytest.approx(paper, rel=1e-9, abs=1e-15)
+    with pytest.raises(ControllerError, match='relaxation_time'):
+        vertex_law(MAXWELL, {'relaxation_time': 0.0}, VertexInfo(0, 3, 0.01))
+
 def test_a_failing_law_stops_the_local_run_and_keeps_its_ticks(laws):
     res = run_local(load('truss', {'duration': '2', 'controller': f'{laws}:odd',
                                    'controller_args': '{fail_vertex: 1, fail_tick: 30}'}))
