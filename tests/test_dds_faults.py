@@ -41,14 +41,20 @@ schedule:
 """
 
 
-def test_scheduled_ko_change_reaches_every_vertex_and_lockstep_still_equals_local(tmp_path):
-    path = tmp_path / 'ko_step.yaml'
-    path.write_text(KO_STEP)
+def _local_and_lockstep(tmp_path, text: str):
+    """The scenario ``text`` run locally and over DDS in lockstep; every scheduled push answered."""
+    path = tmp_path / 'scenario.yaml'
+    path.write_text(text)
     scn = load(str(path))
     local = run_local(scn)
     out = run_dds(scn, {}, clock='lockstep', say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     assert out['parameter_pushes'] == 4 and out['parameter_push_failures'] == 0
+    return local, out
+
+
+def test_scheduled_ko_change_reaches_every_vertex_and_lockstep_still_equals_local(tmp_path):
+    local, out = _local_and_lockstep(tmp_path, KO_STEP)
     traj = np.load(out['trajectory_npz'])
     tq = traj['torques']
     assert not np.any(tq[:100]) and np.any(tq[100:])           # ko = 0 until t = 1 s, then on
@@ -64,17 +70,13 @@ TAU_STEP = KO_STEP.replace('truss-ko-step', 'truss-tau-step').replace(
 def test_scheduled_tau_max_raise_is_the_bound_of_the_vertices_and_of_the_bridge(tmp_path):
     """A scheduled tau_max above the scenario's: the vertices saturate at the new value and the bridge
     does not clamp them back to the old one (it did: its bound was the scenario's, fixed)."""
-    path = tmp_path / 'tau_step.yaml'
-    path.write_text(TAU_STEP)
-    scn = load(str(path))
-    local = run_local(scn)
-    out = run_dds(scn, {}, clock='lockstep', say=lambda s: None)
-    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
-    assert out['parameter_pushes'] == 4 and out['dropped']['clamped'] == 0, out['dropped']
+    local, out = _local_and_lockstep(tmp_path, TAU_STEP)
+    assert out['dropped']['clamped'] == 0, out['dropped']
     tq = np.abs(np.load(out['trajectory_npz'])['torques'])
     assert np.max(tq[:100]) == pytest.approx(0.002) and np.max(tq[100:]) == pytest.approx(0.02)
     assert np.max(np.abs(tq - np.abs(np.array(local.recording.torques)))) < 1e-12
     assert_no_leftovers(out['pids'].values())
+
 
 ROGUE = """
 import math, time, rclpy
