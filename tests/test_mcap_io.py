@@ -174,3 +174,45 @@ def test_a_generic_recording_gets_the_runs_saturated_fraction_against_its_schedu
     res = json.loads(a.stdout)
     assert run['saturated_fraction'] > 0.2 and run['max_abs_torque_nm'] < 0.012
     assert res['saturated_fraction'] == pytest.approx(run['saturated_fraction'], rel=0.02)
+
+
+TRUSS_SETUP = ('left_end=clamped', 'right_end=clamped', 'clamp_anchor=true', 'analysis=truss', 'material=silicone',
+               'ko=0.006')      # what the video cannot show: the truss scenario's set-up
+
+
+def test_a_video_of_a_run_tracked_into_a_recording_gives_the_runs_analysis(tmp_path):
+    """A snapping truss rendered to a lossless video at 25 fps (as a lab camera films it), tracked with
+    ``track --record`` and analysed: the same snapping, frequency, angles and modes as the ground truth
+    of its own recording, and no torque figures (a video has none). The snaps move markers by up to
+    30 mm between frames: the tracker's centroid was 11 mm off at their turns, until a marker found
+    far from its prediction was measured again in a window centred on it."""
+    import json
+
+    import cv2
+    from oddchain_nodes.core.camera import CameraModel, Renderer
+    from oddchain_nodes.core.recording_analysis import trajectory
+    truth_path, video, tracked = tmp_path / 'truss.mcap', tmp_path / 'truss.avi', tmp_path / 'video.mcap'
+    r = oddchain('run', 'truss', '--transport', 'local', '--record', str(truth_path), '--set', 'duration=6')
+    assert r.returncode == 0, r.stderr
+    truth = trajectory(read_recording(truth_path), 'state')
+    frames = np.nonzero(np.abs(truth.t / 0.04 - np.round(truth.t / 0.04)) < 1e-6)[0]      # 25 fps
+    model = CameraModel(seed=6)
+    ren = Renderer(model)
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*'FFV1'), 25, (1920, 1080), False)
+    for k in frames:
+        w.write(ren.render(truth.positions[k]))
+    w.release()
+    sets = [a for s in TRUSS_SETUP for a in ('--set', s)]
+    r = oddchain('track', str(video), '--markers', '4', '--record', str(tracked), *sets)
+    assert r.returncode == 0 and f'{len(frames)} frames' in r.stdout, r.stderr
+    seen = trajectory(read_recording(tracked), 'markers')
+    err = np.linalg.norm(seen.positions - truth.positions[frames], axis=2)
+    assert np.max(err) < 2e-3, np.max(err)                         # [m]; 11 mm before the re-centring
+    res = [json.loads(oddchain('analyze', str(p), '--json').stdout) for p in (truth_path, tracked)]
+    ours, lab = res
+    assert ours['snapping'] and lab['snapping'] and lab['source'].startswith('tracked markers')
+    assert lab['snap_frequency_hz'] == pytest.approx(ours['snap_frequency_hz'], rel=0.02)
+    assert lab['dtheta_rms_rad'] == pytest.approx(ours['dtheta_rms_rad'], rel=0.03)
+    assert lab['theta_s_peak_to_peak_rad'] == pytest.approx(ours['theta_s_peak_to_peak_rad'], rel=0.05)
+    assert np.allclose(lab['mode_rms'], ours['mode_rms'], atol=0.02)
+    assert 'max_abs_torque_nm' not in lab and 'unknown' in lab['torques'] and ours['max_abs_torque_nm'] > 0

@@ -219,13 +219,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     tk = sub.add_parser('track', help='track markers in a video file (OpenCV), no ROS needed',
                         description='Track N markers in a video (mp4/avi via OpenCV VideoCapture): subpixel '
-                        'centroids, ids stable across frames, per-frame validity; JSON out.')
+                        'centroids, ids stable across frames, per-frame validity; JSON out, and with '
+                        '--record an MCAP recording for `oddchain analyze` (a lab video analysed as an '
+                        'emulated run is).')
     tk.add_argument('video', help='video file')
     tk.add_argument('--markers', type=int, required=True, metavar='N', help='number of markers (vertices)')
     tk.add_argument('--json', metavar='OUT', help='write the JSON here (default: print it)')
     tk.add_argument('--metres-per-pixel', type=float, default=1e-3, help='scale [m/px] (default 1e-3)')
     tk.add_argument('--calibration', metavar='FILE', help='calibration JSON published by the camera node')
     tk.add_argument('--marker-radius-px', type=float, help='marker radius [px] (default: 5 mm at the scale)')
+    tk.add_argument('--record', metavar='OUT.mcap', help='also write the tracks as a recording that `oddchain '
+                    'analyze` reads like an emulated run\'s (/chain/markers, one message per frame)')
+    tk.add_argument('--set', action='append', metavar='KEY=VALUE', help='with --record: a scenario parameter '
+                    'of the set-up the video shows (chain_direction, left_end, analysis, ...; SI units); '
+                    'n_vertices is the markers, arm_length the median tracked bond length unless set')
     tk.set_defaults(func=lambda a: __import__('oddchain_nodes.track_video', fromlist=['main_args']).main_args(a))
 
     sw = sub.add_parser('sweep', help='sweep one scenario parameter (resumable, progress bar, CSV/JSON table)',

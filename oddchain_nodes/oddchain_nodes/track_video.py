@@ -9,6 +9,15 @@ converts them to grey, finds ``--markers N`` markers in the first frame and trac
 
 Pixels become metres through a calibration: ``--calibration FILE`` (the JSON the camera node
 publishes) or ``--metres-per-pixel`` with the image centre as origin (y up).
+
+``--record OUT.mcap`` writes the tracks as a recording that ``oddchain analyze`` reads as it reads an
+emulated run's: one ``/chain/markers`` message (``oddchain_msgs/TrackedMarkers``, the tracker node's
+type) per frame, stamped with the frame's time, and the ``oddchain_run`` metadata of a scenario
+named ``video`` with ``n_vertices`` = the markers, ``arm_length`` the median tracked bond length of
+the first frame, and whatever ``--set KEY=VALUE`` gives (the analysis needs the set-up the video
+does not show: ``chain_direction``, the ends, ``analysis``); the parameters are checked as a
+scenario's are. So a lab video and an emulated run go through the same analysis. Torques are not
+in a video: the analysis reports none.
 """
 from __future__ import annotations
 
@@ -80,7 +89,63 @@ def track_video(path: Path, n_markers: int, metres_per_pixel: float = 1e-3, mark
             'valid_fraction': float(valid.mean()) if valid.size else 0.0, 'frames': frames}
 
 
+def video_scenario(out: dict, overrides: dict[str, str]):
+    """The scenario a video's recording states: ``video``, the markers as vertices, the median bond
+    length of the first frame as ``arm_length`` (unless given), then ``overrides`` (checked)."""
+    from .core.scenario import build
+    first = np.array([[m['x_m'], m['y_m']] for m in out['frames'][0]['markers']])
+    params: dict = {'n_vertices': out['n_markers']}
+    if out['n_markers'] > 1:
+        params['arm_length'] = round(float(np.median(np.linalg.norm(np.diff(first, axis=0), axis=1))), 5)
+    params.update(overrides)
+    return build('video', f'markers tracked in {out["video"]}', params, [], source=out['video'])
+
+
+def write_recording(out: dict, path: Path, overrides: dict[str, str]) -> dict:
+    """The tracks of :func:`track_video` as an MCAP recording (module docstring); its summary."""
+    from rclpy.serialization import serialize_message
+
+    from oddchain_msgs.msg import TrackedMarkers
+    from sim_bridge.stamps import time_msg
+
+    from .core.mcap_io import McapRecorder, message_definition
+    from .core.recording_analysis import MARKER_TOPIC
+    from .core.tracker import hinge_angles
+    from .dds_run import run_metadata
+    from .recorder_node import find_msg
+    scn = video_scenario(out, overrides)
+    rec = McapRecorder(path, chunk_seconds=1e9)
+    meta = run_metadata(scn, overrides, 'video')
+    rec.add_metadata('oddchain_run', dict(meta, transport='video', time_base='video', video=out['video'],
+                                          fps=out['fps'], valid_fraction=out['valid_fraction'],
+                                          calibration=out['calibration']))
+    ty = 'oddchain_msgs/msg/TrackedMarkers'
+    rec.add_topic(MARKER_TOPIC, ty, message_definition(ty, find_msg))
+    for k, f in enumerate(out['frames']):
+        ms = f['markers']
+        xy = np.array([[m['x_m'], m['y_m']] for m in ms])
+        valid = np.array([m['valid'] for m in ms], bool)
+        msg = TrackedMarkers(stamp=time_msg(f['t']), frame=k)
+        msg.ids = [m['id'] for m in ms]
+        msg.x, msg.y = xy[:, 0].tolist(), xy[:, 1].tolist()
+        msg.x_px, msg.y_px = [m['x_px'] for m in ms], [m['y_px'] for m in ms]
+        msg.valid = valid.tolist()
+        msg.angles = hinge_angles(xy, valid).tolist()
+        ns = int(round(f['t'] * 1e9))
+        rec.write(MARKER_TOPIC, serialize_message(msg), ns, ns, k)
+    return rec.close()
+
+
 def main_args(args) -> int:
+    from .core.scenario import ParameterError, parse_set
+    try:
+        overrides = parse_set(args.set or [])
+    except ParameterError as exc:
+        print(f'oddchain track: {exc}', file=sys.stderr)
+        return 1
+    if overrides and not args.record:
+        print('oddchain track: --set describes the set-up for --record; give --record OUT.mcap too', file=sys.stderr)
+        return 2
     cal = None
     if args.calibration:
         try:
@@ -95,16 +160,21 @@ def main_args(args) -> int:
             sys.stderr.flush()
     try:
         out = track_video(Path(args.video), args.markers, args.metres_per_pixel, args.marker_radius_px, cal, progress)
-    except VideoError as exc:
+        if args.record:
+            video_scenario(out, overrides)              # a bad --set is refused before anything is written
+    except (VideoError, ParameterError) as exc:
         print(f'oddchain track: {exc}', file=sys.stderr)
         return 1
     if sys.stderr.isatty():
         sys.stderr.write('\n')
-    text = json.dumps(out)
+    line = f'{out["n_frames"]} frames, {out["n_markers"]} markers, valid {100 * out["valid_fraction"]:.1f} %'
     if args.json:
-        Path(args.json).write_text(text)
-        print(f'{out["n_frames"]} frames, {out["n_markers"]} markers, valid {100 * out["valid_fraction"]:.1f} % '
-              f'-> {args.json}')
-    else:
-        print(text)
+        Path(args.json).write_text(json.dumps(out))
+        print(f'{line} -> {args.json}')
+    if args.record:
+        summary = write_recording(out, Path(args.record), overrides)
+        print(f'{line} -> {args.record} ({summary.get("messages", out["n_frames"])} messages; '
+              f'oddchain analyze {args.record})')
+    if not args.json and not args.record:
+        print(json.dumps(out))
     return 0

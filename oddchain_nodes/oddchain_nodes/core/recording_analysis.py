@@ -155,6 +155,9 @@ def shape_modes(tr: Trajectory, n_modes: int = 4) -> np.ndarray:
 
 #: Analyses whose observables a recording gets from the same code as the run (local_run.scenario_observables).
 SCENARIO_ANALYSES = ('generic', 'wave', 'locomotion', 'kick_recovery', 'digger', 'response_time')
+#: What a trajectory without torques (tracked markers) cannot tell.
+TORQUE_FIGURES = ('max_abs_torque_nm', 'saturated_fraction', 'response_time_s', 'response_observer',
+                  'response_resolution_s', 'response_within_paper_bound', 'paper_response_bound_s')
 
 
 def _scenario_observables(meta: dict[str, Any], tr: Trajectory) -> dict[str, Any]:
@@ -226,6 +229,10 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         out['theta_a_peak_to_peak_rad'] = float(np.ptp((left - right)[w]))
     if params.get('analysis') in SCENARIO_ANALYSES:
         out.update(_scenario_observables(meta, tr))
+    if tr.source.startswith('tracked markers'):    # no torques in images: say nothing of them
+        for k in TORQUE_FIGURES:
+            out.pop(k, None)
+        out['torques'] = 'unknown: the markers carry none'
     out['_trajectory'] = tr
     out['_modes'] = modes
     out['_hinged'] = hinged

@@ -12,7 +12,10 @@ Method (chosen for accuracy and speed; the numbers are in ``oddchain bench track
    principal axis of the marker cloud, from the end nearest the image's left/top).
 2. **Tracking** (every frame): each marker's position is predicted from its last two positions
    (constant velocity) and measured in a window of +-(r + gate) pixels around the prediction, so a
-   marker can only be matched to light inside its own gate (gating); there is no global search.
+   marker can only be matched to light inside its own gate (gating); there is no global search. A
+   marker found further than half the gate from its prediction (a snap turning between two frames)
+   was cut by the window's edge, which pulls the centroid toward the prediction (11 px at 25 fps
+   in a snapping truss): it is measured again in a window centred on that first estimate.
 3. **Centroid**: background-subtracted intensity weights w = max(I - T, 0), T at 0.3 of the way from
    the window's mean (mostly the vertex body under the marker; a median costs 2x the whole frame)
    to its maximum (see ``THRESHOLD_FRACTION``); pixels closer to another
@@ -48,6 +51,10 @@ from .analysis import turning_angles
 #: with noise. A lower threshold keeps more of the anti-aliased edge (less sampling bias) but lets
 #: in more of the body's noise.
 THRESHOLD_FRACTION = 0.3
+
+#: A marker measured further than this fraction of the gate from its prediction is measured again in
+#: a window centred on the first estimate (the first window cut it off).
+RECENTRE_FRACTION = 0.5
 
 
 class TrackerError(ValueError):
@@ -196,6 +203,13 @@ class MarkerTracker:
         # reverse within it), so the search starts where the marker was.
         pred = self.pos + self.vel * steps if steps <= 3 else self.pos.copy()
         c, ok, _s = self.measure(img, pred)
+        # A marker found far from its prediction (a snap's acceleration) lies partly outside its window,
+        # which pulls its centroid toward the prediction: measure it again in a window centred there.
+        far = np.nonzero(ok & (np.linalg.norm(c - pred, axis=1) > RECENTRE_FRACTION * self.gate))[0]
+        if len(far):
+            c2, ok2, _s2 = self.measure(img, np.where(np.isin(np.arange(self.n), far)[:, None], c, pred))
+            again = far[ok2[far]]
+            c[again] = c2[again]
         was = self.valid
         self.vel = np.where(ok[:, None], np.where(was[:, None] & (steps <= 3), (c - self.pos) / steps, 0.0), 0.0)
         self.pos = np.where(ok[:, None], c, pred)
