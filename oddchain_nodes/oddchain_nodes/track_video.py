@@ -137,9 +137,11 @@ def write_recording(out: dict, path: Path, overrides: dict[str, str]) -> dict:
 
 
 def main_args(args) -> int:
-    from .core.scenario import ParameterError, parse_set
+    from .core.scenario import ParameterError, build, parse_set
     try:
         overrides = parse_set(args.set or [])
+        if args.record:             # a bad --set is refused before the video is tracked
+            build('video', '', dict({'n_vertices': max(args.markers, 1)}, **overrides), [])
     except ParameterError as exc:
         print(f'oddchain track: {exc}', file=sys.stderr)
         return 1
@@ -160,9 +162,7 @@ def main_args(args) -> int:
             sys.stderr.flush()
     try:
         out = track_video(Path(args.video), args.markers, args.metres_per_pixel, args.marker_radius_px, cal, progress)
-        if args.record:
-            video_scenario(out, overrides)              # a bad --set is refused before anything is written
-    except (VideoError, ParameterError) as exc:
+    except VideoError as exc:
         print(f'oddchain track: {exc}', file=sys.stderr)
         return 1
     if sys.stderr.isatty():
@@ -172,7 +172,11 @@ def main_args(args) -> int:
         Path(args.json).write_text(json.dumps(out))
         print(f'{line} -> {args.json}')
     if args.record:
-        summary = write_recording(out, Path(args.record), overrides)
+        try:
+            summary = write_recording(out, Path(args.record), overrides)
+        except ParameterError as exc:           # one that needs the tracked arm_length to show
+            print(f'oddchain track: {exc}', file=sys.stderr)
+            return 1
         print(f'{line} -> {args.record} ({summary.get("messages", out["n_frames"])} messages; '
               f'oddchain analyze {args.record})')
     if not args.json and not args.record:
