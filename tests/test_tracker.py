@@ -191,6 +191,19 @@ def test_track_cli_on_a_lossless_video(tmp_path):
     assert np.median(errs) < MEDIAN_PX
 
 
+def test_track_cli_on_an_image_sequence_with_its_frame_rate(tmp_path):
+    """A printf pattern reads an image sequence; --fps gives its frame rate (OpenCV assumes 25)."""
+    ren = Renderer(CameraModel(seed=7))
+    for k in range(6):
+        cv2.imwrite(str(tmp_path / f'frame_{k:04d}.png'), ren.render(_chain(4, k / 50)))
+    r = oddchain('track', str(tmp_path / 'frame_%04d.png'), '--markers', '4', '--fps', '50')
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data['fps'] == 50 and [f['t'] for f in data['frames']] == pytest.approx([k / 50 for k in range(6)])
+    assert all(m['valid'] for f in data['frames'] for m in f['markers'])
+    r = oddchain('track', str(tmp_path / 'none_%04d.png'), '--markers', '4')
+    assert r.returncode == 1 and 'no such file (nor its frame 0 or 1)' in r.stderr
+
 @pytest.mark.parametrize('kind', ['garbage', 'blank', 'missing'])
 def test_track_cli_bad_videos(tmp_path, kind):
     path = tmp_path / 'v.avi'

@@ -222,7 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'centroids, ids stable across frames, per-frame validity; JSON out, and with '
                         '--record an MCAP recording for `oddchain analyze` (a lab video analysed as an '
                         'emulated run is).')
-    tk.add_argument('video', help='video file')
+    tk.add_argument('video', help='video file, or an image sequence as a printf pattern (frame_%%04d.png)')
+    tk.add_argument('--fps', type=float, help='the camera\'s frame rate, where the file\'s is missing or wrong '
+                    '(an image sequence: OpenCV assumes 25)')
     tk.add_argument('--markers', type=int, required=True, metavar='N', help='number of markers (vertices)')
     tk.add_argument('--json', metavar='OUT', help='write the JSON here (default: print it)')
     tk.add_argument('--metres-per-pixel', type=float, default=1e-3, help='scale [m/px] (default 1e-3)')

@@ -1,6 +1,7 @@
 """``oddchain track VIDEO``: the tracker on a video file (lab recording or rendered), no ROS needed.
 
-Reads frames with OpenCV's ``VideoCapture`` (mp4, avi, ... whatever the OpenCV build decodes),
+Reads frames with OpenCV's ``VideoCapture`` (mp4, avi, ... whatever the OpenCV build decodes, and
+image sequences named with a printf pattern such as ``frame_%04d.png``, with ``--fps``),
 converts them to grey, finds ``--markers N`` markers in the first frame and tracks them
 (:class:`core.tracker.MarkerTracker`). Output, one entry per frame, ids stable across frames::
 
@@ -22,6 +23,7 @@ in a video: the analysis reports none.
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Optional
@@ -37,11 +39,26 @@ class VideoError(ValueError):
     pass
 
 
+def _sequence_start(path: Path) -> bool:
+    """Whether ``path`` is a printf pattern (frame_%04d.png) whose frame 0 or 1 exists."""
+    if '%' not in path.name:
+        return False
+    try:
+        return any(path.with_name(path.name % k).is_file() for k in (0, 1))
+    except (TypeError, ValueError):
+        return False
+
+
 def track_video(path: Path, n_markers: int, metres_per_pixel: float = 1e-3, marker_radius_px: Optional[float] = None,
-                calibration: Optional[Calibration] = None, progress=None) -> dict:
+                calibration: Optional[Calibration] = None, progress=None, fps: Optional[float] = None) -> dict:
+    """Track the markers of every frame (module docstring). ``fps``: the camera's frame rate, where the
+    file's own is missing or wrong (an image sequence, for which OpenCV assumes 25 fps; a high-speed
+    video stored at its playback rate)."""
     path = Path(path)
-    if not path.is_file():
-        raise VideoError(f'{path}: no such file')
+    if fps is not None and not (math.isfinite(fps) and fps > 0):
+        raise VideoError(f'--fps = {fps} is not allowed: frames per second, > 0')
+    if not path.is_file() and not _sequence_start(path):
+        raise VideoError(f'{path}: no such file' + (' (nor its frame 0 or 1)' if '%' in path.name else ''))
     if n_markers < 1:
         raise VideoError(f'--markers = {n_markers} is not allowed: >= 1')
     if not metres_per_pixel > 0:
@@ -53,7 +70,7 @@ def track_video(path: Path, n_markers: int, metres_per_pixel: float = 1e-3, mark
         ok, frame = cap.read()
         if not ok or frame is None:
             raise VideoError(f'{path}: the video has no frames')
-        fps = cap.get(cv2.CAP_PROP_FPS) or 0.0
+        fps = fps or cap.get(cv2.CAP_PROP_FPS) or 0.0
         total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         h, w = frame.shape[:2]
         cal = calibration or Calibration(metres_per_pixel, 0.0, 0.0, w, h)
@@ -161,7 +178,8 @@ def main_args(args) -> int:
             sys.stderr.write(f'\r  tracked {done}/{total or "?"} frames')
             sys.stderr.flush()
     try:
-        out = track_video(Path(args.video), args.markers, args.metres_per_pixel, args.marker_radius_px, cal, progress)
+        out = track_video(Path(args.video), args.markers, args.metres_per_pixel, args.marker_radius_px, cal, progress,
+                          args.fps)
     except VideoError as exc:
         print(f'oddchain track: {exc}', file=sys.stderr)
         return 1
