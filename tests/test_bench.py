@@ -29,3 +29,12 @@ def test_bench_physics_times_the_user_controller_beside_the_papers_law():
     assert c['controller'] == BENCH_CONTROLLER and c['n_vertices'] == 22
     assert c['paper_law_us_per_tick'] > 0 and c['user_law_us_per_tick'] > 0 and c['engine_us_per_tick'] == 1000.0
     assert c['ratio'] == c['user_law_us_per_tick'] / c['paper_law_us_per_tick']
+
+
+def test_bench_tracker_films_the_snapping_truss_with_and_without_the_recentring():
+    """The tracker bench's snap row: a truss snapping at 25 fps, our tracker with the re-centring of
+    far-off markers and without it, on the same frames (accuracy, not timing)."""
+    from oddchain_nodes.bench import _snap_row
+    row = _snap_row(True)
+    assert row['frames'] == 75 and row['max_move_per_frame_mm'] > 15
+    assert row['recentred']['max_error_mm'] < 2.0 < row['not_recentred']['max_error_mm']

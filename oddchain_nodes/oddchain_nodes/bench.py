@@ -462,6 +462,41 @@ def tracker_frames(n: int, count: int, seed: int = 1):
     return model, frames, truth
 
 
+#: The snapping truss filmed at this frame rate: its markers move up to ~30 mm between two frames.
+SNAP_FPS = 25.0
+
+
+def snap_frames(duration: float):
+    """Rendered frames of the truss scenario snapping (a local run) at SNAP_FPS, with the true centres [px]."""
+    from .core.camera import CameraModel, Renderer
+    from .core.local_run import run_local
+    scn = load('truss', {'duration': str(duration)})
+    pos = np.asarray(run_local(scn).recording.positions)[::int(round(1 / (SNAP_FPS * scn.chain.control_period)))]
+    model = CameraModel(seed=6)
+    ren = Renderer(model)
+    return model, [ren.render(p) for p in pos], [model.calibration.to_pixels(p) for p in pos]
+
+
+def _snap_row(quick: bool) -> dict:
+    """Our tracker on the snapping truss with and without the re-centring of far-off markers."""
+    from .core.tracker import MarkerTracker
+    model, frames, truth = snap_frames(3.0 if quick else 6.0)
+    out = {'frames': len(frames), 'fps_filmed': SNAP_FPS,
+           'max_move_per_frame_mm': float(np.max(np.linalg.norm(np.diff(truth, axis=0), axis=2)))
+           * model.calibration.metres_per_pixel * 1e3}
+    for name, frac in (('recentred', None), ('not_recentred', float('inf'))):
+        tr = MarkerTracker(4, model.marker_radius_px, recentre_fraction=frac)
+        res = [tr.initialise(frames[0])]
+        t0 = time.perf_counter()
+        res += [tr.update(f) for f in frames[1:]]
+        wall = time.perf_counter() - t0
+        err = np.concatenate([np.linalg.norm(x.px - tp, axis=1) for x, tp in zip(res, truth)])
+        mm = model.calibration.metres_per_pixel * 1e3
+        out[name] = {'fps': (len(frames) - 1) / wall, 'median_error_mm': float(np.median(err)) * mm,
+                     'max_error_mm': float(np.max(err)) * mm}
+    return out
+
+
 def bench_tracker(quick: bool) -> dict:
     import cv2
     from .core.tracker import HoughTracker, MarkerTracker
@@ -495,7 +530,7 @@ def bench_tracker(quick: bool) -> dict:
         rows.append({'n_markers': n, 'frames': count, 'ours': out['ours'], 'hough': out['hough'],
                      'speedup_vs_hough': out['ours']['fps'] / out['hough']['fps']})
     return {'bench': 'tracker', 'resolution': [1920, 1080], 'metres_per_pixel': 1e-3, 'threads': 1,
-            'hough_parameters': HOUGH, 'rows': rows,
+            'hough_parameters': HOUGH, 'rows': rows, 'snapping_truss': _snap_row(quick),
             'targets': {'fps': 200, 'speedup_vs_hough': 3.0, 'median_error_px': 0.1, 'median_error_mm': 0.8}}
 
 
@@ -582,6 +617,12 @@ def _print(res: dict) -> None:
         print(f'Hough baseline: cv2.HoughCircles in a +-{res["hough_parameters"]["roi_px"]} px ROI per marker, '
               f'param1 {res["hough_parameters"]["param1"]}, param2 {res["hough_parameters"]["param2"]}')
         print('targets: >= 200 fps on one core, >= 3x the Hough baseline, median error < 0.1 px and < 0.8 mm')
+        sn = res['snapping_truss']
+        a, b = sn['recentred'], sn['not_recentred']
+        print(f'snapping truss filmed at {sn["fps_filmed"]:g} fps ({sn["frames"]} frames, markers moving up to '
+              f'{sn["max_move_per_frame_mm"]:.0f} mm between frames): max error {a["max_error_mm"]:.2f} mm with the '
+              f're-centring of far-off markers, {b["max_error_mm"]:.2f} mm without ({b["max_error_mm"] / a["max_error_mm"]:.1f}x); '
+              f'median {a["median_error_mm"]:.3f} / {b["median_error_mm"]:.3f} mm; {a["fps"]:.0f} / {b["fps"]:.0f} fps')
         return
     if res['bench'] == 'recorder':
         w = res['writer_only']

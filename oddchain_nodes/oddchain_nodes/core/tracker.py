@@ -72,7 +72,7 @@ class MarkerTracker:
     """State per marker in arrays (positions, velocities, validity, frames lost); see the module doc."""
 
     def __init__(self, n_markers: int, marker_radius_px: float, gate_px: float = 6.0, min_contrast: float = 25.0,
-                 reacquire_after: int = 1):
+                 reacquire_after: int = 1, recentre_fraction: Optional[float] = None):
         if n_markers < 1:
             raise ValueError(f'n_markers = {n_markers} is not allowed: >= 1')
         if not marker_radius_px > 0:
@@ -83,6 +83,7 @@ class MarkerTracker:
         self.min_contrast = float(min_contrast)
         self.reacquire_after = int(reacquire_after)
         self.frac = THRESHOLD_FRACTION
+        self.recentre = RECENTRE_FRACTION if recentre_fraction is None else float(recentre_fraction)   # inf: never
         self.half = hs = int(np.ceil(self.r + self.gate + 1))
         self._off = np.arange(-hs, hs + 1)
         g = self._off.astype(np.float32)
@@ -205,7 +206,7 @@ class MarkerTracker:
         c, ok, _s = self.measure(img, pred)
         # A marker found far from its prediction (a snap's acceleration) lies partly outside its window,
         # which pulls its centroid toward the prediction: measure it again in a window centred there.
-        far = np.nonzero(ok & (np.linalg.norm(c - pred, axis=1) > RECENTRE_FRACTION * self.gate))[0]
+        far = np.nonzero(ok & (np.linalg.norm(c - pred, axis=1) > self.recentre * self.gate))[0]
         if len(far):
             c2, ok2, _s2 = self.measure(img, np.where(np.isin(np.arange(self.n), far)[:, None], c, pred))
             again = far[ok2[far]]
