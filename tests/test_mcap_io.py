@@ -216,3 +216,13 @@ def test_a_video_of_a_run_tracked_into_a_recording_gives_the_runs_analysis(tmp_p
     assert lab['theta_s_peak_to_peak_rad'] == pytest.approx(ours['theta_s_peak_to_peak_rad'], rel=0.05)
     assert np.allclose(lab['mode_rms'], ours['mode_rms'], atol=0.02)
     assert 'max_abs_torque_nm' not in lab and 'unknown' in lab['torques'] and ours['max_abs_torque_nm'] > 0
+    # The set-up named as a scenario instead: the same analysis of the same tracks.
+    named = tmp_path / 'named.mcap'
+    r = oddchain('track', str(video), '--markers', '4', '--record', str(named), '--scenario', 'truss')
+    assert r.returncode == 0, r.stderr
+    again = json.loads(oddchain('analyze', str(named), '--json').stdout)
+    assert again['scenario'] == 'truss' and again['snapping']
+    for k in ('snap_frequency_hz', 'dtheta_rms_rad', 'theta_s_peak_to_peak_rad'):
+        assert again[k] == pytest.approx(lab[k], rel=1e-6), k     # arm_length 0.075 against the tracked
+    r = oddchain('track', str(video), '--markers', '4', '--record', str(named), '--scenario', 'crawler')
+    assert r.returncode == 1 and 'n_vertices = 6' in r.stderr and '--markers 4' in r.stderr, r.stderr

@@ -232,6 +232,9 @@ def build_parser() -> argparse.ArgumentParser:
     tk.add_argument('--marker-radius-px', type=float, help='marker radius [px] (default: 5 mm at the scale)')
     tk.add_argument('--record', metavar='OUT.mcap', help='also write the tracks as a recording that `oddchain '
                     'analyze` reads like an emulated run\'s (/chain/markers, one message per frame)')
+    tk.add_argument('--scenario', metavar='NAME', help='with --record: the set-up the video shows, a shipped '
+                    'scenario or a YAML file (its parameters and schedule; --set on top); it must have as '
+                    'many vertices as --markers')
     tk.add_argument('--set', action='append', metavar='KEY=VALUE', help='with --record: a scenario parameter '
                     'of the set-up the video shows (chain_direction, left_end, analysis, ...; SI units); '
                     'n_vertices is the markers, arm_length the median tracked bond length unless set')

@@ -16,8 +16,9 @@ emulated run's: one ``/chain/markers`` message (``oddchain_msgs/TrackedMarkers``
 type) per frame, stamped with the frame's time, and the ``oddchain_run`` metadata of a scenario
 named ``video`` with ``n_vertices`` = the markers, ``arm_length`` the median tracked bond length of
 the first frame, and whatever ``--set KEY=VALUE`` gives (the analysis needs the set-up the video
-does not show: ``chain_direction``, the ends, ``analysis``); the parameters are checked as a
-scenario's are. So a lab video and an emulated run go through the same analysis. Torques are not
+does not show: ``chain_direction``, the ends, ``analysis``); or ``--scenario NAME`` (a shipped
+scenario or a YAML file: the set-up the video shows, its parameters and schedule, ``--set`` on top).
+The parameters are checked as a scenario's are, before the video is tracked. So a lab video and an emulated run go through the same analysis. Torques are not
 in a video: the analysis reports none.
 """
 from __future__ import annotations
@@ -106,19 +107,30 @@ def track_video(path: Path, n_markers: int, metres_per_pixel: float = 1e-3, mark
             'valid_fraction': float(valid.mean()) if valid.size else 0.0, 'frames': frames}
 
 
-def video_scenario(out: dict, overrides: dict[str, str]):
-    """The scenario a video's recording states: ``video``, the markers as vertices, the median bond
-    length of the first frame as ``arm_length`` (unless given), then ``overrides`` (checked)."""
-    from .core.scenario import build
-    first = np.array([[m['x_m'], m['y_m']] for m in out['frames'][0]['markers']])
+def video_scenario(out: dict, overrides: dict[str, str], base: str = ''):
+    """The scenario a video's recording states. With ``base`` (a scenario name or file: the set-up the
+    video shows) its parameters and schedule, ``overrides`` applied; it must have as many vertices as
+    the video has markers. Without it a scenario ``video``: the markers as vertices, the median bond
+    length of the first frame as ``arm_length`` (unless given), then ``overrides``. Checked either way."""
+    import dataclasses
+
+    from .core.scenario import ParameterError, build, load
+    if base:
+        scn = load(base, overrides)
+        if scn.chain.n_vertices != out['n_markers']:
+            raise ParameterError(f'--scenario {base} has n_vertices = {scn.chain.n_vertices}, but the video is '
+                                 f'tracked with --markers {out["n_markers"]}: they must be equal')
+        return dataclasses.replace(scn, description=f'markers tracked in {out["video"]}, set-up of scenario '
+                                   f'{scn.name}', source=out['video'])
     params: dict = {'n_vertices': out['n_markers']}
-    if out['n_markers'] > 1:
+    first = np.array([[m['x_m'], m['y_m']] for m in out['frames'][0]['markers']]) if out.get('frames') else None
+    if first is not None and out['n_markers'] > 1:
         params['arm_length'] = round(float(np.median(np.linalg.norm(np.diff(first, axis=0), axis=1))), 5)
     params.update(overrides)
     return build('video', f'markers tracked in {out["video"]}', params, [], source=out['video'])
 
 
-def write_recording(out: dict, path: Path, overrides: dict[str, str]) -> dict:
+def write_recording(out: dict, path: Path, overrides: dict[str, str], base: str = '') -> dict:
     """The tracks of :func:`track_video` as an MCAP recording (module docstring); its summary."""
     from rclpy.serialization import serialize_message
 
@@ -130,7 +142,7 @@ def write_recording(out: dict, path: Path, overrides: dict[str, str]) -> dict:
     from .core.tracker import hinge_angles
     from .dds_run import run_metadata
     from .recorder_node import find_msg
-    scn = video_scenario(out, overrides)
+    scn = video_scenario(out, overrides, base)
     rec = McapRecorder(path, chunk_seconds=1e9)
     meta = run_metadata(scn, overrides, 'video')
     rec.add_metadata('oddchain_run', dict(meta, transport='video', time_base='video', video=out['video'],
@@ -154,17 +166,18 @@ def write_recording(out: dict, path: Path, overrides: dict[str, str]) -> dict:
 
 
 def main_args(args) -> int:
-    from .core.scenario import ParameterError, build, parse_set
+    from .core.scenario import ParameterError, parse_set
+    if (args.set or args.scenario) and not args.record:
+        print('oddchain track: --set and --scenario describe the set-up for --record; give --record OUT.mcap too',
+              file=sys.stderr)
+        return 2
     try:
         overrides = parse_set(args.set or [])
-        if args.record:             # a bad --set is refused before the video is tracked
-            build('video', '', dict({'n_vertices': max(args.markers, 1)}, **overrides), [])
+        if args.record:             # a bad set-up is refused before the video is tracked
+            video_scenario({'n_markers': max(args.markers, 1), 'video': args.video}, overrides, args.scenario or '')
     except ParameterError as exc:
         print(f'oddchain track: {exc}', file=sys.stderr)
         return 1
-    if overrides and not args.record:
-        print('oddchain track: --set describes the set-up for --record; give --record OUT.mcap too', file=sys.stderr)
-        return 2
     cal = None
     if args.calibration:
         try:
@@ -191,7 +204,7 @@ def main_args(args) -> int:
         print(f'{line} -> {args.json}')
     if args.record:
         try:
-            summary = write_recording(out, Path(args.record), overrides)
+            summary = write_recording(out, Path(args.record), overrides, args.scenario or '')
         except ParameterError as exc:           # one that needs the tracked arm_length to show
             print(f'oddchain track: {exc}', file=sys.stderr)
             return 1
