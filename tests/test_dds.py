@@ -223,8 +223,9 @@ def test_a_run_stopped_with_ctrl_c_keeps_its_ticks_and_exits_130(tmp_path):
                           '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         log = work / 'logs' / 'chain_bridge.log'
-        wait_for(lambda: log.is_file() and 'tick loop started' in log.read_text(), 120, what='the tick loop')
-        time.sleep(1.0)
+        # Once tick 0 is done (on a loaded machine it took over 1 s after the loop started, 2026-12-14).
+        wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
+        time.sleep(0.5)
         nodes = children(p.pid)
         assert len(nodes) == 5, nodes                  # the bridge and four vertices
         p.send_signal(signal.SIGINT)

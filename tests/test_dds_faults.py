@@ -114,6 +114,17 @@ def test_rogue_torques_are_clamped_or_dropped():
     assert_no_leftovers(out['pids'].values())
 
 
+@pytest.fixture
+def udp_only(monkeypatch):
+    """The run's processes talk UDPv4 only, no Fast DDS shared memory. A vertex SIGKILLed in the
+    middle of a shared-memory exchange can leave its neighbours' transport wedged: in one fresh-clone
+    CI run (2026-12-14) vertices 0 and 2 went silent for good when vertex 1 was killed at tick 238,
+    never even logging their neighbour timeout (Fast DDS issue 5469: killing one subscriber with
+    kill -9 affects the others). These tests are about our timeouts, not about Fast DDS's shared
+    memory, so they kill over UDP."""
+    monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+
+
 def _kill_later(log_dir, delay: float, name: str, record: dict):
     """on_start hook: SIGKILL ``name`` ``delay`` s after the bridge's tick loop has started."""
     def on_start(launcher):
@@ -129,7 +140,7 @@ def _kill_later(log_dir, delay: float, name: str, record: dict):
     return on_start
 
 
-def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp_path):
+def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp_path, udp_only):
     ov = {'duration': '4.0', 'keep_going': 'true'}
     scn = load('truss', ov)
     killed: dict = {}
@@ -149,7 +160,7 @@ def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
-def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_path):
+def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_path, udp_only):
     # keep_going, no respawn: after its death the bridge stops waiting for vertex 1 (tick_timeout) and
     # its neighbours for its angle (neighbor_timeout), once each. Waiting 0.5 s per tick, as the
     # neighbours once did, would make these 800 ticks last 400 s: past the launch's 150 s timeout.
@@ -172,7 +183,7 @@ def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_pat
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
-def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path):
+def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, udp_only):
     # tick_timeout above the vertices' neighbour timeout (0.5 s): the dead vertex's neighbours, which
     # wait that long for its angle, must not be declared absent with it.
     # 40 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's

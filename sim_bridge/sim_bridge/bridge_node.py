@@ -291,6 +291,7 @@ class BridgeNode(Node):
             take = None
             self._spin = lambda timeout: executor.spin_once(timeout_sec=timeout)
         t0, c0 = time.perf_counter(), time.process_time()
+        self._t_loop = t0
         error = None
         self.get_logger().info(f'tick loop started ({self.clock_mode}, {self.loop.n_ticks} ticks)')
         try:
@@ -301,8 +302,13 @@ class BridgeNode(Node):
         except SimulationDiverged as exc:
             error = str(exc)
             self.get_logger().error(error)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            # Stopped by the launcher or the user: keep what was recorded until now.
+        except (KeyboardInterrupt, ExternalShutdownException, RCLError) as exc:
+            # Stopped by the launcher or the user: keep what was recorded until now. A signal shuts
+            # the context down from its handler, so the tick loop's next publish or wait can raise
+            # RCLError ("context is invalid") instead; that one, too, is the stop, not a failure
+            # (it lost the result of one Ctrl-C test in three after a SIGKILL test, 2026-12-14).
+            if isinstance(exc, RCLError) and self.context.ok():
+                raise
             error = f'interrupted after {self.loop.engine.tick} of {self.loop.n_ticks} ticks'
         finally:
             if take is not None:
@@ -355,6 +361,8 @@ class BridgeNode(Node):
                 torques[v] = tau
             self.loop.advance(torques)
             self._publish_state(time_msg(self.loop.engine.t))
+            if n == 0:
+                self._first_tick_done()
 
     def _run_realtime(self, executor) -> None:
         p = self.scn.chain
@@ -391,6 +399,13 @@ class BridgeNode(Node):
                     self.get_logger().warning(f'watchdog: vertex {v} silent for > {wd * 1e3:.0f} ms; torque zeroed')
             self.loop.advance(self.torque.copy())
             self._publish_state(time_msg(now))
+            if n == 0:
+                self._first_tick_done()
+
+    def _first_tick_done(self) -> None:
+        """Log the end of tick 0, and how long it took (a slow start shows here, not as a slow run)."""
+        self.get_logger().info(f'first tick done, {time.perf_counter() - self._t_loop:.3f} s after the tick loop '
+                               'started')
 
     def _summary(self, wall: float, error) -> dict:
         from oddchain_nodes.core.local_run import observables
