@@ -462,6 +462,11 @@ def tracker_frames(n: int, count: int, seed: int = 1):
     return model, frames, truth
 
 
+def _pixel_errors(results, truth) -> np.ndarray:
+    """Every marker's distance [px] from its true centre, over all frames."""
+    return np.concatenate([np.linalg.norm(x.px - tp, axis=1) for x, tp in zip(results, truth)])
+
+
 #: The snapping truss filmed at this frame rate: its markers move up to ~30 mm between two frames.
 SNAP_FPS = 25.0
 
@@ -490,7 +495,7 @@ def _snap_row(quick: bool) -> dict:
         t0 = time.perf_counter()
         res += [tr.update(f) for f in frames[1:]]
         wall = time.perf_counter() - t0
-        err = np.concatenate([np.linalg.norm(x.px - tp, axis=1) for x, tp in zip(res, truth)])
+        err = _pixel_errors(res, truth)
         mm = model.calibration.metres_per_pixel * 1e3
         out[name] = {'fps': (len(frames) - 1) / wall, 'median_error_mm': float(np.median(err)) * mm,
                      'max_error_mm': float(np.max(err)) * mm}
@@ -520,7 +525,7 @@ def bench_tracker(quick: bool) -> dict:
             for f in frames[1:]:
                 res.append(tr.update(f))
             wall = time.perf_counter() - t0
-            err = np.concatenate([np.linalg.norm(x.px - tp, axis=1) for x, tp in zip(res, truth)])
+            err = _pixel_errors(res, truth)
             swaps = sum(int(np.any(np.argmin(np.linalg.norm(x.px[:, None] - tp[None], axis=2), axis=1) != x.ids))
                         for x, tp in zip(res, truth))
             out[name] = {'fps': (len(frames) - 1) / wall, 'median_error_px': float(np.median(err)),

@@ -154,7 +154,6 @@ def git_revision() -> str:
 
 def _vertex_roles(scn: Scenario) -> tuple[list[int], list[int]]:
     """(vertices with a hinge, vertices whose motor is enabled)."""
-    from sim_bridge.physics import ChainEngine
     from .core.local_run import running_motors
     has = ChainEngine(scn.chain).has_hinge
     return [i for i in range(scn.chain.n_vertices) if has[i]], running_motors(scn, has)
@@ -199,7 +198,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     p = scn.chain                      # refused before any process starts: a broken controller, and
     if scn.run['controller']:          # dynamics the bridge's engine could not solve at its first step
         check_controller(scn.run['controller'], scn.run['controller_args'], p.n_vertices, p.control_period)
-    ChainEngine(p).check_dynamics()
+    if not p.mass > 0:                 # only overdamped dynamics can be singular (no engine, no bed built else)
+        ChainEngine(p, backend='numpy').check_dynamics()    # the reference: no compiled kernels to load here
     if work_dir is not None:
         work = Path(work_dir).resolve()
         work.mkdir(parents=True, exist_ok=True)

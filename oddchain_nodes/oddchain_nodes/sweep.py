@@ -324,13 +324,14 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
         tr = res.recording.trajectory(scn.chain.chain_direction)
         b = scn.chain.mean_b + scn.chain.digital_stiffness
         motors = running_motors(scn, res.has_hinge)
+        bound = tau_max_series(scn, tr.t)
         branch_rows = []
         for k, v in enumerate(seq):
             s = (tr.t >= k * hold - 1e-9) & (tr.t < (k + 1) * hold - 1e-9)
             seg = Trajectory(tr.t[s], tr.positions[s], tr.dtheta[s], tr.torques[s], tr.chain_direction, tr.source)
             ko = v if param == 'ko' else scn.chain.ko
             obs = truss_observables(seg, b, scn.chain.mean_gamma, ko) if scn.analysis == 'truss' \
-                else generic_observables(seg, tau_max_series(scn, seg.t), motors)
+                else generic_observables(seg, bound[s], motors)
             branch_rows.append({'branch': name, param: v, 't_start_s': k * hold, **obs})
         with open(log, 'a') as fh:
             fh.write(json.dumps({'branch': name, 'scenario': scenario, 'param': param, 'rows': branch_rows}) + '\n')

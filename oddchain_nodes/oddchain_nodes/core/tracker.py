@@ -208,7 +208,9 @@ class MarkerTracker:
         # which pulls its centroid toward the prediction: measure it again in a window centred there.
         far = np.nonzero(ok & (np.linalg.norm(c - pred, axis=1) > self.recentre * self.gate))[0]
         if len(far):
-            c2, ok2, _s2 = self.measure(img, np.where(np.isin(np.arange(self.n), far)[:, None], c, pred))
+            centres = pred.copy()
+            centres[far] = c[far]
+            c2, ok2, _s2 = self.measure(img, centres)
             again = far[ok2[far]]
             c[again] = c2[again]
         was = self.valid
