@@ -1,0 +1,379 @@
+"""Talk to a running emulation from a second terminal: ``oddchain topic | node | param | kick``.
+
+The package index has no ros2cli wheels (DESIGN.md), so these commands do, with rclpy and real DDS,
+the few things a researcher would do with ``ros2`` while a run goes on (``./oddchain run ...
+--transport dds``, lockstep or realtime):
+
+* ``topic list``: every topic on the graph with its type and its publisher / subscriber counts;
+* ``topic echo TOPIC [--count N] [--json]``: print its messages (``core.introspect.message_to_dict``);
+* ``topic hz TOPIC [--window S]``: its rate over a window, from the receipt times;
+* ``node list``: every node (the vertices are ``/chain/v00`` ..., the bridge ``/chain/bridge``);
+* ``param list | get | set NODE ...``: a node's parameters through its parameter services (a vertex's
+  ``ko`` set live takes effect at its next tick; what a vertex accepts: ``vertex_node``);
+* ``kick VERTEX --dx DX --dy DY [--mode displacement|impulse]``: the bridge's ``/chain/kick`` service,
+  the experimenters' hand (``oddchain_msgs/srv/Kick``).
+
+How the pieces fit: each command starts rclpy with one node of its own (``/oddchain/live_PID``, no
+parameter services, no rosout), waits up to ``--timeout`` for what it needs to appear on the graph
+(a topic's publisher, a service), does its one thing and shuts down. It talks on the ROS_DOMAIN_ID of
+its environment, as ros2cli does, so run it with the run's. Discovery stays on this machine
+(``tools/in-env`` sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
+QoS: ``echo`` and ``hz`` subscribe best effort (they match reliable and best-effort writers alike),
+keep last 100, volatile; a topic of images gets the camera's shared-memory segment
+(``dds_profile.IMAGE_SEGMENT_BYTES``), as the replay does.
+
+Exit codes: 0 done; 1 nothing answered in time, or the node or the bridge refused (its reason is
+printed); 2 a usage error (argparse).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from contextlib import contextmanager
+
+from .core.introspect import message_to_dict, parse_value, rate_stats, to_yaml_block
+
+#: How often the graph is polled while waiting for a topic or a service [s].
+POLL_S = 0.05
+#: A listing waits until the graph has not changed for this long [s] (discovery comes in bursts).
+SETTLE_S = 0.5
+
+
+class LiveError(Exception):
+    """Nothing answered in time, or a node refused: one line for the user, exit 1."""
+
+
+def _domain() -> str:
+    return os.environ.get('ROS_DOMAIN_ID', '0')
+
+
+@contextmanager
+def _node(images: bool = False):
+    import rclpy
+    if images:
+        from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
+        use_profile(segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES)
+    rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
+    try:
+        node = rclpy.create_node(f'live_{os.getpid()}', namespace='/oddchain', start_parameter_services=False)
+        yield node
+    finally:
+        rclpy.try_shutdown()
+
+
+def _spin_until(node, cond, timeout: float) -> bool:
+    import rclpy
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() >= deadline:
+            return False
+        rclpy.spin_once(node, timeout_sec=POLL_S)
+    return True
+
+
+def _own(node) -> str:
+    return f'{node.get_namespace().rstrip("/")}/{node.get_name()}'
+
+
+def _topics(node) -> dict[str, str]:
+    """topic -> type on the graph (its first type)."""
+    return {name: types[0] for name, types in node.get_topic_names_and_types() if types}
+
+
+def _wait_topic(node, topic: str, timeout: float) -> str:
+    """The type of ``topic`` once a publisher of it is on the graph."""
+    found = {}
+
+    def seen():
+        t = _topics(node).get(topic)
+        if t and node.count_publishers(topic) > 0:
+            found['type'] = t
+        return bool(found)
+    if not _spin_until(node, seen, timeout):
+        others = sorted(t for t in _topics(node) if node.count_publishers(t) > 0)
+        raise LiveError(f'no publisher of {topic} on ROS_DOMAIN_ID={_domain()} within {timeout:g} s '
+                        f'(published now: {", ".join(others) if others else "nothing: is a run going on?"})')
+    return found['type']
+
+
+def _others(node) -> set[str]:
+    """The fully qualified names of the nodes on the graph, this command's own left out."""
+    names = {f'{ns.rstrip("/")}/{n}' for n, ns in node.get_node_names_and_namespaces()}
+    return names - {_own(node)}
+
+
+def _settle(node, timeout: float) -> None:
+    """Discovery takes a moment: wait until other nodes are on the graph and the graph has stopped
+    growing for SETTLE_S (a LiveError after ``timeout`` with no other node)."""
+    import rclpy
+    last, stable_since = None, time.monotonic()
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        others = _others(node)
+        size = (len(others), len(node.get_topic_names_and_types()))
+        if size != last:
+            last, stable_since = size, time.monotonic()
+        elif others and time.monotonic() - stable_since > SETTLE_S:
+            return
+        rclpy.spin_once(node, timeout_sec=POLL_S)
+    if not _others(node):
+        raise LiveError(f'no node on ROS_DOMAIN_ID={_domain()} within {timeout:g} s: is a run going on '
+                        '(./oddchain run NAME --transport dds)?')
+
+
+# ------------------------------------------------------------------ topic
+def topic_list(timeout: float) -> list[dict]:
+    with _node() as node:
+        _settle(node, timeout)
+        return [{'topic': t, 'type': ty, 'publishers': node.count_publishers(t),
+                 'subscribers': node.count_subscribers(t)}
+                for t, ty in sorted(_topics(node).items())]
+
+
+def _subscribe(node, topic: str, type_name: str, on_msg):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from .recorder_node import msg_class
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                     durability=DurabilityPolicy.VOLATILE)
+    return node.create_subscription(msg_class(type_name), topic, on_msg, qos)
+
+
+def topic_echo(topic: str, count: int, timeout: float, as_json: bool, full_arrays: bool, out=None) -> int:
+    """Print ``count`` messages of ``topic`` (0: until Ctrl-C); returns how many were printed."""
+    out = out or sys.stdout
+    images = topic.startswith('/camera/image')
+    printed = [0]
+    with _node(images=images) as node:
+        type_name = _wait_topic(node, topic, timeout)
+
+        def on_msg(msg):
+            if count and printed[0] >= count:
+                return
+            d = message_to_dict(msg, max_array=None if full_arrays else 64)
+            out.write((json.dumps(d) if as_json else to_yaml_block(d) + '\n---') + '\n')
+            out.flush()
+            printed[0] += 1
+        _subscribe(node, topic, type_name, on_msg)
+        if not _spin_until(node, lambda: count and printed[0] >= count, timeout if count else float('inf')):
+            if count:
+                raise LiveError(f'{topic} ({type_name}) has a publisher but {printed[0]} of {count} messages '
+                                f'came within {timeout:g} s')
+    return printed[0]
+
+
+def topic_hz(topic: str, window: float, timeout: float) -> dict:
+    """The rate of ``topic`` over ``window`` seconds from the first message received."""
+    times: list[float] = []
+    with _node(images=topic.startswith('/camera/image')) as node:
+        type_name = _wait_topic(node, topic, timeout)
+        _subscribe(node, topic, type_name, lambda _m: times.append(time.monotonic()))
+        if not _spin_until(node, lambda: times, timeout):
+            raise LiveError(f'{topic} ({type_name}) has a publisher but no message came within {timeout:g} s')
+        t_end = times[0] + window
+        _spin_until(node, lambda: time.monotonic() >= t_end, window + 1.0)
+    stats = rate_stats([t for t in times if t <= t_end], window)
+    return dict(topic=topic, type=type_name, **stats)
+
+
+# ------------------------------------------------------------------ node
+def node_list(timeout: float) -> list[str]:
+    with _node() as node:
+        _settle(node, timeout)
+        return sorted(_others(node))
+
+
+# ------------------------------------------------------------------ param
+def _param_client(node, target: str, timeout: float):
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(node, target)
+    if not client.wait_for_services(timeout_sec=timeout):
+        raise LiveError(f'node {target} has no parameter services on ROS_DOMAIN_ID={_domain()} within '
+                        f'{timeout:g} s (./oddchain node list shows the nodes)')
+    return client
+
+
+def _wait(node, future, timeout: float, what: str):
+    if not _spin_until(node, future.done, timeout):
+        raise LiveError(f'{what}: no answer within {timeout:g} s')
+    return future.result()
+
+
+def param_list(target: str, timeout: float) -> dict:
+    """Every parameter of ``target`` with its value."""
+    from rclpy.parameter import parameter_value_to_python
+    with _node() as node:
+        client = _param_client(node, target, timeout)
+        names = list(_wait(node, client.list_parameters(), timeout, f'{target} list_parameters').result.names)
+        values = _wait(node, client.get_parameters(names), timeout, f'{target} get_parameters').values
+        return {n: parameter_value_to_python(v) for n, v in sorted(zip(names, values))}
+
+
+def param_get(target: str, name: str, timeout: float):
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter import parameter_value_to_python
+    with _node() as node:
+        client = _param_client(node, target, timeout)
+        values = _wait(node, client.get_parameters([name]), timeout, f'{target} get_parameters').values
+        if not values or values[0].type == ParameterType.PARAMETER_NOT_SET:
+            raise LiveError(f'node {target} has no parameter {name!r}')
+        return parameter_value_to_python(values[0])
+
+
+def param_set(target: str, name: str, text: str, timeout: float):
+    """Set ``name`` on ``target`` to ``text`` read as YAML; returns the value set."""
+    from rclpy.parameter import Parameter
+    value = parse_value(text)
+    with _node() as node:
+        client = _param_client(node, target, timeout)
+        res = _wait(node, client.set_parameters([Parameter(name, value=value)]), timeout,
+                    f'{target} set_parameters').results[0]
+        if not res.successful:
+            raise LiveError(f'node {target} refused {name} = {value!r}: {res.reason or "no reason given"}')
+    return value
+
+
+# ------------------------------------------------------------------ kick
+KICK_MODES = ('displacement', 'impulse')
+
+
+def kick(vertex: int, dx: float, dy: float, mode: str, timeout: float) -> str:
+    """Call the bridge's kick service; returns its message (empty when accepted without one)."""
+    from oddchain_msgs.srv import Kick
+    from sim_bridge.topics import KICK_SERVICE
+    with _node() as node:
+        client = node.create_client(Kick, KICK_SERVICE)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise LiveError(f'no bridge serves {KICK_SERVICE} on ROS_DOMAIN_ID={_domain()} within {timeout:g} s: '
+                            'is a run going on (./oddchain run NAME --transport dds)?')
+        req = Kick.Request(vertex=vertex, dx=dx, dy=dy,
+                           mode=Kick.Request.DISPLACEMENT if mode == 'displacement' else Kick.Request.IMPULSE)
+        resp = _wait(node, client.call_async(req), timeout, KICK_SERVICE)
+        if not resp.accepted:
+            raise LiveError(f'the bridge refused the kick: {resp.message}')
+        return resp.message
+
+
+# ------------------------------------------------------------------ command line
+def add_parsers(sub) -> None:
+    """The ``topic``, ``node``, ``param`` and ``kick`` subcommands of ``oddchain``."""
+    def timeout_arg(p, default=5.0):
+        p.add_argument('--timeout', type=float, default=default, metavar='S',
+                       help=f'wait at most S seconds for the topic, node or service to answer (default {default:g})')
+
+    tp = sub.add_parser('topic', help='list, echo or measure the rate of the topics of a running emulation',
+                        description='Topics of a running emulation on this ROS_DOMAIN_ID (what ros2 topic does; '
+                        'no ros2cli wheels here).')
+    tsub = tp.add_subparsers(dest='action', metavar='ACTION', required=True)
+    tl = tsub.add_parser('list', help='every topic with its type and publisher / subscriber counts')
+    tl.add_argument('--json', action='store_true', help='print one JSON list')
+    timeout_arg(tl, 2.0)
+    te = tsub.add_parser('echo', help="print a topic's messages")
+    te.add_argument('topic')
+    te.add_argument('--count', type=int, default=0, metavar='N', help='stop after N messages (default 0: until Ctrl-C)')
+    te.add_argument('--json', action='store_true', help='one JSON object per message and line')
+    te.add_argument('--full-arrays', action='store_true',
+                    help='print every element of long arrays (default: an array over 64 elements is shown as <type[length]>)')
+    timeout_arg(te)
+    th = tsub.add_parser('hz', help="a topic's rate over a window")
+    th.add_argument('topic')
+    th.add_argument('--window', type=float, default=2.0, metavar='S', help='listen this long [s] (default 2)')
+    th.add_argument('--json', action='store_true', help='print one JSON object')
+    timeout_arg(th)
+    tp.set_defaults(func=main_args)
+
+    nd = sub.add_parser('node', help='list the nodes of a running emulation',
+                        description='Nodes of a running emulation on this ROS_DOMAIN_ID (what ros2 node list does).')
+    nsub = nd.add_subparsers(dest='action', metavar='ACTION', required=True)
+    nl = nsub.add_parser('list', help='every node on the graph')
+    nl.add_argument('--json', action='store_true', help='print one JSON list')
+    timeout_arg(nl, 2.0)
+    nd.set_defaults(func=main_args)
+
+    pp = sub.add_parser('param', help="list, get or set a running node's parameters (a vertex's ko, live)",
+                        description="A running node's parameters through its parameter services (what ros2 param "
+                        'does). A vertex (/chain/v00 ...) takes ko, tau_max, digital_stiffness, enabled, '
+                        'neighbor_timeout live, from its next tick; the bridge keeps clamping torques at the '
+                        "run's own tau_max (a scenario's schedule changes both).")
+    psub = pp.add_subparsers(dest='action', metavar='ACTION', required=True)
+    pl = psub.add_parser('list', help="every parameter of NODE and its value")
+    pl.add_argument('node', help='fully qualified node name, e.g. /chain/v03')
+    pl.add_argument('--json', action='store_true', help='print one JSON object')
+    timeout_arg(pl)
+    pg = psub.add_parser('get', help='one parameter of NODE')
+    pg.add_argument('node')
+    pg.add_argument('name')
+    timeout_arg(pg)
+    ps = psub.add_parser('set', help='set one parameter of NODE (VALUE read as YAML: 0.01, 3, true, [1, 2], text)')
+    ps.add_argument('node')
+    ps.add_argument('name')
+    ps.add_argument('value')
+    timeout_arg(ps)
+    pp.set_defaults(func=main_args)
+
+    kk = sub.add_parser('kick', help="perturb one vertex of a running emulation (the bridge's /chain/kick service)",
+                        description='Perturb one vertex of a running emulation, as the experimenters do by hand: '
+                        'move it by (dx, dy) [m] (displacement) or give it a momentum (dx, dy) [N s] (impulse, '
+                        'inertial chains only). The bridge applies it at its next physics step.')
+    kk.add_argument('vertex', type=int, help='vertex index, 0-based')
+    kk.add_argument('--dx', type=float, default=0.0, help='x component [m] or [N s] (default 0)')
+    kk.add_argument('--dy', type=float, default=0.0, help='y component [m] or [N s] (default 0)')
+    kk.add_argument('--mode', choices=KICK_MODES, default='displacement', help='default displacement')
+    timeout_arg(kk)
+    kk.set_defaults(func=main_args)
+
+
+def _print_rows(rows: list[dict]) -> None:
+    width = max((len(r['topic']) for r in rows), default=5)
+    for r in rows:
+        print(f'{r["topic"]:{width}s}  {r["type"]:34s} {r["publishers"]} pub  {r["subscribers"]} sub')
+
+
+def main_args(args) -> int:
+    cmd = args.command
+    if getattr(args, 'timeout', 1.0) <= 0:
+        print(f'oddchain {cmd}: --timeout = {args.timeout} is not allowed: > 0', file=sys.stderr)
+        return 2
+    try:
+        if cmd == 'kick':
+            if args.vertex < 0:
+                print(f'oddchain kick: VERTEX = {args.vertex} is not allowed: >= 0', file=sys.stderr)
+                return 2
+            msg = kick(args.vertex, args.dx, args.dy, args.mode, args.timeout)
+            print(f'kicked vertex {args.vertex} ({args.mode} dx={args.dx:g}, dy={args.dy:g})' + (f': {msg}' if msg else ''))
+        elif cmd == 'topic' and args.action == 'list':
+            rows = topic_list(args.timeout)
+            if args.json:
+                print(json.dumps(rows))
+            else:
+                _print_rows(rows)
+        elif cmd == 'topic' and args.action == 'echo':
+            if args.count < 0:
+                print(f'oddchain topic echo: --count = {args.count} is not allowed: >= 0', file=sys.stderr)
+                return 2
+            topic_echo(args.topic, args.count, args.timeout, args.json, args.full_arrays)
+        elif cmd == 'topic' and args.action == 'hz':
+            if not args.window > 0:
+                print(f'oddchain topic hz: --window = {args.window} is not allowed: > 0', file=sys.stderr)
+                return 2
+            s = topic_hz(args.topic, args.window, args.timeout)
+            print(json.dumps(s) if args.json else
+                  f'{s["topic"]}: average rate {s["rate_hz"]:.2f} Hz over {s["window_s"]:g} s ({s["count"]} messages); '
+                  f'intervals min {s["min_s"] * 1e3:.2f} ms, max {s["max_s"] * 1e3:.2f} ms, std {s["std_s"] * 1e3:.2f} ms')
+        elif cmd == 'node':
+            names = node_list(args.timeout)
+            print(json.dumps(names) if args.json else '\n'.join(names))
+        elif cmd == 'param' and args.action == 'list':
+            values = param_list(args.node, args.timeout)
+            print(json.dumps(values) if args.json else '\n'.join(f'  {k}: {v!r}' for k, v in values.items()))
+        elif cmd == 'param' and args.action == 'get':
+            print(json.dumps(param_get(args.node, args.name, args.timeout)))
+        elif cmd == 'param' and args.action == 'set':
+            v = param_set(args.node, args.name, args.value, args.timeout)
+            print(f'set {args.node} {args.name} = {v!r}')
+    except (LiveError, ValueError) as exc:
+        print(f'oddchain {cmd}: {exc}', file=sys.stderr)
+        return 1
+    return 0
