@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TorqueCommand.msg"
   "msg/ChainState.msg"
   "msg/TrackedMarkers.msg"
+  "msg/RunEvent.msg"
   "srv/Kick.srv"
   DEPENDENCIES builtin_interfaces
 )

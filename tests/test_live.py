@@ -41,6 +41,20 @@ def test_command_line_values_are_read_as_yaml_scalars():
         parse_value('[1, a]')
 
 
+def test_live_events_join_the_schedule_in_time_order_and_the_topic_name_is_one():
+    from oddchain_nodes.core import recording_analysis
+    from oddchain_nodes.core.scenario import ScheduleEvent, load, with_events
+    from sim_bridge.topics import EVENTS_TOPIC
+    assert recording_analysis.EVENTS_TOPIC == EVENTS_TOPIC          # the pure copy of the name
+    scn = load('crawler-kicks')
+    assert with_events(scn, []) is scn
+    live = [ScheduleEvent(25.0, 'set', {'ko': 0.01}), ScheduleEvent(33.0, 'kick', {'vertex': 1})]
+    merged = with_events(scn, live)
+    assert [e.t for e in merged.schedule] == [20.0, 25.0, 33.0, 33.0, 46.0]
+    assert merged.schedule[2] is scn.schedule[1] and merged.schedule[3] is live[1]   # scheduled first
+    assert len(scn.schedule) == 3                                    # the scenario itself unchanged
+
+
 def test_rate_from_receipt_times():
     s = rate_stats([0.0, 0.01, 0.02, 0.04], 1.0)
     assert s['count'] == 4 and s['rate_hz'] == pytest.approx(1 / (0.04 / 3))
@@ -128,3 +142,99 @@ def test_a_running_emulation_is_listed_echoed_measured_reset_and_kicked_from_out
     assert len(tq) - off >= 50, (off, len(tq))            # ... and nothing from then to the end,
     assert np.all(np.count_nonzero(tq[off:, [0, 2, 3]], axis=0) > 0.9 * (len(tq) - off))   # the others on
     assert_no_leftovers(nodes)
+
+
+@pytest.mark.integration
+def test_a_live_set_of_the_bridge_and_a_kick_are_applied_recorded_and_analysed_like_scheduled_ones(tmp_path):
+    """tau_max set on the bridge while a realtime run goes on: pushed to every vertex, the bridge's own
+    bound from the next tick, published on /chain/events and recorded; a kick too. The run's summary
+    and the recording's analysis both count the saturation against the tau_max in force (against
+    the scenario's 0.012 N m no torque of this truss ever saturates). Bad values and the start-up
+    parameters are refused with the reason."""
+    from oddchain_nodes.core.mcap_io import read_recording
+    from oddchain_nodes.core.recording_analysis import analyze
+    work, mcap = tmp_path / 'work', tmp_path / 'live.mcap'
+    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--clock', 'realtime', '--duration', '600',
+                            '--set', 'analysis=generic', '--record', str(mcap), '--json', '--work-dir', str(work)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = work / 'logs' / 'chain_bridge.log'
+        wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
+        nodes = children(run.pid)
+        time.sleep(2.0)                       # two seconds of the truss snapping with the scenario's tau_max
+        r = oddchain('param', 'set', '/chain/bridge', 'tau_max', '0.001', '--timeout', '20', timeout=120)
+        assert r.returncode == 0, r.stderr
+        wait_for(lambda: 'live set at t =' in log.read_text(), 30, what='the bridge to apply the live set')
+        for node in ('/chain/bridge', '/chain/v01'):
+            r = oddchain('param', 'get', node, 'tau_max', '--timeout', '20', timeout=120)
+            assert r.returncode == 0 and json.loads(r.stdout) == 0.001, (node, r.stdout, r.stderr)
+        r = oddchain('param', 'set', '/chain/bridge', 'tau_max', '-1', '--timeout', '20', timeout=120)
+        assert r.returncode == 1 and 'tau_max = -1.0 is not allowed: must be > 0' in r.stderr, r.stderr
+        r = oddchain('param', 'set', '/chain/bridge', 'scenario', 'wave', '--timeout', '20', timeout=120)
+        assert r.returncode == 1 and 'scenario cannot change at run time' in r.stderr, r.stderr
+        r = oddchain('kick', '1', '--dy', '0.002', '--timeout', '20', timeout=120)
+        assert r.returncode == 0, r.stderr
+        time.sleep(2.0)
+        run.send_signal(signal.SIGINT)
+        out, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 130, err
+    s = json.loads(out)
+    ev = s['live_events']
+    assert [list(e)[1] for e in ev] == ['set', 'kick'] and ev[0]['set'] == {'tau_max': 0.001}, ev
+    assert ev[1]['kick'] == {'vertex': 1, 'mode': 'displacement', 'dx': 0.0, 'dy': 0.002} and ev[0]['t'] < ev[1]['t']
+    assert s['kicks'] == 1 and s['parameter_push_failures'] == 0
+    tq = np.abs(np.load(work / 'result.json.npz')['torques'])
+    t_set = int(round(ev[0]['t'] / 0.01))
+    assert tq[:t_set].max() > 0.002 and tq[t_set:].max() <= 0.001       # the bridge's bound follows
+    assert not np.any(tq >= 0.012)                                     # the scenario's own: never reached
+    assert s['saturated_fraction'] > 0.2, s['saturated_fraction']
+    contents = read_recording(mcap)
+    assert contents.count('/chain/events') == 2
+    a = analyze(contents)
+    assert a['live_events'] == ev
+    assert a['saturated_fraction'] == pytest.approx(s['saturated_fraction'], rel=0.02)
+    assert_no_leftovers(nodes)
+
+
+@pytest.mark.integration
+def test_a_live_set_in_lockstep_gives_the_run_a_scheduled_set_at_the_same_tick_gives(tmp_path):
+    """ko set on the bridge during a lockstep run is applied at the start of a tick, exactly as a
+    scheduled set: the local run with that set in its schedule, at the tick the bridge reports,
+    has the same trajectory to 1e-9 rad."""
+    from oddchain_nodes.core.local_run import run_local
+    from oddchain_nodes.core.scenario import load
+    work = tmp_path / 'work'
+    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '30', '--json',
+                            '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = work / 'logs' / 'chain_bridge.log'
+        wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
+        nodes = children(run.pid)
+        r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
+        out, err = run.communicate(timeout=300)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert r.returncode == 0, r.stderr
+    assert run.returncode == 0, err
+    s = json.loads(out)
+    ev = s['live_events']
+    assert len(ev) == 1 and ev[0]['set'] == {'ko': 0.009} and 0 < ev[0]['t'] < 30, (ev, 'the run ended first?')
+    scn = load('truss', {'duration': '30'})
+    scn.schedule = [*scn.schedule, *_as_events(ev, scn)]
+    local = run_local(scn)
+    dth = np.load(work / 'result.json.npz')['dtheta']
+    assert dth.shape == np.array(local.recording.dtheta).shape
+    assert np.max(np.abs(dth - np.array(local.recording.dtheta))) < 1e-9
+    assert_no_leftovers(nodes)
+
+
+def _as_events(entries, scn):
+    """Schedule entries {t, set|kick: {...}} as ScheduleEvents checked against ``scn``."""
+    from oddchain_nodes.core.scenario import parse_event
+    return [parse_event(e, scn.chain, scn.duration, 'live') for e in entries]

@@ -87,9 +87,10 @@ def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_pat
 def recorder_spec(scn: Scenario, overrides: dict[str, Any], clock: str, path: Path, work: Path,
                   options: dict[str, Any] | None = None) -> NodeSpec:
     """The recorder node: every chain topic of the scenario from the start, the rest discovered."""
-    from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
+    from sim_bridge.topics import EVENTS_TOPIC, STATE_TOPIC, angle_topic, encoder_topic, torque_topic
     hinged, enabled = _vertex_roles(scn)
-    topics = {STATE_TOPIC: 'oddchain_msgs/msg/ChainState', '/clock': 'rosgraph_msgs/msg/Clock'}
+    topics = {STATE_TOPIC: 'oddchain_msgs/msg/ChainState', '/clock': 'rosgraph_msgs/msg/Clock',
+              EVENTS_TOPIC: 'oddchain_msgs/msg/RunEvent'}
     for i in hinged:
         topics[encoder_topic(i)] = 'oddchain_msgs/msg/EncoderReading'
         topics[angle_topic(i)] = 'oddchain_msgs/msg/VertexAngle'

@@ -15,7 +15,8 @@ its subscriptions and, for each ready one, takes every queued message in a tight
   with ``record_images``).
 * QoS: reliable, keep last ``depth`` (deep, to ride out bursts) where every publisher offers
   reliable and ``reliable`` is true (a lockstep run); best effort otherwise (a realtime run, whose
-  control loop is best effort: the writers then spend nothing on the recorder's acknowledgements).
+  control loop is best effort: the writers then spend nothing on the recorder's acknowledgements);
+  ``/chain/events`` (kicks and live sets) always reliable.
 * Transport (``dds_profile``): on one host a deep shared-memory listening port (65 536 descriptors,
   ``ODDCHAIN_RECORDER_PORT_QUEUE``), so a best-effort recorder a moment late loses nothing; readers
   without data sharing. ``bench recorder``: zero loss at 10x the N = 22 realtime load.
@@ -47,7 +48,7 @@ from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import use_profile
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.ros_params import declare_number
-from sim_bridge.topics import RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
+from sim_bridge.topics import EVENTS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
 
 DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
 IMAGE_PREFIX = '/camera/image'
@@ -91,7 +92,8 @@ class RecorderNode(Node):
         for item in self.topics_param:
             if item:
                 topic, _, type_name = item.partition('=')
-                self.add_topic(topic, type_name, reliable=self.reliable)
+                # the changes made from outside (rare, and the analysis needs every one) always reliably
+                self.add_topic(topic, type_name, reliable=self.reliable or topic == EVENTS_TOPIC)
         self._last_discover = 0.0
         # Ready: every topic given at start has matched a publisher (their matched counts, not the
         # graph: a reader listed on the graph can still miss a writer's first samples, and one

@@ -18,6 +18,15 @@ so a lockstep DDS run reproduces the local run exactly.
 * Scheduled ``set`` events of ko / tau_max / digital_stiffness are pushed to every vertex through
   its parameter service before the tick starts (lockstep: the tick waits for the answers), as the
   paper's experiment changes ko live; strain changes act on the engine directly.
+* Changes from outside while the run goes on (``oddchain kick``, ``oddchain param set /chain/bridge
+  ko 0.01``; ``oddchain_nodes.live``): a kick through ``/chain/kick`` is applied at once, in the tick
+  under way; a set of the bridge's parameters ``ko``, ``tau_max``, ``digital_stiffness``, ``strain``
+  is checked as a schedule's ``set`` is and applied at the start of the next tick exactly as a
+  scheduled one (to the vertices, the live bound, the engine). Each is published on
+  ``/chain/events`` (``RunEvent``; recorded) and kept in ``live_events``, and the run's analysis
+  counts it as part of the schedule (a kick recovery, a saturation against the tau_max in force).
+  A scheduled set also updates the bridge's parameters, so ``param get /chain/bridge ko`` is the
+  live value.
 * Incoming torques are clamped to the live +-tau_max (the scenario's, or the last scheduled one's;
   in realtime a torque computed before a scheduled lowering can arrive after it and is clamped and
   counted), non-finite ones and ones naming another vertex are
@@ -47,22 +56,26 @@ from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.subscription import RCLError
 from rclpy.node import Node
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue, SetParametersResult
+from rclpy.parameter import Parameter as RclpyParameter
 from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 
-from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand
+from oddchain_msgs.msg import ChainState, EncoderReading, RunEvent, TorqueCommand
 from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
-from sim_bridge.physics import SimulationDiverged
-from sim_bridge.ros_params import declare_number
+from sim_bridge.physics import ParameterError, SimulationDiverged
+from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
-from sim_bridge.topics import (KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, STATE_TOPIC, angle_topic, control_qos,
-                               encoder_topic, latched_qos, state_qos, torque_topic, vertex_name)
+from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, STATE_TOPIC, angle_topic,
+                               control_qos, encoder_topic, events_qos, latched_qos, state_qos, torque_topic,
+                               vertex_name)
 
 
 #: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
 FLUSH_TIMEOUT_S = 5.0
+#: The bridge's parameters that can be set while the run goes on (the keys of a schedule's ``set``).
+LIVE_SET_KEYS = ('ko', 'tau_max', 'digital_stiffness', 'strain')
 
 
 class BridgeNode(Node):
@@ -110,6 +123,16 @@ class BridgeNode(Node):
             self._ready_sub = self.create_subscription(Empty, RECORDER_READY_TOPIC, self._on_recorder_ready,
                                                        latched_qos())
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
+        # Changes made from outside while the run goes on (kicks; ko, tau_max, digital_stiffness, strain
+        # set on this node's parameters): applied as a scheduled event would be, published on
+        # /chain/events (recorded) and kept for the run's analysis (``live_events``).
+        self._events_pub = self.create_publisher(RunEvent, EVENTS_TOPIC, events_qos())
+        self.live_events: list = []
+        self._live_sets: dict[str, float] = {}
+        self._syncing = False
+        for k in LIVE_SET_KEYS:
+            declare_number(self, k, float(getattr(p, k)))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         # Scheduled changes of the controller (ko, tau_max, digital_stiffness) go to every vertex
         # through its parameter service, before the tick they belong to starts.
         self._param_clients = {i: self.create_client(SetParameters, f'{NAMESPACE}/{vertex_name(i)}/set_parameters')
@@ -178,9 +201,60 @@ class BridgeNode(Node):
             self.loop.engine.kick(int(req.vertex), mode, float(req.dx), float(req.dy))
             self.counts['kicks'] += 1
             resp.accepted = True
+            self._live_event('kick', {'vertex': int(req.vertex), 'mode': mode, 'dx': float(req.dx), 'dy': float(req.dy)})
         except ValueError as exc:
             resp.accepted, resp.message = False, str(exc)
         return resp
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """A live ``set`` from outside: checked as a schedule's ``set`` event is, applied at the start of
+        the next tick (:meth:`_apply_live`). The start-up parameters cannot change."""
+        if self._syncing:                  # the bridge itself, following a scheduled set
+            return SetParametersResult(successful=True)
+        args = {}
+        for prm in params:
+            if prm.name in LIVE_SET_KEYS:
+                v = number_or_none(prm.value)
+                if v is None:
+                    return SetParametersResult(successful=False,
+                                               reason=f'{prm.name} = {prm.value!r} is not allowed: must be a number')
+                args[prm.name] = v
+            else:
+                return SetParametersResult(successful=False, reason=f'{prm.name} cannot change at run time '
+                                           f'(live: {", ".join(LIVE_SET_KEYS)})')
+        from oddchain_nodes.core.scenario import parse_event
+        try:
+            parse_event({'t': 0.0, 'set': args}, self.scn.chain, self.scn.duration, 'live')
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._live_sets.update(args)
+        return SetParametersResult(successful=True)
+
+    def _apply_live(self, executor) -> None:
+        """The live sets that came in since the last tick, applied as a scheduled set would be."""
+        if not self._live_sets:
+            return
+        args, self._live_sets = self._live_sets, {}
+        self.loop.apply_set(args)
+        self.push_parameters(executor, args)
+        self._live_event('set', args)
+
+    def _scheduled_set(self, executor, args: dict) -> None:
+        """A scheduled set: to the vertices, and into this node's parameters (what they read live)."""
+        self.push_parameters(executor, args)
+        self._syncing = True
+        try:
+            self.set_parameters([RclpyParameter(k, value=float(v)) for k, v in args.items() if k in LIVE_SET_KEYS])
+        finally:
+            self._syncing = False
+
+    def _live_event(self, kind: str, args: dict) -> None:
+        from oddchain_nodes.core.scenario import ScheduleEvent
+        eng = self.loop.engine
+        t = eng.tick * self.scn.chain.control_period
+        self.live_events.append(ScheduleEvent(t, kind, dict(args)))
+        self._events_pub.publish(RunEvent(t=t, tick=eng.tick, kind=kind, args_json=json.dumps(args)))
+        self.get_logger().info(f'live {kind} at t = {t:.2f} s (tick {eng.tick}): {json.dumps(args)}')
 
     def push_parameters(self, executor, args: dict) -> None:
         """Set the scheduled controller parameters on every live vertex; wait (1 s at most) for the answers."""
@@ -326,7 +400,8 @@ class BridgeNode(Node):
         timeout = float(self.scn.run['tick_timeout'])
         resend = float(self.scn.run['tick_resend'])
         for n in range(self.loop.n_ticks):
-            self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
+            self.loop.apply_schedule(on_set=lambda a: self._scheduled_set(executor, a))
+            self._apply_live(executor)
             self.current_tick = n
             self._answered_last = set(self._tick_torques)
             self._tick_torques = {}
@@ -370,7 +445,8 @@ class BridgeNode(Node):
         wd = float(self.scn.run['watchdog_timeout'])
         start = time.monotonic()
         for n in range(self.loop.n_ticks):
-            self.loop.apply_schedule(on_set=lambda a: self.push_parameters(executor, a))
+            self.loop.apply_schedule(on_set=lambda a: self._scheduled_set(executor, a))
+            self._apply_live(executor)
             self._publish_encoders(n, time_msg(time.time()))
             deadline = start + (n + 1) * period
             # Always drain what has arrived, even when the tick is late (else a late bridge would
@@ -409,6 +485,7 @@ class BridgeNode(Node):
 
     def _summary(self, wall: float, error) -> dict:
         from oddchain_nodes.core.local_run import observables
+        from oddchain_nodes.core.scenario import with_events
         eng = self.loop.engine
         out = {'scenario': self.scn.name, 'transport': 'dds', 'clock': self.clock_mode, 'sim_time_s': eng.t,
                'wall_time_s': wall, 'ticks': eng.tick, 'n_vertices': self.n,
@@ -428,6 +505,9 @@ class BridgeNode(Node):
             out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
         if self.clock_mode == 'realtime':
             out['overruns'] = self.counts['overruns']
+        if self.live_events:             # the analysis knows of the kicks and sets made from outside
+            self.loop.scn = with_events(self.scn, self.live_events)
+            out['live_events'] = [{'t': e.t, e.kind: e.args} for e in self.live_events]
         out.update(observables(self.loop))
         if error:
             out['error'] = error
@@ -440,7 +520,7 @@ class BridgeNode(Node):
         the readings are left out: the vertices have answered them, and the reader of a killed vertex
         stays matched until Fast DDS notices it is gone, which made a respawn run wait the whole timeout."""
         from oddchain_nodes.node_main import wait_for_acks
-        pubs = [self._state_pub, self._clock_pub]
+        pubs = [self._state_pub, self._clock_pub, self._events_pub]
         if self.wait_for_recorder:
             pubs += [p for i, p in self._enc_pub.items() if i not in self.absent]
         unacked = wait_for_acks(pubs, timeout)

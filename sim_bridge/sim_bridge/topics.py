@@ -6,6 +6,7 @@ Control loop QoS (why):
 * realtime: BEST_EFFORT, KEEP_LAST 1, VOLATILE. A control loop wants the newest sample, never a
   retransmitted stale one: a late angle is worth less than none (the vertex then uses the last one).
 * state and clock: RELIABLE, KEEP_LAST 10, for recorders and analysis tools.
+* events (kicks and live parameter changes from outside): RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1000.
 """
 from __future__ import annotations
 
@@ -35,6 +36,9 @@ STATE_TOPIC = f'{NAMESPACE}/state'
 #: publisher; a bridge with wait_for_recorder holds tick 0 until then. Outside the recorded prefixes.
 RECORDER_READY_TOPIC = '/oddchain/recorder_ready'
 KICK_SERVICE = f'{NAMESPACE}/kick'
+#: The changes made to a run from outside (kicks, the bridge's parameters set live), as the bridge
+#: applied them (oddchain_msgs/RunEvent): recorded, so that a recording's analysis knows of them.
+EVENTS_TOPIC = f'{NAMESPACE}/events'
 
 
 def control_qos(clock: str) -> QoSProfile:
@@ -48,6 +52,13 @@ def control_qos(clock: str) -> QoSProfile:
 def state_qos() -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def events_qos() -> QoSProfile:
+    """Reliable, transient local, depth 1000: rare messages that must not be lost; a reliable late
+    subscriber with transient local durability gets every change made so far."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def latched_qos() -> QoSProfile:

@@ -88,13 +88,18 @@ class TickLoop:
                 self.engine.kick(**ev.args)
                 self.kicks_applied += 1
             else:
-                if 'strain' in ev.args:
-                    self.engine.set_strain(ev.args['strain'])
-                for k in ('ko', 'tau_max', 'digital_stiffness'):
-                    if k in ev.args:
-                        setattr(self, k, ev.args[k])
+                self.apply_set(ev.args)
                 if on_set:
                     on_set(ev.args)
+
+    def apply_set(self, args: dict) -> None:
+        """A ``set`` event's world side: strain on the engine, the controller's values (ko, tau_max,
+        digital_stiffness) kept here for the local law and the live bound; scheduled or made live."""
+        if 'strain' in args:
+            self.engine.set_strain(args['strain'])
+        for k in ('ko', 'tau_max', 'digital_stiffness'):
+            if k in args:
+                setattr(self, k, args[k])
 
     def encoder_counts(self) -> list[int]:
         theta = self.engine.angles()

@@ -24,6 +24,7 @@ Observables (paper Methods Sec. 2 and the captions of Figs. 2-4):
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any, Optional
@@ -37,6 +38,7 @@ from .mcap_io import RecordingContents
 
 STATE_TOPIC = '/chain/state'
 MARKER_TOPIC = '/chain/markers'
+EVENTS_TOPIC = '/chain/events'          # sim_bridge.topics.EVENTS_TOPIC (that module needs rclpy)
 SOURCES = ('auto', 'state', 'markers')
 
 
@@ -160,9 +162,18 @@ TORQUE_FIGURES = ('max_abs_torque_nm', 'saturated_fraction', 'response_time_s', 
                   'response_resolution_s', 'response_within_paper_bound', 'paper_response_bound_s')
 
 
-def _scenario_observables(meta: dict[str, Any], tr: Trajectory) -> dict[str, Any]:
+def recorded_events(contents: RecordingContents) -> list[dict[str, Any]]:
+    """The changes made to the run from outside (``/chain/events``: kicks, live sets), as schedule
+    entries ``{t, kick|set: {...}}`` in the order the bridge applied them."""
+    if EVENTS_TOPIC not in contents.topics:
+        return []
+    return [{'t': float(m.t), m.kind: json.loads(m.args_json)} for _raw, m in contents.decoded(EVENTS_TOPIC)]
+
+
+def _scenario_observables(meta: dict[str, Any], tr: Trajectory, events: list[dict[str, Any]]) -> dict[str, Any]:
     """The observables the run itself reported (walking velocity, wave direction, recovery, ...), from the
-    recorded trajectory: the scenario is rebuilt from the recorded parameters and schedule, and a fresh
+    recorded trajectory: the scenario is rebuilt from the recorded parameters and schedule (with the
+    ``events`` made live during the run, :func:`recorded_events`, in time order), and a fresh
     engine of it supplies the set-up (hinges, fixed vertices, ground line). Not from a recording: the
     digger's final bed (the beads are not recorded), so no hole width."""
     from sim_bridge.physics import ChainEngine
@@ -172,7 +183,8 @@ def _scenario_observables(meta: dict[str, Any], tr: Trajectory) -> dict[str, Any
     params = dict(meta.get('parameters', {}))
     params['bed_beads'] = 0                       # the set-up only: no bed to settle
     try:
-        scn = build(meta.get('scenario') or 'recording', '', params, meta.get('schedule') or [])
+        schedule = sorted(list(meta.get('schedule') or []) + events, key=lambda e: float(e['t']))
+        scn = build(meta.get('scenario') or 'recording', '', params, schedule)
     except (ParameterError, TypeError, ValueError) as exc:
         raise AnalysisError(f'the recording\'s parameters do not make a scenario ({exc}); '
                             'its scenario observables cannot be computed') from None
@@ -227,8 +239,11 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         left, right = tr.dtheta[:, hinged[0]], tr.dtheta[:, hinged[-1]]
         out['theta_s_peak_to_peak_rad'] = float(np.ptp(0.5 * (left + right)[w]))
         out['theta_a_peak_to_peak_rad'] = float(np.ptp((left - right)[w]))
+    events = recorded_events(contents)
+    if events:
+        out['live_events'] = events
     if params.get('analysis') in SCENARIO_ANALYSES:
-        out.update(_scenario_observables(meta, tr))
+        out.update(_scenario_observables(meta, tr, events))
     if tr.source.startswith('tracked markers'):    # no torques in images: say nothing of them
         for k in TORQUE_FIGURES:
             out.pop(k, None)

@@ -248,7 +248,12 @@ def _check_controller(run: dict[str, Any]) -> None:
 
 
 def _event(i: int, raw: Any, chain: ChainParams, duration: float) -> ScheduleEvent:
-    where = f'schedule[{i}]'
+    return parse_event(raw, chain, duration, f'schedule[{i}]')
+
+
+def parse_event(raw: Any, chain: ChainParams, duration: float, where: str) -> ScheduleEvent:
+    """One schedule event ``{t, kick: {...}}`` or ``{t, set: {...}}``, checked against ``chain`` (its
+    errors name ``where``): a scenario's, or one made live from outside (the bridge's RunEvent)."""
     if not isinstance(raw, dict) or 't' not in raw:
         raise ParameterError(f'{where} = {raw!r} is not allowed: a mapping with t and one of {SCHEDULE_ACTIONS}')
     t = _coerce(f'{where}.t', raw['t'], float)
@@ -276,6 +281,14 @@ def _event(i: int, raw: Any, chain: ChainParams, duration: float) -> ScheduleEve
             args[k] = _coerce(f'{where}.set.{k}', args[k], float)
         chain.replace(**args).validate()
     return ScheduleEvent(t, kind, args)
+
+
+def with_events(scn: Scenario, events: list[ScheduleEvent]) -> Scenario:
+    """``scn`` with ``events`` (made live, during its run) in its schedule, in time order; a scheduled
+    event at the same time stays first. What the analysis of the run needs to know of them."""
+    if not events:
+        return scn
+    return dataclasses.replace(scn, schedule=sorted(list(scn.schedule) + list(events), key=lambda e: e.t))
 
 
 def list_scenarios() -> list[str]:
