@@ -174,7 +174,12 @@ def test_a_live_set_of_the_bridge_and_a_kick_are_applied_recorded_and_analysed_l
         assert r.returncode == 1 and 'scenario cannot change at run time' in r.stderr, r.stderr
         r = oddchain('kick', '1', '--dy', '0.002', '--timeout', '20', timeout=120)
         assert r.returncode == 0, r.stderr
-        time.sleep(2.0)
+        # a late reader of /chain/events gets every change made so far (transient local, as offered)
+        r = oddchain('topic', 'echo', '/chain/events', '--count', '2', '--json', '--timeout', '20', timeout=120)
+        assert r.returncode == 0, r.stderr
+        echoed = [json.loads(line) for line in r.stdout.splitlines()]
+        assert [e['kind'] for e in echoed] == ['set', 'kick'] and json.loads(echoed[0]['args_json']) == {'tau_max': 0.001}
+        time.sleep(1.0)
         run.send_signal(signal.SIGINT)
         out, err = run.communicate(timeout=60)
     finally:

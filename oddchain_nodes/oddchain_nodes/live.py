@@ -18,8 +18,9 @@ parameter services, no rosout), waits up to ``--timeout`` for what it needs to a
 (a topic's publisher, a service), does its one thing and shuts down. It talks on the ROS_DOMAIN_ID of
 its environment, as ros2cli does, so run it with the run's. Discovery stays on this machine
 (``tools/in-env`` sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
-QoS: ``echo`` and ``hz`` subscribe best effort (they match reliable and best-effort writers alike),
-keep last 100, volatile; a topic of images gets the camera's shared-memory segment
+QoS: ``echo`` and ``hz`` take the publishers' (``_subscribe``): reliable and transient local only
+where every publisher is (``/chain/events`` then gives every change made so far), else best effort
+and volatile, keep last 100; a topic of images gets the camera's shared-memory segment
 (``dds_profile.IMAGE_SEGMENT_BYTES``), as the replay does.
 
 Exit codes: 0 done; 1 nothing answered in time, or the node or the bridge refused (its reason is
@@ -133,11 +134,18 @@ def topic_list(timeout: float) -> list[dict]:
 
 
 def _subscribe(node, topic: str, type_name: str, on_msg):
+    """Subscribe with the publishers' QoS, as ros2 topic echo adapts it: reliable where every publisher
+    is (else best effort, which matches both), transient local where every publisher keeps its last
+    samples for late readers (``/chain/events``: every change made so far), else volatile."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     from .recorder_node import msg_class
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
-                     durability=DurabilityPolicy.VOLATILE)
+    offered = [p.qos_profile for p in node.get_publishers_info_by_topic(topic)]
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                     reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
     return node.create_subscription(msg_class(type_name), topic, on_msg, qos)
 
 
