@@ -5,6 +5,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from oddchain_nodes.core.analysis import Trajectory, locomotion_observables
 
@@ -94,3 +95,26 @@ def test_saturated_fraction_follows_a_scheduled_tau_max():
     assert 0.4 < share < 0.6
     assert generic_observables(tr, bound, [0])['saturated_fraction'] == share
     assert generic_observables(tr, scn.chain.tau_max, [0])['saturated_fraction'] == 0.0
+
+
+def test_kick_recovery_of_a_run_stopped_early_counts_only_the_kicks_it_saw():
+    """crawler-kicks stopped at 36 s (Ctrl-C; or a realtime run kicked by hand): the kick at 46 s never
+    happened, and the recovery after the one at 33 s ends where the run does (a 3 s window, not 6 s
+    that would reach back before the kick). Synthetic steady limit cycle: both kicks recover."""
+    from sim_bridge.physics import ChainEngine
+    from oddchain_nodes.core.local_run import kick_vertex, scenario_observables
+    from oddchain_nodes.core.scenario import load
+    scn = load('crawler-kicks')
+    eng = ChainEngine(scn.chain, backend='numpy')
+    t = np.arange(0.0, 36.0, 0.01)
+    n = scn.chain.n_vertices
+    dtheta = np.zeros((len(t), n))
+    dtheta[:, 1:-1] = 0.3 * np.sin(2 * np.pi * 0.25 * t)[:, None]
+    pos = np.zeros((len(t), n, 2))
+    pos[:, :, 0] = np.arange(n) * scn.chain.arm_length
+    tr = Trajectory(t, pos, dtheta, np.zeros((len(t), n)), np.array([1.0, 0.0]))
+    out = scenario_observables(scn, tr, eng, kick_vertex(scn, eng))
+    rows = out['kick_recovery']
+    assert [r['t_kick_s'] for r in rows] == [20.0, 33.0]
+    assert out['recovery_window_s'] == pytest.approx(36.0 - 0.01 - 33.0)
+    assert out['all_recovered'], rows
