@@ -118,3 +118,27 @@ def test_kick_recovery_of_a_run_stopped_early_counts_only_the_kicks_it_saw():
     assert [r['t_kick_s'] for r in rows] == [20.0, 33.0]
     assert out['recovery_window_s'] == pytest.approx(36.0 - 0.01 - 33.0)
     assert out['all_recovered'], rows
+
+
+def test_truss_figures_are_labelled_with_the_ko_in_force_and_a_change_in_the_window_is_named():
+    """A schedule that changes ko: ko_over_b is the final ko's (it was the scenario's, 0 for a ko
+    switched on during the run), and a change inside the analysis window is named."""
+    from sim_bridge.physics import ChainEngine
+    from oddchain_nodes.core.analysis import value_in_force
+    from oddchain_nodes.core.local_run import kick_vertex, scenario_observables, setting_series
+    from oddchain_nodes.core.scenario import ScheduleEvent, load
+    assert list(value_in_force(1.0, [(0.5, 2.0), (0.5, 3.0), (1.0, 4.0)], [0.0, 0.5, 0.99, 1.0])) == [1.0, 3.0, 3.0, 4.0]
+    t = np.arange(0.0, 10.0, 0.01)
+    n = 4
+    dtheta = np.zeros((len(t), n))
+    dtheta[:, 1] = dtheta[:, 2] = 0.3 * np.sin(2 * np.pi * 1.5 * t)
+    pos = np.zeros((len(t), n, 2))
+    pos[:, :, 0] = np.arange(n) * 0.075
+    tr = Trajectory(t, pos, dtheta, np.zeros((len(t), n)), np.array([1.0, 0.0]))
+    for t_set, changed in ((1.0, False), (9.0, True)):       # before the window (its last half), inside it
+        scn = dataclasses.replace(load('truss', {'ko': '0'}), schedule=[ScheduleEvent(t_set, 'set', {'ko': 6e-3})])
+        assert setting_series(scn, 'ko', [0.0, t_set, 9.99]).tolist() == [0.0, 6e-3, 6e-3]
+        eng = ChainEngine(scn.chain, backend='numpy')
+        out = scenario_observables(scn, tr, eng, kick_vertex(scn, eng))
+        assert out['ko_over_b'] == pytest.approx(6e-3 / scn.chain.mean_b)
+        assert out.get('changed_in_analysis_window') == (['ko'] if changed else None)

@@ -209,11 +209,13 @@ def test_a_live_set_of_the_bridge_and_a_kick_are_applied_recorded_and_analysed_l
 def test_a_live_set_in_lockstep_gives_the_run_a_scheduled_set_at_the_same_tick_gives(tmp_path):
     """ko set on the bridge during a lockstep run is applied at the start of a tick, exactly as a
     scheduled set: the local run with that set in its schedule, at the tick the bridge reports,
-    has the same trajectory to 1e-9 rad."""
+    has the same trajectory to 1e-9 rad. Its truss figures, from the run and from its recording,
+    are labelled with the ko set live (the scenario's is 0.006)."""
     from oddchain_nodes.core.local_run import run_local
     from oddchain_nodes.core.scenario import load
     work = tmp_path / 'work'
-    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '30', '--json',
+    mcap = tmp_path / 'lockstep.mcap'
+    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '30', '--json', '--record', str(mcap),
                             '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         log = work / 'logs' / 'chain_bridge.log'
@@ -236,6 +238,13 @@ def test_a_live_set_in_lockstep_gives_the_run_a_scheduled_set_at_the_same_tick_g
     dth = np.load(work / 'result.json.npz')['dtheta']
     assert dth.shape == np.array(local.recording.dtheta).shape
     assert np.max(np.abs(dth - np.array(local.recording.dtheta))) < 1e-9
+    # the truss figures are labelled with the ko in force at the end, by the run and from its recording
+    from oddchain_nodes.core.mcap_io import read_recording
+    from oddchain_nodes.core.recording_analysis import analyze
+    b = scn.chain.mean_b
+    a = analyze(read_recording(mcap))
+    assert s['ko_over_b'] == pytest.approx(0.009 / b) and a['ko_over_b'] == pytest.approx(0.009 / b)
+    assert a['live_events'] == ev and a['snap_frequency_hz'] == pytest.approx(s['snap_frequency_hz'], rel=1e-6)
     assert_no_leftovers(nodes)
 
 

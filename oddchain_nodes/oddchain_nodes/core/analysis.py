@@ -71,6 +71,23 @@ def dominant_frequency(signal: np.ndarray, dt: float) -> float:
     return float(k / (n * dt))
 
 
+def value_in_force(default: float, changes, t) -> np.ndarray:
+    """A setting's value at each tick start time ``t`` [s]: ``default``, then each change ``(t_k, v_k)``
+    (in time order: a schedule's ``set`` events, the live ones) from the tick at t_k on."""
+    t = np.asarray(t, float)
+    out = np.full(t.shape, float(default))
+    for tk, v in changes:
+        out[t >= float(tk) - 1e-12] = float(v)
+    return out
+
+
+def changed_in_window(tr: 'Trajectory', series: dict) -> list[str]:
+    """The names of the settings (name -> :func:`value_in_force` series) that change within the
+    analysis window: figures labelled with their final value then mix two settings."""
+    w = tr.window()
+    return [k for k, v in series.items() if np.ptp(np.asarray(v)[w]) > 0] if len(tr.t) else []
+
+
 def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: float, ko: float,
                       outer: tuple[int, int] = (0, -1)) -> dict:
     """Snapping or static, frequency, theta_S peak to peak, for the 4-vertex truss.

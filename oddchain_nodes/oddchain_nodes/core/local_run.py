@@ -19,8 +19,8 @@ from sim_bridge.physics import ChainEngine, SimulationDiverged
 from sim_bridge.physics import ParameterError
 from sim_bridge.torque_law import chain_torques
 
-from .analysis import (Trajectory, digger_observables, generic_observables, kick_recovery, locomotion_observables,
-                       response_time, truss_observables, wave_observables)
+from .analysis import (Trajectory, changed_in_window, digger_observables, generic_observables, kick_recovery,
+                       locomotion_observables, response_time, truss_observables, value_in_force, wave_observables)
 from .scenario import Scenario
 
 
@@ -134,16 +134,18 @@ def observables(loop: 'TickLoop') -> dict:
                                 loop.engine.bed)
 
 
+def setting_series(scn: Scenario, key: str, t) -> np.ndarray:
+    """The value of the chain's ``key`` (ko, tau_max, digital_stiffness, strain) in force at each tick
+    start time ``t`` [s]: the scenario's, changed by its ``set`` events (scheduled, or made live and
+    merged in: ``scenario.with_events``) from the tick they are applied at, as
+    :meth:`TickLoop.apply_schedule` applies them."""
+    return value_in_force(getattr(scn.chain, key),
+                          [(ev.t, ev.args[key]) for ev in scn.schedule if ev.kind == 'set' and key in ev.args], t)
+
+
 def tau_max_series(scn: Scenario, t) -> np.ndarray:
-    """The motors' saturation [N m] in force at each tick start time ``t`` [s]: the scenario's tau_max,
-    changed by its scheduled ``set`` events from the tick they are applied at (as :meth:`TickLoop.apply_schedule`
-    applies them)."""
-    t = np.asarray(t, float)
-    out = np.full(t.shape, float(scn.chain.tau_max))
-    for ev in scn.schedule:
-        if ev.kind == 'set' and 'tau_max' in ev.args:
-            out[t >= ev.t - 1e-12] = float(ev.args['tau_max'])
-    return out
+    """The motors' saturation [N m] in force at each tick start time ``t`` [s] (:func:`setting_series`)."""
+    return setting_series(scn, 'tau_max', t)
 
 
 def running_motors(scn: Scenario, has_hinge) -> list[int]:
@@ -166,9 +168,14 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
     vertices, ground line: a fresh engine of the scenario will do); ``bed`` the final granular bed."""
     hinges = [i for i, h in enumerate(eng.has_hinge) if h]
     free = [i for i in range(scn.chain.n_vertices) if not eng.fixed[eng.vertex_node[i]]]
-    if scn.analysis == 'truss':
-        return truss_observables(tr, scn.chain.mean_b + scn.chain.digital_stiffness, scn.chain.mean_gamma,
-                                 scn.chain.ko, (hinges[0], hinges[-1]))
+    if scn.analysis == 'truss':      # labelled with the ko and B in force at the end (a schedule may change them)
+        series = {k: setting_series(scn, k, tr.t) for k in ('ko', 'digital_stiffness')}
+        out = truss_observables(tr, scn.chain.mean_b + float(series['digital_stiffness'][-1]), scn.chain.mean_gamma,
+                                float(series['ko'][-1]), (hinges[0], hinges[-1]))
+        changed = changed_in_window(tr, series)
+        if changed:
+            out['changed_in_analysis_window'] = changed
+        return out
     out = generic_observables(tr, tau_max_series(scn, tr.t), running_motors(scn, eng.has_hinge))
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))

@@ -33,7 +33,8 @@ import numpy as np
 
 from sim_bridge.physics.params import rest_direction
 
-from .analysis import TRANSIENT_FRACTION, Trajectory, dominant_frequency, truss_observables, turning_angles
+from .analysis import (TRANSIENT_FRACTION, Trajectory, changed_in_window, dominant_frequency, truss_observables,
+                       turning_angles, value_in_force)
 from .mcap_io import RecordingContents
 
 STATE_TOPIC = '/chain/state'
@@ -228,10 +229,18 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         'dtheta_rms_rad': float(np.sqrt(np.mean(tr.dtheta[w] ** 2))) if len(tw) else 0.0,
         'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if tr.torques.size else 0.0,
     }
-    if params.get('analysis') == 'truss':
-        b = float(np.mean(params.get('hinge_stiffness', 1.0))) + float(params.get('digital_stiffness', 0.0))
+    events = recorded_events(contents)
+    if params.get('analysis') == 'truss':      # labelled with the ko and B in force at the end, as a run's
+        schedule = list(meta.get('schedule') or []) + events
+        series = {k: value_in_force(float(params.get(k, 0.0)), sorted(
+            ((float(e['t']), float(e['set'][k])) for e in schedule if k in (e.get('set') or {})), key=lambda c: c[0]),
+            tr.t) for k in ('ko', 'digital_stiffness')}
+        b = float(np.mean(params.get('hinge_stiffness', 1.0))) + float(series['digital_stiffness'][-1])
         gamma = float(np.mean(params.get('hinge_damping', 0.0)))
-        out.update(truss_observables(tr, b, gamma, float(params.get('ko', 0.0))))
+        out.update(truss_observables(tr, b, gamma, float(series['ko'][-1])))
+        changed = changed_in_window(tr, series)
+        if changed:
+            out['changed_in_analysis_window'] = changed
     else:
         out['snapping'] = bool(a1_changes >= 2)
         out['snap_frequency_hz'] = f if out['snapping'] else 0.0
@@ -239,7 +248,6 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         left, right = tr.dtheta[:, hinged[0]], tr.dtheta[:, hinged[-1]]
         out['theta_s_peak_to_peak_rad'] = float(np.ptp(0.5 * (left + right)[w]))
         out['theta_a_peak_to_peak_rad'] = float(np.ptp((left - right)[w]))
-    events = recorded_events(contents)
     if events:
         out['live_events'] = events
     if params.get('analysis') in SCENARIO_ANALYSES:
