@@ -188,22 +188,20 @@ def test_a_video_of_a_run_tracked_into_a_recording_gives_the_runs_analysis(tmp_p
     far from its prediction was measured again in a window centred on it."""
     import json
 
-    import cv2
-    from oddchain_nodes.core.camera import CameraModel, Renderer
     from oddchain_nodes.core.recording_analysis import trajectory
     truth_path, video, tracked = tmp_path / 'truss.mcap', tmp_path / 'truss.avi', tmp_path / 'video.mcap'
     r = oddchain('run', 'truss', '--transport', 'local', '--record', str(truth_path), '--set', 'duration=6')
     assert r.returncode == 0, r.stderr
     truth = trajectory(read_recording(truth_path), 'state')
     frames = np.nonzero(np.abs(truth.t / 0.04 - np.round(truth.t / 0.04)) < 1e-6)[0]      # 25 fps
-    model = CameraModel(seed=6)
-    ren = Renderer(model)
-    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*'FFV1'), 25, (1920, 1080), False)
-    for k in frames:
-        w.write(ren.render(truth.positions[k]))
-    w.release()
+    # filmed by `oddchain render` (the camera node's renderer; the frame fitted to the chain, 1 mm/px)
+    r = oddchain('render', str(truth_path), str(video), '--fps', '25', '--seed', '6', '--json')
+    assert r.returncode == 0, r.stderr
+    filmed = json.loads(r.stdout)
+    assert filmed['frames'] == len(frames) and filmed['frames_leaving_the_view'] == 0
+    cal = ['--calibration', filmed['calibration']]
     sets = [a for s in TRUSS_SETUP for a in ('--set', s)]
-    r = oddchain('track', str(video), '--markers', '4', '--record', str(tracked), *sets)
+    r = oddchain('track', str(video), '--markers', '4', '--record', str(tracked), *cal, *sets)
     assert r.returncode == 0 and f'{len(frames)} frames' in r.stdout, r.stderr
     seen = trajectory(read_recording(tracked), 'markers')
     err = np.linalg.norm(seen.positions - truth.positions[frames], axis=2)
@@ -218,11 +216,11 @@ def test_a_video_of_a_run_tracked_into_a_recording_gives_the_runs_analysis(tmp_p
     assert 'max_abs_torque_nm' not in lab and 'unknown' in lab['torques'] and ours['max_abs_torque_nm'] > 0
     # The set-up named as a scenario instead: the same analysis of the same tracks.
     named = tmp_path / 'named.mcap'
-    r = oddchain('track', str(video), '--markers', '4', '--record', str(named), '--scenario', 'truss')
+    r = oddchain('track', str(video), '--markers', '4', '--record', str(named), *cal, '--scenario', 'truss')
     assert r.returncode == 0, r.stderr
     again = json.loads(oddchain('analyze', str(named), '--json').stdout)
     assert again['scenario'] == 'truss' and again['snapping']
     for k in ('snap_frequency_hz', 'dtheta_rms_rad', 'theta_s_peak_to_peak_rad'):
         assert again[k] == pytest.approx(lab[k], rel=1e-6), k     # arm_length 0.075 against the tracked
-    r = oddchain('track', str(video), '--markers', '4', '--record', str(named), '--scenario', 'crawler')
+    r = oddchain('track', str(video), '--markers', '4', '--record', str(named), *cal, '--scenario', 'crawler')
     assert r.returncode == 1 and 'n_vertices = 6' in r.stderr and '--markers 4' in r.stderr, r.stderr

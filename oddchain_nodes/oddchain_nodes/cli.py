@@ -1,6 +1,6 @@
 """``oddchain``: the command line of the emulation (one console entry point).
 
-Subcommands: run, analyze, replay, track, sweep, bench, report, stability, clean-shm, and topic, node,
+Subcommands: run, analyze, replay, track, render, sweep, bench, report, stability, clean-shm, and topic, node,
 param, kick (to talk to a running emulation: ``live``). Each has ``--help``. Errors in the
 input (a scenario field, a value out of range) give one line naming the field, the value and the
 allowed range, and exit code 1; a command-line usage error exits 2 (argparse).
@@ -312,6 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
     cl.add_argument('--json', action='store_true', help='print one JSON object with the counts')
     cl.set_defaults(func=cmd_clean_shm)
 
+    from .render_video import add_parser as add_render
+    add_render(sub)
     from .live import add_parsers
     add_parsers(sub)
     return ap
