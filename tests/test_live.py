@@ -8,12 +8,37 @@ import math
 import signal
 import subprocess
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
 
 from conftest import ROOT, assert_no_leftovers, children, oddchain, wait_for
 from oddchain_nodes.core.introspect import message_to_dict, parse_value, rate_stats, to_yaml_block
+
+
+@contextmanager
+def running(work, *run_args):
+    """``oddchain run RUN_ARGS --json --work-dir WORK`` going on while the block runs, from its first
+    tick: yields (the process, its bridge's log, the run's node pids); killed at the end if still up."""
+    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', *run_args, '--json', '--work-dir', str(work)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = work / 'logs' / 'chain_bridge.log'
+        wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
+        yield run, log, children(run.pid)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+
+
+def interrupt(run) -> dict:
+    """Ctrl-C the run: it exits 130 with the summary of the ticks it did."""
+    run.send_signal(signal.SIGINT)
+    out, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err
+    return json.loads(out)
 
 
 # ------------------------------------------------------------------ pure
@@ -87,12 +112,7 @@ def test_a_running_emulation_is_listed_echoed_measured_reset_and_kicked_from_out
     a bad value and a fixed parameter refused, vertex 1 kicked once (counted by the bridge) and a
     kick of a vertex that does not exist refused. Then Ctrl-C: the run keeps what it did."""
     work = tmp_path / 'work'
-    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--clock', 'realtime', '--duration', '600',
-                            '--json', '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        log = work / 'logs' / 'chain_bridge.log'
-        wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
-        nodes = children(run.pid)
+    with running(work, 'truss', '--clock', 'realtime', '--duration', '600') as (run, _log, nodes):
         # the read-only commands side by side (each is its own process and DDS participant)
         looks = {name: subprocess.Popen([str(ROOT / 'oddchain'), *args], stdout=subprocess.PIPE,
                                         stderr=subprocess.PIPE, text=True)
@@ -126,14 +146,7 @@ def test_a_running_emulation_is_listed_echoed_measured_reset_and_kicked_from_out
         r = oddchain('kick', '9', '--dy', '0.003', '--timeout', '20', timeout=120)
         assert r.returncode == 1 and 'vertex = 9 is not allowed: must be in [0, 3]' in r.stderr, r.stderr
         time.sleep(1.0)                  # a second of the run with vertex 1's motor off
-        run.send_signal(signal.SIGINT)
-        out, err = run.communicate(timeout=60)
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
-    assert run.returncode == 130, err
-    s = json.loads(out)
+        s = interrupt(run)
     assert s['kicks'] == 1 and s['interrupted'] == 'SIGINT'
     tq = np.load(work / 'result.json.npz')['torques']
     on = np.flatnonzero(tq[:, 1])
@@ -154,13 +167,8 @@ def test_a_live_set_of_the_bridge_and_a_kick_are_applied_recorded_and_analysed_l
     from oddchain_nodes.core.mcap_io import read_recording
     from oddchain_nodes.core.recording_analysis import analyze
     work, mcap = tmp_path / 'work', tmp_path / 'live.mcap'
-    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--clock', 'realtime', '--duration', '600',
-                            '--set', 'analysis=generic', '--record', str(mcap), '--json', '--work-dir', str(work)],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        log = work / 'logs' / 'chain_bridge.log'
-        wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
-        nodes = children(run.pid)
+    with running(work, 'truss', '--clock', 'realtime', '--duration', '600', '--set', 'analysis=generic',
+                 '--record', str(mcap)) as (run, log, nodes):
         time.sleep(2.0)                       # two seconds of the truss snapping with the scenario's tau_max
         r = oddchain('param', 'set', '/chain/bridge', 'tau_max', '0.001', '--timeout', '20', timeout=120)
         assert r.returncode == 0, r.stderr
@@ -180,14 +188,7 @@ def test_a_live_set_of_the_bridge_and_a_kick_are_applied_recorded_and_analysed_l
         echoed = [json.loads(line) for line in r.stdout.splitlines()]
         assert [e['kind'] for e in echoed] == ['set', 'kick'] and json.loads(echoed[0]['args_json']) == {'tau_max': 0.001}
         time.sleep(1.0)
-        run.send_signal(signal.SIGINT)
-        out, err = run.communicate(timeout=60)
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
-    assert run.returncode == 130, err
-    s = json.loads(out)
+        s = interrupt(run)
     ev = s['live_events']
     assert [list(e)[1] for e in ev] == ['set', 'kick'] and ev[0]['set'] == {'tau_max': 0.001}, ev
     assert ev[1]['kick'] == {'vertex': 1, 'mode': 'displacement', 'dx': 0.0, 'dy': 0.002} and ev[0]['t'] < ev[1]['t']
@@ -215,18 +216,9 @@ def test_a_live_set_in_lockstep_gives_the_run_a_scheduled_set_at_the_same_tick_g
     from oddchain_nodes.core.scenario import load
     work = tmp_path / 'work'
     mcap = tmp_path / 'lockstep.mcap'
-    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '30', '--json', '--record', str(mcap),
-                            '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        log = work / 'logs' / 'chain_bridge.log'
-        wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
-        nodes = children(run.pid)
+    with running(work, 'truss', '--duration', '30', '--record', str(mcap)) as (run, _log, nodes):
         r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
         out, err = run.communicate(timeout=300)
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
     assert r.returncode == 0, r.stderr
     assert run.returncode == 0, err
     s = json.loads(out)
