@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import oddchain
+from conftest import ROOT, oddchain
 from oddchain_nodes.core.mcap_io import (SEPARATOR, McapRecorder, RecordingError, TopicStats, message_definition,
                                          read_recording)
 from oddchain_nodes.recorder_node import find_msg
@@ -79,6 +79,8 @@ def test_a_cut_file_reads_up_to_its_last_complete_chunk(tmp_path):
     assert not got.complete
     assert [m.data for m in got.messages] == sent[:300]
     assert 'truncated recording' in got.recovered_line() and '300 messages' in got.recovered_line()
+    r = oddchain('info', str(cut))
+    assert r.returncode == 0 and 'truncated' in r.stdout.splitlines()[0] and 'Messages:  300' in r.stdout, r.stdout
 
 
 @pytest.mark.parametrize('content,expect', [
@@ -90,10 +92,32 @@ def test_bad_files_give_one_clear_line(tmp_path, content, expect):
         path.write_bytes(content)
     with pytest.raises(RecordingError, match=expect):
         read_recording(path)
-    r = oddchain('analyze', str(path))
-    assert r.returncode == 1
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and expect in lines[0], r.stderr
+    for cmd in ('analyze', 'info'):
+        r = oddchain(cmd, str(path))
+        assert r.returncode == 1
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and expect in lines[0], (cmd, r.stderr)
+
+
+def test_info_says_what_a_recording_holds(tmp_path):
+    """``oddchain info``: topics with types, counts and rates, the run, the schedule (a cut file: below)."""
+    import json
+    path = tmp_path / 'step.mcap'
+    scn = tmp_path / 'step.yaml'
+    scn.write_text((ROOT / 'oddchain_nodes/oddchain_nodes/scenarios/truss.yaml').read_text()
+                   + '\nschedule:\n  - {t: 1.0, set: {ko: 0.003}}\n')
+    r = oddchain('run', str(scn), '--transport', 'local', '--record', str(path), '--set', 'duration=2')
+    assert r.returncode == 0, r.stderr
+    d = json.loads(oddchain('info', str(path), '--json').stdout)
+    topics = {row['topic']: row for row in d['topics']}
+    assert d['complete'] and d['messages'] == 2 * 199 and set(topics) == {'/chain/state', '/clock'}
+    assert topics['/chain/state']['type'] == 'oddchain_msgs/msg/ChainState' and topics['/chain/state']['messages'] == 199
+    assert topics['/chain/state']['rate_hz'] == pytest.approx(100.0) and topics['/chain/state']['lost'] == 0
+    assert d['run']['scenario'] == 'truss' and d['run']['transport'] == 'local'
+    assert d['schedule'] == [{'t': 1.0, 'set': {'ko': 0.003}}] and d['live_events'] == []
+    human = oddchain('info', str(path)).stdout
+    assert 'complete)' in human and 'log times 0.010 to 1.990 s' in human and 'set {"ko": 0.003}' in human
+    assert any(line.split()[:4] == ['/chain/state', 'oddchain_msgs/msg/ChainState', '199', 'msgs'] for line in human.splitlines())
 
 
 def test_local_run_recording_analyses_like_the_run(tmp_path):

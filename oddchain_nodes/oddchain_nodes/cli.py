@@ -1,6 +1,6 @@
 """``oddchain``: the command line of the emulation (one console entry point).
 
-Subcommands: run, analyze, replay, track, render, sweep, bench, report, stability, clean-shm, and topic, node,
+Subcommands: run, analyze, info, replay, track, render, sweep, bench, report, stability, clean-shm, and topic, node,
 param, kick (to talk to a running emulation: ``live``). Each has ``--help``. Errors in the
 input (a scenario field, a value out of range) give one line naming the field, the value and the
 allowed range, and exit code 1; a command-line usage error exits 2 (argparse).
@@ -140,6 +140,52 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_info(args: argparse.Namespace) -> int:
+    import datetime as _dt
+
+    from .core.mcap_io import RecordingError, read_recording
+    from .core.recording_analysis import recorded_events
+    try:
+        contents = read_recording(args.recording)
+    except RecordingError as exc:
+        print(f'oddchain info: {exc}', file=sys.stderr)
+        return 1
+    d = contents.describe()
+    d['live_events'] = recorded_events(contents)
+    if args.json:
+        print(json.dumps(d, indent=1))
+        return 0
+
+    def when(s):
+        return _dt.datetime.fromtimestamp(s, _dt.timezone.utc).strftime('%Y-%m-%d %H:%M:%S.%f')[:-3] + ' UTC'
+    state = 'complete' if d['complete'] else f'truncated: {d["problem"]}'
+    print(f'File:      {d["path"]} ({d["bytes"] / 1e6:.2f} MB, {state})')
+    if d['start_unix_s'] > 1e9:      # wall-clock log times (a run over DDS); else the run's or the video's clock
+        print(f'Duration:  {d["duration_s"]:.3f} s, {when(d["start_unix_s"])} to {when(d["end_unix_s"])}')
+    else:
+        print(f'Duration:  {d["duration_s"]:.3f} s, log times {d["start_unix_s"]:.3f} to {d["end_unix_s"]:.3f} s')
+    print(f'Messages:  {d["messages"]}')
+    run = d['run']
+    if run:
+        print(f'Run:       {run.get("scenario", "?")} ({run.get("transport", "?")}, {run.get("clock", "?")}), seed '
+              f'{run.get("seed", "?")}, git {run.get("git_revision", "?")}')
+        if run.get('command'):
+            print(f'Command:   {run["command"]}')
+    width = max((len(r['topic']) for r in d['topics']), default=5)
+    print('Topics:')
+    for r in d['topics']:
+        lost = '' if r['lost'] is None else f'  lost {r["lost"]}'
+        rate = f'{r["rate_hz"]:8.2f} Hz' if r['messages'] > 1 else '       - Hz'
+        print(f'  {r["topic"]:{width}s}  {r["type"]:34s} {r["messages"]:7d} msgs  {rate}{lost}')
+    for title, rows in (('Schedule', d['schedule']), ('Live events', d['live_events'])):
+        if rows:
+            print(f'{title}:')
+            for e in rows:
+                kind = next(k for k in e if k != 't')
+                print(f'  t = {float(e["t"]):8.2f} s  {kind} {json.dumps(e[kind])}')
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from .core.mcap_io import RecordingError
     from .replay import replay
@@ -204,6 +250,15 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument('--source', choices=('auto', 'state', 'markers'), default='auto',
                     help='ground-truth state or tracked markers (auto: state if recorded)')
     an.set_defaults(func=cmd_analyze)
+
+    inf = sub.add_parser('info', help='what a recording (MCAP) holds: topics, counts, rates, the run, its events',
+                         description='What a recording holds, as ros2 bag info says it: file size and whether it '
+                         'is complete, its time span, messages per topic with type, rate and the recorder\'s loss '
+                         'count, the run (scenario, transport, clock, seed, git revision, command), its schedule '
+                         'and the changes made to it live (/chain/events).')
+    inf.add_argument('recording', help='path of the .mcap file')
+    inf.add_argument('--json', action='store_true', help='print one JSON object')
+    inf.set_defaults(func=cmd_info)
 
     rp = sub.add_parser('replay', help='republish a recording over DDS with its original timing',
                         description='Replay an MCAP recording over DDS (serialized bytes, original timing '

@@ -287,6 +287,27 @@ class RecordingContents:
     def recording_stats(self) -> dict[str, Any]:
         return _unjson(self.metadata.get('oddchain_recording', {}))
 
+    def describe(self) -> dict[str, Any]:
+        """What ``ros2 bag info`` would say of the file: its size and completeness, its time span, the
+        messages per topic (type, count, rate, the recorder's loss count) and the run it holds."""
+        size = self.path.stat().st_size if self.path.exists() else 0
+        times = [m.log_time_ns for m in self.messages]
+        t0, t1 = (min(times), max(times)) if times else (0, 0)
+        lost = {t: v.get('lost', 0) for t, v in (self.recording_stats().get('topics') or {}).items()}
+        rows = []
+        for topic, n in sorted(self.counts().items()):
+            ts = [m.log_time_ns for m in self.messages if m.topic == topic]
+            rate = (n - 1) / ((max(ts) - min(ts)) * 1e-9) if n > 1 and max(ts) > min(ts) else 0.0
+            rows.append({'topic': topic, 'type': self.topics[topic], 'messages': n, 'rate_hz': rate,
+                         'lost': lost.get(topic)})
+        meta = self.run_metadata()
+        run = {k: meta[k] for k in ('scenario', 'transport', 'clock', 'seed', 'git_revision', 'command',
+                                    'started_unix_s') if k in meta}
+        return {'path': str(self.path), 'bytes': size, 'complete': self.complete, 'problem': self.problem,
+                'messages': len(self.messages), 'start_unix_s': t0 * 1e-9, 'end_unix_s': t1 * 1e-9,
+                'duration_s': (t1 - t0) * 1e-9, 'topics': rows, 'run': run,
+                'schedule': meta.get('schedule', []), 'metadata_records': sorted(self.metadata)}
+
     def recovered_line(self) -> str:
         if self.complete:
             return ''
