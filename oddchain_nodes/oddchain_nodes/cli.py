@@ -76,6 +76,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             summary['recording'] = record_local(record, scn, res, meta)
     else:
         from .dds_run import run_dds
+        if sys.stderr.isatty() and not args.json:        # how to reach it while it runs (README, CLI)
+            import os
+            print(f'  over DDS on ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; from another terminal: '
+                  './oddchain topic list, ./oddchain param set /chain/bridge ko VALUE, ./oddchain kick VERTEX --dy M',
+                  file=sys.stderr)
         summary = run_dds(scn, overrides, clock=args.clock,
                           say=(lambda s: None) if args.json else None, record=record,
                           record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds},
