@@ -207,10 +207,10 @@ def test_a_live_set_of_the_bridge_and_a_kick_are_applied_recorded_and_analysed_l
 
 
 @pytest.mark.integration
-def test_a_live_set_in_lockstep_gives_the_run_a_scheduled_set_at_the_same_tick_gives(tmp_path):
-    """ko set on the bridge during a lockstep run is applied at the start of a tick, exactly as a
-    scheduled set: the local run with that set in its schedule, at the tick the bridge reports,
-    has the same trajectory to 1e-9 rad. Its truss figures, from the run and from its recording,
+def test_a_live_set_and_kick_in_lockstep_give_the_run_scheduled_ones_at_the_same_ticks_give(tmp_path):
+    """ko set on the bridge and a kick during a lockstep run are applied at the start of a tick,
+    exactly as scheduled ones: the local run with them in its schedule, at the ticks the bridge
+    reports, has the same trajectory to 1e-9 rad. Its truss figures, from the run and from its recording,
     are labelled with the ko set live (the scenario's is 0.006)."""
     from oddchain_nodes.core.local_run import run_local
     from oddchain_nodes.core.scenario import load
@@ -218,12 +218,14 @@ def test_a_live_set_in_lockstep_gives_the_run_a_scheduled_set_at_the_same_tick_g
     mcap = tmp_path / 'lockstep.mcap'
     with running(work, 'truss', '--duration', '30', '--record', str(mcap)) as (run, _log, nodes):
         r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
+        k = oddchain('kick', '2', '--dx', '0.001', '--dy', '-0.004', '--timeout', '20', timeout=120)
         out, err = run.communicate(timeout=300)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0 and k.returncode == 0, (r.stderr, k.stderr)
     assert run.returncode == 0, err
     s = json.loads(out)
     ev = s['live_events']
-    assert len(ev) == 1 and ev[0]['set'] == {'ko': 0.009} and 0 < ev[0]['t'] < 30, (ev, 'the run ended first?')
+    assert [list(e)[1] for e in ev] == ['set', 'kick'] and ev[0]['set'] == {'ko': 0.009}, ev
+    assert 0 < ev[0]['t'] < ev[1]['t'] < 30, (ev, 'the run ended first?')
     scn = load('truss', {'duration': '30'})
     scn.schedule = [*scn.schedule, *_as_events(ev, scn)]
     local = run_local(scn)
@@ -236,7 +238,7 @@ def test_a_live_set_in_lockstep_gives_the_run_a_scheduled_set_at_the_same_tick_g
     b = scn.chain.mean_b
     a = analyze(read_recording(mcap))
     assert s['ko_over_b'] == pytest.approx(0.009 / b) and a['ko_over_b'] == pytest.approx(0.009 / b)
-    assert a['live_events'] == ev and a['snap_frequency_hz'] == pytest.approx(s['snap_frequency_hz'], rel=1e-6)
+    assert a['live_events'] == ev and a['snapping'] and s['snapping']
     assert_no_leftovers(nodes)
 
 

@@ -106,14 +106,16 @@ def _others(node) -> set[str]:
 
 
 def _settle(node, timeout: float) -> None:
-    """Discovery takes a moment: wait until other nodes are on the graph and the graph has stopped
-    growing for SETTLE_S (a LiveError after ``timeout`` with no other node)."""
+    """Discovery takes a moment: wait until other nodes are on the graph and the graph (its nodes, its
+    topics and every topic's publishers and subscribers: a topic can be seen through one endpoint
+    before the other) has not changed for SETTLE_S (a LiveError after ``timeout`` with no other node)."""
     import rclpy
     last, stable_since = None, time.monotonic()
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         others = _others(node)
-        size = (len(others), len(node.get_topic_names_and_types()))
+        topics = sorted(_topics(node))
+        size = (len(others), tuple((node.count_publishers(t), node.count_subscribers(t)) for t in topics))
         if size != last:
             last, stable_since = size, time.monotonic()
         elif others and time.monotonic() - stable_since > SETTLE_S:

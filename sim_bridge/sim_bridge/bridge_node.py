@@ -19,10 +19,11 @@ so a lockstep DDS run reproduces the local run exactly.
   its parameter service before the tick starts (lockstep: the tick waits for the answers), as the
   paper's experiment changes ko live; strain changes act on the engine directly.
 * Changes from outside while the run goes on (``oddchain kick``, ``oddchain param set /chain/bridge
-  ko 0.01``; ``oddchain_nodes.live``): a kick through ``/chain/kick`` is applied at once, in the tick
-  under way; a set of the bridge's parameters ``ko``, ``tau_max``, ``digital_stiffness``, ``strain``
-  is checked as a schedule's ``set`` is and applied at the start of the next tick exactly as a
-  scheduled one (to the vertices, the live bound, the engine). Each is published on
+  ko 0.01``; ``oddchain_nodes.live``): a kick through ``/chain/kick`` (checked when it comes:
+  the service answers why not) and a set of the bridge's parameters ``ko``, ``tau_max``,
+  ``digital_stiffness``, ``strain`` (checked as a schedule's ``set`` is) are applied at the start of
+  the next tick exactly as scheduled ones (the kick to the engine; the set to the vertices, the live
+  bound, the engine), so a lockstep run with them equals a local run with them scheduled. Each is published on
   ``/chain/events`` (``RunEvent``; recorded) and kept in ``live_events``, and the run's analysis
   counts it as part of the schedule (a kick recovery, a saturation against the tau_max in force).
   A scheduled set also updates the bridge's parameters, so ``param get /chain/bridge ko`` is the
@@ -129,6 +130,7 @@ class BridgeNode(Node):
         self._events_pub = self.create_publisher(RunEvent, EVENTS_TOPIC, events_qos())
         self.live_events: list = []
         self._live_sets: dict[str, float] = {}
+        self._live_kicks: list[dict] = []
         self._syncing = False
         for k in LIVE_SET_KEYS:
             declare_number(self, k, float(getattr(p, k)))
@@ -198,10 +200,9 @@ class BridgeNode(Node):
         try:
             if mode is None:
                 raise ValueError(f'mode = {req.mode} is not allowed: IMPULSE (0) or DISPLACEMENT (1)')
-            self.loop.engine.kick(int(req.vertex), mode, float(req.dx), float(req.dy))
-            self.counts['kicks'] += 1
+            self.loop.engine.check_kick(int(req.vertex), mode, float(req.dx), float(req.dy))
+            self._live_kicks.append({'vertex': int(req.vertex), 'mode': mode, 'dx': float(req.dx), 'dy': float(req.dy)})
             resp.accepted = True
-            self._live_event('kick', {'vertex': int(req.vertex), 'mode': mode, 'dx': float(req.dx), 'dy': float(req.dy)})
         except ValueError as exc:
             resp.accepted, resp.message = False, str(exc)
         return resp
@@ -231,13 +232,18 @@ class BridgeNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_live(self, executor) -> None:
-        """The live sets that came in since the last tick, applied as a scheduled set would be."""
-        if not self._live_sets:
-            return
-        args, self._live_sets = self._live_sets, {}
-        self.loop.apply_set(args)
-        self.push_parameters(executor, args)
-        self._live_event('set', args)
+        """The kicks and sets that came in since the last tick, applied as scheduled ones would be at the
+        start of this tick (after the schedule's own): kicks first, as the schedule orders its events."""
+        kicks, self._live_kicks = self._live_kicks, []
+        for args in kicks:
+            self.loop.engine.kick(**args)
+            self.counts['kicks'] += 1
+            self._live_event('kick', args)
+        if self._live_sets:
+            args, self._live_sets = self._live_sets, {}
+            self.loop.apply_set(args)
+            self.push_parameters(executor, args)
+            self._live_event('set', args)
 
     def _scheduled_set(self, executor, args: dict) -> None:
         """A scheduled set: to the vertices, and into this node's parameters (what they read live)."""

@@ -772,27 +772,31 @@ class ChainEngine:
         A displacement is followed by :meth:`project_to_arms` (the arms are rigid), which spreads it
         over the neighbours; ``project=False`` keeps it local (linear-response tests).
         """
+        col = self.check_kick(vertex, mode, dx, dy)
+        if mode == 'impulse':
+            self.u[col] += dx / self.p.mass
+            self.u[col + 1] += dy / self.p.mass
+        else:                              # the hand moves the vertex; the rigid arms follow
+            self.q[col] += dx
+            self.q[col + 1] += dy
+            if project:
+                self.project_to_arms()
+
+    def check_kick(self, vertex: int, mode: str, dx: float, dy: float) -> int:
+        """Raise ValueError (field, value, why) for a kick :meth:`kick` cannot apply; else return the
+        column of the vertex's x coordinate among the free coordinates."""
         if not 0 <= vertex < self.p.n_vertices:
             raise ValueError(f'vertex = {vertex} is not allowed: must be in [0, {self.p.n_vertices - 1}]')
         node = int(self.vertex_node[vertex])
         if self.fixed[node]:
             raise ValueError(f'vertex = {vertex} is clamped and cannot be kicked')
-        col = 2 * int(np.flatnonzero(self.free_nodes == node)[0])
         if not (math.isfinite(dx) and math.isfinite(dy)):
             raise ValueError(f'kick ({dx}, {dy}) is not allowed: must be finite')
-        if mode == 'impulse':
-            if not self.inertial:
-                raise ValueError('mode = impulse is not allowed with overdamped dynamics (mass = 0): '
-                                 'use displacement')
-            self.u[col] += dx / self.p.mass
-            self.u[col + 1] += dy / self.p.mass
-        elif mode == 'displacement':       # the hand moves the vertex; the rigid arms follow
-            self.q[col] += dx
-            self.q[col + 1] += dy
-            if project:
-                self.project_to_arms()
-        else:
+        if mode not in ('impulse', 'displacement'):
             raise ValueError(f"mode = {mode!r} is not allowed: 'impulse' or 'displacement'")
+        if mode == 'impulse' and not self.inertial:
+            raise ValueError('mode = impulse is not allowed with overdamped dynamics (mass = 0): use displacement')
+        return 2 * int(np.flatnonzero(self.free_nodes == node)[0])
 
     def set_strain(self, strain: float) -> None:
         """Move the right clamp so that the compression is ``strain`` (schedule of the protocol)."""
