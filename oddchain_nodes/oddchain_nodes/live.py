@@ -38,8 +38,9 @@ from .core.introspect import message_to_dict, parse_value, rate_stats, to_yaml_b
 
 #: How often the graph is polled while waiting for a topic or a service [s].
 POLL_S = 0.05
-#: A listing waits until the graph has not changed for this long [s] (discovery comes in bursts).
-SETTLE_S = 0.5
+#: A listing waits until the graph has not changed for this long [s] (discovery comes in bursts; on a
+#: loaded 2-core machine one participant's endpoints once came over 0.5 s after its neighbours').
+SETTLE_S = 1.0
 
 
 class LiveError(Exception):
