@@ -214,6 +214,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .core.recording_analysis import SOURCES
     from .core.scenario import list_scenarios
     ap = argparse.ArgumentParser(prog='oddchain', description='ROS 2 distributed emulation of the odd active '
                                  'filament of "Nonreciprocal buckling makes active filaments polyfunctional".')
@@ -252,7 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument('recording', help='path of the .mcap file')
     an.add_argument('--json', action='store_true', help='print one JSON object with the figures')
     an.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
-    an.add_argument('--source', choices=('auto', 'state', 'markers'), default='auto',
+    an.add_argument('--source', choices=SOURCES, default='auto',
                     help='ground-truth state or tracked markers (auto: state if recorded)')
     an.set_defaults(func=cmd_analyze)
 

@@ -86,18 +86,11 @@ def _topics(node) -> dict[str, str]:
 
 def _wait_topic(node, topic: str, timeout: float) -> str:
     """The type of ``topic`` once a publisher of it is on the graph."""
-    found = {}
-
-    def seen():
-        t = _topics(node).get(topic)
-        if t and node.count_publishers(topic) > 0:
-            found['type'] = t
-        return bool(found)
-    if not _spin_until(node, seen, timeout):
+    if not _spin_until(node, lambda: topic in _topics(node) and node.count_publishers(topic) > 0, timeout):
         others = sorted(t for t in _topics(node) if node.count_publishers(t) > 0)
         raise LiveError(f'no publisher of {topic} on ROS_DOMAIN_ID={_domain()} within {timeout:g} s '
                         f'(published now: {", ".join(others) if others else "nothing: is a run going on?"})')
-    return found['type']
+    return _topics(node)[topic]
 
 
 def _others(node) -> set[str]:

@@ -33,6 +33,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .core.recording_analysis import SOURCES
+
 #: Codecs offered (FourCC) and the containers they are written to.
 CODECS = {'ffv1': 'FFV1', 'mjpg': 'MJPG', 'mp4v': 'mp4v'}
 #: With ``--size auto``, the frame holds every recorded position with this much table around it [m].
@@ -100,15 +102,14 @@ def render(recording: Path, out: Path, fps: float = 50.0, metres_per_pixel: floa
     ren = Renderer(model)
     px = cal.to_pixels(tr.positions[frames])
     outside = int(np.sum(np.any((px < 0) | (px > (cal.width - 1, cal.height - 1)), axis=(1, 2))))
-    last = None
     try:
         for n, k in enumerate(frames):
-            pos = np.array(tr.positions[k], float)
-            seen = np.all(np.isfinite(pos), axis=1)        # a marker the tracker lost: not drawn, its
-            if not seen.all():                             # vertex held where it was last seen
-                fill = last if last is not None else np.nanmean(pos[seen], axis=0) if seen.any() else (0.0, 0.0)
-                pos[~seen] = np.asarray(fill)[~seen] if last is not None else fill
-            last = pos
+            pos = tr.positions[k]
+            # The trajectory interpolates a marker the tracker lost for a while; one it never found is
+            # NaN: not drawn, and its vertex put at the others' centre so the arms stay in the frame.
+            seen = np.all(np.isfinite(pos), axis=1)
+            if not seen.all():
+                pos = np.where(seen[:, None], pos, np.nanmean(pos[seen], axis=0) if seen.any() else 0.0)
             writer.write(ren.render(pos, markers=seen))
             if progress:
                 progress(n + 1, len(frames))
@@ -141,7 +142,7 @@ def add_parser(sub) -> None:
     rn.add_argument('--seed', type=int, default=0, help='seed of the sensor noise (default 0)')
     rn.add_argument('--codec', choices=sorted(CODECS), default='ffv1',
                     help='ffv1: lossless (default; for track); mjpg, mp4v: smaller, lossy (for watching)')
-    rn.add_argument('--source', choices=('auto', 'state', 'markers'), default='auto',
+    rn.add_argument('--source', choices=SOURCES, default='auto',
                     help='which trajectory of the recording (default auto: the state where recorded)')
     rn.add_argument('--json', action='store_true', help='print one JSON object with what was written')
     rn.set_defaults(func=main_args)

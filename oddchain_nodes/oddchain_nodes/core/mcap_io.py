@@ -294,16 +294,14 @@ class RecordingContents:
         times = [m.log_time_ns for m in self.messages]
         t0, t1 = (min(times), max(times)) if times else (0, 0)
         lost = {t: v.get('lost', 0) for t, v in (self.recording_stats().get('topics') or {}).items()}
-        span: dict[str, list[int]] = {}                 # topic -> [first, last] log time, one pass
+        span = {t: [0, 0, 0] for t in self.topics}      # topic -> [count, first, last log time], one pass
         for m in self.messages:
-            s = span.get(m.topic)
-            if s is None:
-                span[m.topic] = [m.log_time_ns, m.log_time_ns]
-            else:
-                s[0], s[1] = min(s[0], m.log_time_ns), max(s[1], m.log_time_ns)
+            s = span[m.topic]
+            s[1], s[2] = (m.log_time_ns, m.log_time_ns) if s[0] == 0 else (min(s[1], m.log_time_ns),
+                                                                             max(s[2], m.log_time_ns))
+            s[0] += 1
         rows = []
-        for topic, n in sorted(self.counts().items()):
-            first, last = span.get(topic, (0, 0))
+        for topic, (n, first, last) in sorted(span.items()):
             rate = (n - 1) / ((last - first) * 1e-9) if n > 1 and last > first else 0.0
             rows.append({'topic': topic, 'type': self.topics[topic], 'messages': n, 'rate_hz': rate,
                          'lost': lost.get(topic)})
