@@ -118,6 +118,14 @@ def test_kick_recovery_of_a_run_stopped_early_counts_only_the_kicks_it_saw():
     assert [r['t_kick_s'] for r in rows] == [20.0, 33.0]
     assert out['recovery_window_s'] == pytest.approx(36.0 - 0.01 - 33.0)
     assert out['all_recovered'], rows
+    # A recording that joined at 25 s (oddchain record): the kick at 20 s has no 'before' in it, and
+    # the window before the one at 33 s starts no earlier than the recording (8 s, not the 13 s gap).
+    late = t >= 25.0
+    out = scenario_observables(scn, Trajectory(t[late], pos[late], dtheta[late], np.zeros((late.sum(), n)),
+                                               np.array([1.0, 0.0])), eng, kick_vertex(scn, eng))
+    assert [r['t_kick_s'] for r in out['kick_recovery']] == [33.0]
+    assert out['recovery_window_s'] == pytest.approx(36.0 - 0.01 - 33.0)
+    assert out['all_recovered'] and out['kick_recovery'][0]['amplitude_before_rad'] > 0.2
 
 
 def test_truss_figures_are_labelled_with_the_ko_in_force_and_a_change_in_the_window_is_named():

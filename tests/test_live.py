@@ -1,5 +1,5 @@
-"""Talking to a running emulation from a second process: ``oddchain topic | node | param | kick``
-(oddchain_nodes/live.py), over real DDS, against a real run; and their pure half
+"""Talking to a running emulation from a second process: ``oddchain topic | node | param | kick |
+record`` (oddchain_nodes/live.py), over real DDS, against a real run; and their pure half
 (core/introspect.py)."""
 from __future__ import annotations
 
@@ -89,19 +89,23 @@ def test_rate_from_receipt_times():
 
 
 # ------------------------------------------------------------------ without a run
-def test_with_no_run_each_command_says_so_in_one_line_and_exits_1():
+def test_with_no_run_each_command_says_so_in_one_line_and_exits_1(tmp_path):
     for args, says in ((['kick', '1', '--dy', '0.003', '--timeout', '0.5'], 'no bridge serves /chain/kick'),
                        (['node', 'list', '--timeout', '0.5'], 'no node on ROS_DOMAIN_ID='),
                        (['topic', 'echo', '/chain/state', '--timeout', '0.5'], 'no publisher of /chain/state'),
-                       (['param', 'get', '/chain/v01', 'ko', '--timeout', '0.5'], 'node /chain/v01 has no parameter services')):
+                       (['param', 'get', '/chain/v01', 'ko', '--timeout', '0.5'], 'node /chain/v01 has no parameter services'),
+                       (['record', str(tmp_path / 'none.mcap'), '--timeout', '0.5'], 'no run on ROS_DOMAIN_ID=')):
         r = oddchain(*args, timeout=60)
         assert r.returncode == 1, (args, r.stderr)
         assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
     for args in (['kick', '-1'], ['topic', 'hz', '/x', '--window', '0'], ['topic', 'echo', '/x', '--count', '-2'],
-                 ['node', 'list', '--timeout', '0'], ['kick', '1', '--mode', 'push']):
+                 ['node', 'list', '--timeout', '0'], ['kick', '1', '--mode', 'push'], ['record', 'out.txt'],
+                 ['record', str(tmp_path), '--duration', '1'], ['record', 'x.mcap', '--duration', '-1'],
+                 ['record', 'x.mcap', '--chunk-seconds', '0']):
         r = oddchain(*args, timeout=60)
         assert r.returncode == 2, (args, r.stderr)
         assert 'is not allowed' in r.stderr or 'invalid choice' in r.stderr, (args, r.stderr)
+    assert not (tmp_path / 'none.mcap').exists() and not list(tmp_path.glob('*.mcap'))
 
 
 # ------------------------------------------------------------------ against a run
@@ -253,3 +257,78 @@ def _as_events(entries, scn):
     """Schedule entries {t, set|kick: {...}} as ScheduleEvents checked against ``scn``."""
     from oddchain_nodes.core.scenario import parse_event
     return [parse_event(e, scn.chain, scn.duration, 'live') for e in entries]
+
+
+@pytest.mark.integration
+def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_was_done_before(tmp_path):
+    """``oddchain record`` started while a lockstep truss goes on, after ko was set live: the file holds
+    the run's metadata (from the bridge), every state from the tick it joined to the run's last (the
+    bridge waits for its acknowledgements), no loss, the live set made before it joined (transient
+    local), and it stops by itself when the run ends. Its analysis is the run's: snapping, labelled
+    with the live ko, at the run's frequency to within one FFT bin of the shorter window."""
+    from oddchain_nodes.core.mcap_io import read_recording
+    from oddchain_nodes.core.recording_analysis import analyze
+    work, mcap = tmp_path / 'work', tmp_path / 'joined.mcap'
+    with running(work, 'truss', '--duration', '60') as (run, log, nodes):
+        r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
+        assert r.returncode == 0, r.stderr
+        wait_for(lambda: 'live set at t =' in log.read_text(), 30, what='the bridge to apply the live set')
+        rec = oddchain('record', str(mcap), '--json', '--timeout', '20', timeout=300)
+        out, err = run.communicate(timeout=300)
+    assert run.returncode == 0, err
+    assert rec.returncode == 0, rec.stderr
+    s, st = json.loads(out), json.loads(rec.stdout)
+    assert st['stopped_because'] == 'run ended' and st['attached'] is True
+    assert 0 < st['first_tick'] <= st['all_topics_from_tick'] < st['last_tick'] == s['ticks'] == 6000, st
+    assert st['lost'] == 0 and st['missing_vs_ticks'] == 0, st
+    contents = read_recording(mcap)
+    assert contents.complete
+    assert contents.count('/chain/state') == st['last_tick'] - st['first_tick'] + 1
+    assert contents.run_metadata()['scenario'] == 'truss' and contents.run_metadata()['clock'] == 'lockstep'
+    ev = s['live_events']
+    assert len(ev) == 1 and ev[0]['set'] == {'ko': 0.009} and ev[0]['t'] < st['first_tick'] * 0.01, (ev, st)
+    a = analyze(contents)
+    assert a['live_events'] == ev
+    assert a['snapping'] and s['snapping']
+    b = load_chain_b('truss')
+    assert a['ko_over_b'] == pytest.approx(0.009 / b) == pytest.approx(s['ko_over_b'])
+    t0, t1 = a['analysis_window_s']
+    assert abs(a['snap_frequency_hz'] - s['snap_frequency_hz']) <= 1.0 / (t1 - t0), (a['snap_frequency_hz'], s)
+    r = oddchain('info', str(mcap), timeout=120)
+    assert r.returncode == 0 and 'joined the run going on (oddchain record)' in r.stdout, r.stdout
+    assert_no_leftovers(nodes)
+
+
+@pytest.mark.integration
+def test_a_recorder_that_joins_a_realtime_run_stops_at_its_duration_or_at_ctrl_c_with_a_complete_file(tmp_path):
+    """Two recorders join a realtime truss in turn: one stops after --duration, one at Ctrl-C (exit 0,
+    as ros2 bag record). Both files are complete, with the run's metadata and states at ~100 Hz."""
+    from oddchain_nodes.core.mcap_io import read_recording
+    work = tmp_path / 'work'
+    with running(work, 'truss', '--clock', 'realtime', '--duration', '600') as (run, _log, nodes):
+        timed = oddchain('record', str(tmp_path / 'timed.mcap'), '--duration', '2', '--json', '--timeout', '20',
+                         timeout=120)
+        assert timed.returncode == 0, timed.stderr
+        hand = subprocess.Popen([str(ROOT / 'oddchain'), 'record', str(tmp_path / 'hand.mcap'), '--timeout', '20'],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_for(lambda: (tmp_path / 'hand.mcap').is_file() and (tmp_path / 'hand.mcap').stat().st_size > 20000, 60,
+                 what='the second recorder to write')
+        hand.send_signal(signal.SIGINT)
+        h_out, h_err = hand.communicate(timeout=60)
+        interrupt(run)
+    assert hand.returncode == 0, h_err
+    assert 'stopped: interrupted' in h_out and 'lost 0' in h_out, h_out
+    st = json.loads(timed.stdout)
+    assert st['stopped_because'] == 'duration' and st['stopped_after_s'] >= 2.0, st
+    for name in ('timed', 'hand'):
+        c = read_recording(tmp_path / f'{name}.mcap')
+        assert c.complete and c.run_metadata()['clock'] == 'realtime', name
+        stats = c.recording_stats()
+        ticks = stats['last_tick'] - stats['first_tick'] + 1
+        assert ticks > 50 and c.count('/chain/state') >= 0.95 * ticks, (name, stats)
+    assert_no_leftovers(nodes)
+
+
+def load_chain_b(name: str) -> float:
+    from oddchain_nodes.core.scenario import load
+    return load(name).chain.mean_b

@@ -1,7 +1,7 @@
 """``oddchain``: the command line of the emulation (one console entry point).
 
 Subcommands: run, analyze, info, replay, track, render, sweep, bench, report, stability, clean-shm, and topic, node,
-param, kick (to talk to a running emulation: ``live``). Each has ``--help``. Errors in the
+param, kick, record (to talk to a running emulation: ``live``). Each has ``--help``. Errors in the
 input (a scenario field, a value out of range) give one line naming the field, the value and the
 allowed range, and exit code 1; a command-line usage error exits 2 (argparse).
 """
@@ -58,7 +58,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None:
         overrides['duration'] = str(args.duration)
     scn = load(args.scenario, overrides)
-    record = _record_path(args.record) if args.record else None
+    record = record_path(args.record) if args.record else None
     if args.transport == 'local':
         if args.work_dir:
             raise ParameterError(f'--work-dir = {args.work_dir!r} is not allowed with --transport local: '
@@ -111,13 +111,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 1 if summary.get('error') else 0
 
 
-def _record_path(value: str):
+def record_path(value: str, field_name: str = '--record'):
+    """The absolute path of a recording to write (``run --record``, ``record OUT``), or a ParameterError."""
     from pathlib import Path
     p = Path(value)
     if p.suffix != '.mcap':
-        raise ParameterError(f'--record = {value!r} is not allowed: the path must end in .mcap')
+        raise ParameterError(f'{field_name} = {value!r} is not allowed: the path must end in .mcap')
     if p.is_dir():
-        raise ParameterError(f'--record = {value!r} is not allowed: it is a directory')
+        raise ParameterError(f'{field_name} = {value!r} is not allowed: it is a directory')
     return p.resolve()
 
 
@@ -176,6 +177,11 @@ def cmd_info(args: argparse.Namespace) -> int:
               f'{run.get("seed", "?")}, git {run.get("git_revision", "?")}')
         if run.get('command'):
             print(f'Command:   {run["command"]}')
+    j = d['joined_run']
+    if j:                            # written by `oddchain record`, which joined the run as it went on
+        print(f'Recorder:  joined the run going on (oddchain record): ticks {j.get("first_tick", "?")} to '
+              f'{j.get("last_tick", "?")}, every topic from tick {j.get("all_topics_from_tick", "?")}; '
+              f'stopped: {j.get("stopped_because", "?")}')
     width = max((len(r['topic']) for r in d['topics']), default=5)
     print('Topics:')
     for r in d['topics']:

@@ -28,6 +28,8 @@ PY = sys.executable
 #: the recorder's and the tracker's stats. A ``work_dir`` given again is cleared of them first.
 RESULT_FILE, RECORDING_STATS, TRACKER_STATS = 'result.json', 'recording.json', 'tracker.json'
 RUN_FILES = (RESULT_FILE, RESULT_FILE + '.npz', RECORDING_STATS, TRACKER_STATS)
+#: The run's :func:`run_metadata` (what a recording says about its run), written before the nodes start.
+RUN_METADATA = 'run_metadata.json'
 #: The scenario's controller and its arguments, for the vertex processes.
 CONTROLLER_FILE = 'controller.json'
 
@@ -72,7 +74,7 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
 
 def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
                 wait_for_recorder: bool = False, wait_for_camera: bool = False, state_listeners: int = 0,
-                spin: str = 'waitset') -> NodeSpec:
+                spin: str = 'waitset', run_info: Optional[Path] = None) -> NodeSpec:
     # --set values travel in a file: a JSON string is not a valid --ros-args parameter value.
     ov = result_path.with_name('overrides.json')
     ov.write_text(json.dumps(overrides))
@@ -81,12 +83,15 @@ def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_pat
            '-p', f'result_path:={result_path}', '-p', f'wait_for_recorder:={_ros_value(wait_for_recorder)}',
            '-p', f'wait_for_camera:={_ros_value(wait_for_camera)}', '-p', f'state_listeners:={int(state_listeners)}',
            '-p', f'spin:={spin}']
+    if run_info is not None:
+        cmd += ['-p', f'run_info_file:={run_info}']
     return NodeSpec('/chain/bridge', cmd, main=True)
 
 
-def recorder_spec(scn: Scenario, overrides: dict[str, Any], clock: str, path: Path, work: Path,
+def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
                   options: dict[str, Any] | None = None) -> NodeSpec:
-    """The recorder node: every chain topic of the scenario from the start, the rest discovered."""
+    """The recorder node: every chain topic of the scenario from the start, the rest discovered;
+    ``meta`` is the run's :func:`run_metadata` file."""
     from sim_bridge.topics import EVENTS_TOPIC, STATE_TOPIC, angle_topic, encoder_topic, torque_topic
     hinged, enabled = _vertex_roles(scn)
     topics = {STATE_TOPIC: 'oddchain_msgs/msg/ChainState', '/clock': 'rosgraph_msgs/msg/Clock',
@@ -100,8 +105,6 @@ def recorder_spec(scn: Scenario, overrides: dict[str, Any], clock: str, path: Pa
     per_tick = [STATE_TOPIC, '/clock'] + [encoder_topic(i) for i in hinged]
     if clock == 'lockstep':
         per_tick += [angle_topic(i) for i in hinged] + [torque_topic(i) for i in enabled]
-    meta = work / 'run_metadata.json'
-    meta.write_text(json.dumps(run_metadata(scn, overrides, clock), default=str))
     opts = dict(options or {})
     cmd = [PY, '-m', 'oddchain_nodes.recorder_node', '--ros-args', '-p', f'output:={path}',
            '-p', 'topics:=[' + ','.join(f'{t}={ty}' for t, ty in topics.items()) + ']',
@@ -211,14 +214,17 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         work = Path(tempfile.mkdtemp(prefix='oddchain-run-'))
     log_dir = Path(log_dir) if log_dir else work / 'logs'
     result = work / RESULT_FILE
+    meta = work / RUN_METADATA          # the bridge publishes it (/oddchain/run_info); the recorder keeps it
+    meta.write_text(json.dumps(run_metadata(scn, overrides, clock), default=str))
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
-                         wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin)]
+                         wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin,
+                         run_info=meta)]
     specs += vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None),
                           work=work) + list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)
     if record is not None:
-        specs.append(recorder_spec(scn, overrides, clock, Path(record).resolve(), work, record_options))
+        specs.append(recorder_spec(scn, clock, Path(record).resolve(), work, meta, record_options))
     if scn.run['rt_priority'] > 0:            # node_main.use_rt_priority: SCHED_FIFO in every node of the run
         for spec in specs:
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])

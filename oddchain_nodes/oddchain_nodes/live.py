@@ -11,7 +11,9 @@ the few things a researcher would do with ``ros2`` while a run goes on (``./oddc
 * ``param list | get | set NODE ...``: a node's parameters through its parameter services (a vertex's
   ``ko`` set live takes effect at its next tick; what a vertex accepts: ``vertex_node``);
 * ``kick VERTEX --dx DX --dy DY [--mode displacement|impulse]``: the bridge's ``/chain/kick`` service,
-  the experimenters' hand (``oddchain_msgs/srv/Kick``).
+  the experimenters' hand (``oddchain_msgs/srv/Kick``);
+* ``record OUT.mcap [--duration S]``: join the run with a recorder (what ``ros2 bag record`` does), from
+  now until Ctrl-C, ``--duration`` or the end of the run (:func:`record`).
 
 How the pieces fit: each command starts rclpy with one node of its own (``/oddchain/live_PID``, no
 parameter services, no rosout), waits up to ``--timeout`` for what it needs to appear on the graph
@@ -260,12 +262,146 @@ def kick(vertex: int, dx: float, dy: float, mode: str, timeout: float) -> str:
         return resp.message
 
 
+# ------------------------------------------------------------------ record
+#: [s] the bridge's /chain/state publisher gone this long: the run has ended (its last samples are ours:
+#: the bridge waits for every reader's acknowledgement before it exits).
+BRIDGE_GONE_S = 0.5
+#: [s] how long a recording that ended before the run's metadata came waits for it (a heartbeat period).
+RUN_INFO_WAIT_S = 4.0
+STOP_REASONS = ('interrupted', 'duration', 'run ended')
+
+
+class _RunInfo:
+    """The run's metadata, latched on /oddchain/run_info by its bridge. A late reader of a latched
+    topic gets it at the writer's next heartbeat (Fast DDS: up to 3 s), so the recorder starts at once
+    and the metadata goes into the file when it comes."""
+
+    def __init__(self, node) -> None:
+        from std_msgs.msg import String
+
+        from sim_bridge.topics import RUN_INFO_TOPIC, latched_qos
+        self.node, self.value = node, None
+        node.create_subscription(String, RUN_INFO_TOPIC, self._got, latched_qos())
+
+    def _got(self, msg) -> None:
+        if self.value is None:
+            self.value = json.loads(msg.data)
+
+    def poll(self) -> None:
+        import rclpy
+        rclpy.spin_once(self.node, timeout_sec=0.0)
+
+    def wait(self, timeout: float) -> dict | None:
+        _spin_until(self.node, lambda: self.value is not None, timeout)
+        return self.value
+
+
+def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = False, compression: str = 'zstd',
+           chunk_seconds: float = 1.0, progress=None) -> dict:
+    """Record the run going on to the MCAP file ``out`` until Ctrl-C (SIGINT or SIGTERM), ``duration``
+    seconds of wall-clock time (0: no limit) or the end of the run; returns the recorder's stats with
+    ``stopped_because`` (one of STOP_REASONS).
+
+    How it fits: once the bridge's ``/chain/state`` is on the graph, the recorder node of the run's own
+    ``--record`` (:class:`recorder_node.RecorderNode`, ``attach``) is built in this process and takes
+    every topic under the chain's prefixes as it appears, with the publishers' QoS: reliable where
+    every publisher is (all in a lockstep run; in a realtime one the state and the clock, while the
+    control loop is best effort), and transient local where every publisher is (the changes from
+    outside and the camera's calibration: those made before it joined are in the file too). The run's metadata comes from the bridge
+    (``/oddchain/run_info``) and is written as the ``oddchain_run`` record when it arrives. The file has
+    the layout ``run --record`` writes, so ``analyze``, ``info``, ``replay`` and ``render`` read it.
+    ``progress(elapsed_s, stats_summary, sim_time_s)`` is called about once a second."""
+    import signal
+
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    from sim_bridge.topics import RUN_INFO_TOPIC, STATE_TOPIC
+
+    from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
+    from .recorder_node import DEFAULT_PREFIXES, IMAGE_PREFIX, PORT_QUEUE_DEFAULT, RecorderNode
+    stop_asked: list[int] = []
+    old = {s: signal.signal(s, lambda sig, _f: stop_asked.append(sig)) for s in (signal.SIGINT, signal.SIGTERM)}
+    use_profile(port_queue_capacity=PORT_QUEUE_DEFAULT, reader_data_sharing=False,
+                segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES if images else 0)
+    rclpy.init(args=['--ros-args', '--disable-rosout-logs'], signal_handler_options=SignalHandlerOptions.NO)
+    rec = None
+    try:
+        probe = rclpy.create_node(f'record_{os.getpid()}_info', namespace='/oddchain', start_parameter_services=False)
+        info = _RunInfo(probe)
+        if not _spin_until(probe, lambda: probe.count_publishers(STATE_TOPIC) > 0 or stop_asked, timeout):
+            raise LiveError(f'no run on ROS_DOMAIN_ID={_domain()} within {timeout:g} s: nothing publishes '
+                            f'{STATE_TOPIC} (is a run going on: ./oddchain run NAME --transport dds?)')
+        prefixes = DEFAULT_PREFIXES + ([IMAGE_PREFIX] if images else [])
+        params = [Parameter('output', value=str(out)), Parameter('discover', value=True),
+                  Parameter('prefixes', value=prefixes), Parameter('compression', value=compression),
+                  Parameter('chunk_seconds', value=float(chunk_seconds))]
+        rec = RecorderNode(f'record_{os.getpid()}', '/oddchain', params, attach=True)
+        rec.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)     # the command prints the summary
+        t0 = time.monotonic()
+        state = {'why': '', 'bridge_seen': t0, 'shown': t0, 'meta': False, 'after': None}
+
+        def should_stop() -> bool:
+            now = time.monotonic()
+            if not state['meta']:
+                info.poll()
+                if info.value is not None:
+                    state['meta'] = True
+                    rec.rec.add_metadata('oddchain_run', info.value)
+            if rec.count_publishers(STATE_TOPIC) > 0:
+                state['bridge_seen'] = now
+            if state['why']:
+                return True
+            if stop_asked:
+                state['why'] = 'interrupted'
+            elif duration and now - t0 >= duration:
+                state['why'] = 'duration'
+            elif now - state['bridge_seen'] > BRIDGE_GONE_S:
+                state['why'] = 'run ended'
+            if progress is not None and now - state['shown'] >= 1.0:
+                state['shown'] = now
+                progress(now - t0, rec.rec.summary(), _sim_time(rec))
+            if state['why']:
+                state['after'] = now - t0
+            return bool(state['why'])
+        while not rec.subs and not should_stop():         # a wait set needs one subscription
+            rec.discover_topics()
+            time.sleep(POLL_S)
+        if rec.subs:
+            rec.spin(should_stop)
+        if not state['meta'] and info.wait(RUN_INFO_WAIT_S) is not None:
+            rec.rec.add_metadata('oddchain_run', info.value)
+            state['meta'] = True
+        rec.extra_stats = {'attached': True, 'stopped_because': state['why'] or 'interrupted',
+                           'ros_domain_id': _domain(), 'stopped_after_s': state['after']}
+        if not state['meta']:
+            rec.extra_stats['run_metadata'] = f'missing: nothing came on {RUN_INFO_TOPIC}'
+        return rec.close()
+    finally:
+        if rec is not None:
+            rec.rec.close()          # a no-op after close(); an error above still gets its footer
+            rec.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _sim_time(rec) -> float | None:
+    raw = rec.rec.last_data.get('/chain/state')
+    if raw is None:
+        return None
+    from oddchain_msgs.msg import ChainState
+    from rclpy.serialization import deserialize_message
+    return float(deserialize_message(raw, ChainState).sim_time)
+
+
 # ------------------------------------------------------------------ command line
 def add_parsers(sub) -> None:
     """The ``topic``, ``node``, ``param`` and ``kick`` subcommands of ``oddchain``."""
-    def timeout_arg(p, default=5.0):
+    def timeout_arg(p, default=5.0, what='the topic, node or service to answer'):
         p.add_argument('--timeout', type=float, default=default, metavar='S',
-                       help=f'wait at most S seconds for the topic, node or service to answer (default {default:g})')
+                       help=f'wait at most S seconds for {what} (default {default:g})')
 
     tp = sub.add_parser('topic', help='list, echo or measure the rate of the topics of a running emulation',
                         description='Topics of a running emulation on this ROS_DOMAIN_ID (what ros2 topic does; '
@@ -328,6 +464,58 @@ def add_parsers(sub) -> None:
     timeout_arg(kk)
     kk.set_defaults(func=main_args)
 
+    from .core.mcap_io import COMPRESSIONS
+    rc = sub.add_parser('record', help='record a running emulation to MCAP from now on (what ros2 bag record does)',
+                        description='Join a running emulation on this ROS_DOMAIN_ID with a recorder and write every '
+                        'chain topic to OUT.mcap (the layout of run --record: analyze, info, replay and render read it), '
+                        "with the run's metadata from its bridge, until Ctrl-C (exit 0), --duration or the end of "
+                        'the run. The changes made to the run before it joined (/chain/events) are in the file too.')
+    rc.add_argument('output', metavar='OUT.mcap')
+    rc.add_argument('--duration', type=float, default=0.0, metavar='S',
+                    help='stop after S seconds of wall-clock time (default 0: at Ctrl-C or when the run ends)')
+    rc.add_argument('--images', action='store_true', help='also record the camera images (2 MB a frame)')
+    rc.add_argument('--compression', choices=COMPRESSIONS, default='zstd', help='chunk compression (default zstd)')
+    rc.add_argument('--chunk-seconds', type=float, default=1.0, metavar='S',
+                    help='close a chunk every S seconds: at most this much is lost on SIGKILL (default 1)')
+    rc.add_argument('--json', action='store_true', help="print the recorder's stats as one JSON object")
+    timeout_arg(rc, what="the run's /chain/state to appear")
+    rc.set_defaults(func=main_args)
+
+
+def _main_record(args) -> int:
+    from sim_bridge.physics import ParameterError
+
+    from .cli import record_path
+    try:
+        out = record_path(args.output, 'OUT')
+    except ParameterError as exc:
+        print(f'oddchain record: {exc}', file=sys.stderr)
+        return 2
+    for name, v, zero_ok in (('--duration', args.duration, True), ('--chunk-seconds', args.chunk_seconds, False)):
+        if not (v >= 0 if zero_ok else v > 0) or v != v:
+            print(f'oddchain record: {name} = {v} is not allowed: {">= 0" if zero_ok else "> 0"} [s]', file=sys.stderr)
+            return 2
+    tty = sys.stderr.isatty() and not args.json
+
+    def progress(elapsed, summary, sim_t):
+        at = f', run at t = {sim_t:.1f} s' if sim_t is not None else ''
+        print(f'\r  recording {elapsed:6.1f} s: {summary["messages"]} messages on {len(summary["topics"])} topics'
+              f'{at}  (Ctrl-C stops)', end='', file=sys.stderr, flush=True)
+    stats = record(out, args.duration, args.timeout, args.images, args.compression, args.chunk_seconds,
+                   progress if tty else None)
+    if tty:
+        print(file=sys.stderr)
+    if args.json:
+        print(json.dumps(stats, default=str))
+    else:
+        lost = stats.get('lost', 0) + stats.get('missing_vs_ticks', 0)
+        ticks = (f', ticks {stats["first_tick"]}-{stats["last_tick"]}, every topic from tick '
+                 f'{stats["all_topics_from_tick"]}' if 'first_tick' in stats else '')
+        print(f'recorded {stats["messages"]} messages on {len(stats["topics"])} topics to {out} '
+              f'({stats["bytes"] / 1e6:.2f} MB of messages{ticks}); lost {lost}; stopped: {stats["stopped_because"]}')
+        print(f'  ./oddchain analyze {out}   ./oddchain info {out}')
+    return 0
+
 
 def _print_rows(rows: list[dict]) -> None:
     width = max((len(r['topic']) for r in rows), default=5)
@@ -341,6 +529,8 @@ def main_args(args) -> int:
         print(f'oddchain {cmd}: --timeout = {args.timeout} is not allowed: > 0', file=sys.stderr)
         return 2
     try:
+        if cmd == 'record':
+            return _main_record(args)
         if cmd == 'kick':
             if args.vertex < 0:
                 print(f'oddchain kick: VERTEX = {args.vertex} is not allowed: >= 0', file=sys.stderr)

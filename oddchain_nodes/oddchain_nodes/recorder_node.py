@@ -22,6 +22,13 @@ its subscriptions and, for each ready one, takes every queued message in a tight
   without data sharing. ``bench recorder``: zero loss at 10x the N = 22 realtime load.
 * Loss: per topic and publisher, gaps in the publication sequence numbers (``lost``); messages a
   publisher sent before its first one reached us are counted apart (``before_first``).
+* Durability: transient local where every publisher keeps its last samples for late readers
+  (``/chain/events``, the camera's calibration), so a recorder that joins late still gets them.
+* Joining a run that goes on (``oddchain record``, :mod:`oddchain_nodes.live`): the same node, built in
+  the command's process with ``attach``: no topics given (every one discovered), no ready message
+  (no bridge waits for it), the run's metadata from ``/oddchain/run_info``; ``spin(should_stop)`` asks
+  the command between rounds whether to stop (Ctrl-C, ``--duration``, the bridge gone at the run's
+  end), and the tick check compares ``/chain/state`` with the ticks from its first recorded one.
 * SIGINT / SIGTERM (also during start-up): stop taking new topics, drain what is queued for ``drain_s``, write the stats
   (metadata record + ``stats_path`` JSON), the summary and the footer, exit 0. SIGKILL: the file
   reads up to its last closed chunk (``chunk_seconds``, default 1 s).
@@ -51,6 +58,9 @@ from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import EVENTS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
 
 DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
+#: The per-tick messages, which carry the bridge's tick.
+TICKED_TYPES = ('oddchain_msgs/msg/ChainState', 'oddchain_msgs/msg/EncoderReading', 'oddchain_msgs/msg/VertexAngle',
+                'oddchain_msgs/msg/TorqueCommand')
 IMAGE_PREFIX = '/camera/image'
 
 
@@ -65,8 +75,11 @@ def msg_class(type_name: str):
 
 
 class RecorderNode(Node):
-    def __init__(self) -> None:
-        super().__init__('recorder', namespace='/chain', start_parameter_services=False)
+    def __init__(self, name: str = 'recorder', namespace: str = '/chain', parameter_overrides=None,
+                 metadata: dict | None = None, attach: bool = False) -> None:
+        super().__init__(name, namespace=namespace, start_parameter_services=False,
+                         parameter_overrides=parameter_overrides or [])
+        self.attach = attach
         out = self.declare_parameter('output', '').value
         if not out:
             raise ValueError('output = "" is not allowed: give the path of the .mcap file to write')
@@ -85,7 +98,10 @@ class RecorderNode(Node):
         self.rec = McapRecorder(out, compression=self.declare_parameter('compression', 'zstd').value,
                                 chunk_seconds=declare_number(self, 'chunk_seconds', 1.0))
         if meta_file:
-            self.rec.add_metadata('oddchain_run', json.loads(Path(meta_file).read_text()))
+            metadata = json.loads(Path(meta_file).read_text())
+        if metadata is not None:
+            self.rec.add_metadata('oddchain_run', metadata)
+        self.extra_stats: dict = {}             # more for the stats record (``oddchain record``: how it joined)
         self.subs: dict[str, object] = {}
         self._defs: dict[str, str] = {}
         self.stopping = False
@@ -93,7 +109,8 @@ class RecorderNode(Node):
             if item:
                 topic, _, type_name = item.partition('=')
                 # the changes made from outside (rare, and the analysis needs every one) always reliably
-                self.add_topic(topic, type_name, reliable=self.reliable or topic == EVENTS_TOPIC)
+                self.add_topic(topic, type_name, reliable=self.reliable or topic == EVENTS_TOPIC,
+                               latched=topic == EVENTS_TOPIC)
         self._last_discover = 0.0
         # Ready: every topic given at start has matched a publisher (their matched counts, not the
         # graph: a reader listed on the graph can still miss a writer's first samples, and one
@@ -102,14 +119,15 @@ class RecorderNode(Node):
         self._given = list(self.subs)
         self.ready = False
 
-    def add_topic(self, topic: str, type_name: str, reliable: bool) -> None:
+    def add_topic(self, topic: str, type_name: str, reliable: bool, latched: bool = False) -> None:
+        """Record ``topic``; ``latched``: transient local (every publisher must offer it)."""
         if topic in self.subs:
             return
         if type_name not in self._defs:
             self._defs[type_name] = message_definition(type_name, find_msg)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.VOLATILE)
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         self.rec.add_topic(topic, type_name, self._defs[type_name])
         # The callback is never called (no executor); the subscription is taken from directly.
         self.subs[topic] = self.create_subscription(msg_class(type_name), topic, lambda _m: None, qos, raw=True)
@@ -123,8 +141,12 @@ class RecorderNode(Node):
             if not pubs:
                 continue
             reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+            latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
             try:
-                self.add_topic(topic, types[0], reliable=reliable and self.reliable)
+                # the changes from outside always reliably (as when given at start); latched ones too,
+                # or a late reader would not get them
+                self.add_topic(topic, types[0], reliable=(reliable and (self.reliable or latched or topic == EVENTS_TOPIC)),
+                               latched=latched)
                 added = True
             except (FileNotFoundError, ImportError, AttributeError, ValueError) as exc:
                 self.get_logger().warning(f'not recording {topic} ({types[0]}): {exc}')
@@ -150,8 +172,9 @@ class RecorderNode(Node):
                 n += 1
         return n
 
-    def spin(self) -> None:
-        """Take messages until asked to stop, then drain for ``drain_s`` and close."""
+    def spin(self, should_stop=None) -> None:
+        """Take messages until asked to stop (``stopping``, or ``should_stop()`` true: asked between
+        rounds, at least every 50 ms), then drain for ``drain_s``."""
         drain_until = None
         while True:
             live = [(t, s) for t, s in self.subs.items() if s is not None]
@@ -172,8 +195,10 @@ class RecorderNode(Node):
                     if got and self.batch_s > 0:
                         time.sleep(self.batch_s)               # let queues fill: fewer wait-set rounds
                     self.rec.poll()
-                    if not self.ready:
+                    if not self.ready and not self.attach:
                         self._check_ready()
+                    if should_stop is not None and not self.stopping and should_stop():
+                        self.stopping = True
                     now = time.monotonic()
                     if self.stopping:
                         if drain_until is None:
@@ -191,17 +216,32 @@ class RecorderNode(Node):
             self._ready_pub.publish(Empty())
             self.get_logger().info(f'ready: {len(self._given)} topics matched')
 
-    def bridge_ticks(self) -> int | None:
-        """Ticks the bridge completed, from the last recorded ChainState (the only decode we do)."""
-        last = self.rec.last_data.get(STATE_TOPIC)
-        if last is None:
+    def state_tick(self, which: str = 'last') -> int | None:
+        """The tick of the first or last recorded ChainState (the only decode we do)."""
+        raw = (self.rec.last_data if which == 'last' else self.rec.first_data).get(STATE_TOPIC)
+        if raw is None:
             return None
         from oddchain_msgs.msg import ChainState
-        return int(deserialize_message(last, ChainState).tick)
+        return int(deserialize_message(raw, ChainState).tick)
+
+    def bridge_ticks(self) -> int | None:
+        """Ticks the bridge completed, from the last recorded ChainState."""
+        return self.state_tick('last')
 
     def tick_check(self) -> dict:
-        """Per-tick topics against the bridge's tick count: messages missing anywhere in the run."""
+        """Per-tick topics against the bridge's tick count: messages missing anywhere in the run (for a
+        recorder that joined late, the states missing between its first and last one)."""
         ticks = self.bridge_ticks()
+        if ticks is not None and self.attach:
+            first = self.state_tick('first')
+            missing = (ticks - first + 1) - self.rec.stats[STATE_TOPIC].messages
+            # Topics join as discovery matches them: the tick of each one's first message, and the tick
+            # from which every per-tick topic is in the file.
+            starts = {t: int(deserialize_message(raw, msg_class(self.rec.stats[t].type_name)).tick)
+                      for t, raw in self.rec.first_data.items() if self.rec.stats[t].type_name in TICKED_TYPES}
+            return {'first_tick': first, 'last_tick': ticks, 'missing_vs_ticks': max(0, missing),
+                    'missing_by_topic': {STATE_TOPIC: missing} if missing > 0 else {},
+                    'first_tick_by_topic': starts, 'all_topics_from_tick': max(starts.values())}
         if ticks is None or not self.per_tick:
             return {}
         missing = {t: ticks - self.rec.stats[t].messages for t in self.per_tick
@@ -210,7 +250,7 @@ class RecorderNode(Node):
                 'missing_by_topic': missing}
 
     def close(self) -> dict:
-        stats = self.rec.close(self.tick_check())
+        stats = self.rec.close({**self.tick_check(), **self.extra_stats})
         if self.stats_path:
             tmp = Path(self.stats_path).with_suffix('.tmp')
             tmp.write_text(json.dumps(stats, indent=1))

@@ -33,8 +33,11 @@ so a lockstep DDS run reproduces the local run exactly.
   counted), non-finite ones and ones naming another vertex are
   dropped; each kind is counted and logged once.
 
+What the run is goes out once, latched, on ``/oddchain/run_info`` (``run_info_file``, the launcher's
+``run_metadata``; without one the bridge describes its scenario itself), for ``oddchain record``.
+
 Parameters: scenario (name or path), overrides_file (JSON of --set values), clock, result_path,
-start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits for that many extra
+run_info_file, start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits for that many extra
 /chain/state subscribers), spin (``waitset``: the torque subscriptions are taken from the bridge's
 own wait set, :mod:`oddchain_nodes.take_loop`; ``executor``: spin_once of a SingleThreadedExecutor,
 the naive design). At the end the bridge waits until every matched reader has acknowledged its
@@ -68,7 +71,8 @@ from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import ParameterError, SimulationDiverged
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
-from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, STATE_TOPIC, angle_topic,
+from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, RUN_INFO_TOPIC,
+                               STATE_TOPIC, angle_topic,
                                control_qos, encoder_topic, events_qos, latched_qos, state_qos, torque_topic,
                                vertex_name)
 
@@ -106,6 +110,7 @@ class BridgeNode(Node):
             raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
         self.scn = load(scenario, overrides)
         self.loop = TickLoop(self.scn)
+        self._publish_run_info(self.declare_parameter('run_info_file', '').value, overrides)
         p = self.scn.chain
         self.n = p.n_vertices
         self.hinged = [i for i in range(self.n) if self.loop.engine.has_hinge[i]]
@@ -153,6 +158,16 @@ class BridgeNode(Node):
         self.latencies: list[float] = []
         self.latency_ticks: list[int] = []           # the tick during which each torque arrived
         self._watchdog_zeroed: set[int] = set()
+
+    def _publish_run_info(self, path: str, overrides: dict) -> None:
+        from std_msgs.msg import String
+        if path:
+            text = Path(path).read_text()
+        else:                                   # started by hand: describe the scenario ourselves
+            from oddchain_nodes.dds_run import run_metadata
+            text = json.dumps(run_metadata(self.scn, overrides, self.clock_mode), default=str)
+        self._run_info_pub = self.create_publisher(String, RUN_INFO_TOPIC, latched_qos())
+        self._run_info_pub.publish(String(data=text))
 
     # ------------------------------------------------------------ incoming
     def _once(self, kind: str, text: str) -> None:

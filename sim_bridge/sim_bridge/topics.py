@@ -39,6 +39,10 @@ KICK_SERVICE = f'{NAMESPACE}/kick'
 #: The changes made to a run from outside (kicks, the bridge's parameters set live), as the bridge
 #: applied them (oddchain_msgs/RunEvent): recorded, so that a recording's analysis knows of them.
 EVENTS_TOPIC = f'{NAMESPACE}/events'
+#: What the run is (std_msgs/String, latched: the JSON of ``dds_run.run_metadata``: scenario, every
+#: parameter, schedule, clock, git revision, command), so that a recorder started later
+#: (``oddchain record``) can say in its file what it recorded. Outside the recorded prefixes.
+RUN_INFO_TOPIC = '/oddchain/run_info'
 
 
 def control_qos(clock: str) -> QoSProfile:

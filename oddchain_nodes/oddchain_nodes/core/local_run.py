@@ -195,11 +195,13 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
             observer = v + 1 if v + 1 in hinges else v - 1
             out.update(response_time(tr, kick.t, observer, scn.chain.control_period))
     if scn.analysis == 'kick_recovery':
-        # The kicks the trajectory saw, up to where it ends: a run stopped early (Ctrl-C, a hand's kicks
-        # in realtime) has not reached the rest, and its last recovery ends with it, not at duration.
-        t_end = float(tr.t[-1])
-        kicks = [e.t for e in scn.schedule if e.kind == 'kick' and e.t < t_end]
-        gaps = np.diff([0.0] + kicks + [t_end])
+        # The kicks the trajectory saw, from where it starts to where it ends: a run stopped early
+        # (Ctrl-C, a hand's kicks in realtime) has not reached the rest, and its last recovery ends with
+        # it, not at duration; a recording that joined late (``oddchain record``) has no 'before' for
+        # the kicks made before it started.
+        t_start, t_end = float(tr.t[0]), float(tr.t[-1])
+        kicks = [e.t for e in scn.schedule if e.kind == 'kick' and t_start < e.t < t_end]
+        gaps = np.diff([t_start] + kicks + [t_end])
         out.update(kick_recovery(tr, kicks, hinges, float(min(scn.run['recovery_window'], gaps.min()))))
     return out
 

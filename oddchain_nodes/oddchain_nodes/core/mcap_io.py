@@ -160,6 +160,7 @@ class McapRecorder:
         self.channels: dict[str, int] = {}
         self.stats: dict[str, TopicStats] = {}
         self.last_data: dict[str, bytes] = {}           # newest message per topic
+        self.first_data: dict[str, bytes] = {}          # first message per topic
         self._chunk_started: Optional[float] = None
         self.chunks_flushed = 0
         self.first_log_ns: Optional[int] = None
@@ -186,6 +187,8 @@ class McapRecorder:
                             sequence=int(sequence or 0) & 0xFFFFFFFF)
         self.stats[topic].count(len(data), publisher, sequence)
         self.last_data[topic] = data
+        if topic not in self.first_data:
+            self.first_data[topic] = data
         if self.first_log_ns is None:
             self.first_log_ns = log_time_ns
         self.last_log_ns = log_time_ns
@@ -293,7 +296,8 @@ class RecordingContents:
         size = self.path.stat().st_size if self.path.exists() else 0
         times = [m.log_time_ns for m in self.messages]
         t0, t1 = (min(times), max(times)) if times else (0, 0)
-        lost = {t: v.get('lost', 0) for t, v in (self.recording_stats().get('topics') or {}).items()}
+        stats = self.recording_stats()
+        lost = {t: v.get('lost', 0) for t, v in (stats.get('topics') or {}).items()}
         span = {t: [0, 0, 0] for t in self.topics}      # topic -> [count, first, last log time], one pass
         for m in self.messages:
             s = span[m.topic]
@@ -308,7 +312,10 @@ class RecordingContents:
         meta = self.run_metadata()
         run = {k: meta[k] for k in ('scenario', 'transport', 'clock', 'seed', 'git_revision', 'command',
                                     'started_unix_s') if k in meta}
+        joined = ({k: stats[k] for k in ('first_tick', 'last_tick', 'all_topics_from_tick', 'stopped_because')
+                   if k in stats} if stats.get('attached') else {})
         return {'path': str(self.path), 'bytes': size, 'complete': self.complete, 'problem': self.problem,
+                'joined_run': joined,
                 'messages': len(self.messages), 'start_unix_s': t0 * 1e-9, 'end_unix_s': t1 * 1e-9,
                 'duration_s': (t1 - t0) * 1e-9, 'topics': rows, 'run': run,
                 'schedule': meta.get('schedule', []), 'metadata_records': sorted(self.metadata)}
