@@ -72,7 +72,7 @@ def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
         torques = np.array([list(m.torques) for m in msgs])
         return Trajectory(t, pos, dtheta, torques, direction, source='ground truth (/chain/state)')
     msgs = [m for _r, m in contents.decoded(MARKER_TOPIC)]
-    t = np.array([m.stamp.sec + m.stamp.nanosec * 1e-9 for m in msgs])
+    t = _marker_times(contents, np.array([m.stamp.sec + m.stamp.nanosec * 1e-9 for m in msgs]), have_state)
     n = max(len(m.ids) for m in msgs)
     pos = np.full((len(msgs), n, 2), np.nan)
     for k, m in enumerate(msgs):
@@ -83,8 +83,21 @@ def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
     ext, n_left = _with_anchors(pos, params, direction)
     dtheta = (turning_angles(ext) + (math.pi - theta0))[:, n_left:n_left + n]
     dtheta = np.where(_hinged(params, None, n)[None, :], dtheta, 0.0)
-    return Trajectory(t - t[0], pos, dtheta, np.zeros((len(t), n)), direction,
+    return Trajectory(t, pos, dtheta, np.zeros((len(t), n)), direction,
                       source='tracked markers (/chain/markers)')
+
+
+def _marker_times(contents: RecordingContents, stamps: np.ndarray, have_state: bool) -> np.ndarray:
+    """The run's time [s] of each tracked frame. A frame is stamped with the state it shows (the camera
+    node): sim time in lockstep, wall time in realtime; the recorded states map either to the run's
+    time, so the frames line up with the schedule, also in a recording that joined late. Without states
+    (a lab video, ``track --record``) the frames' own times from the first one."""
+    if have_state:
+        states = [m for _r, m in contents.decoded(STATE_TOPIC)]
+        stamp = np.array([m.stamp.sec + m.stamp.nanosec * 1e-9 for m in states])
+        order = np.argsort(stamp)
+        return np.interp(stamps, stamp[order], np.array([m.sim_time for m in states])[order])
+    return stamps - stamps[0]
 
 
 def _hinged(params: dict, angles: Optional[np.ndarray], n: Optional[int] = None) -> np.ndarray:
