@@ -332,3 +332,94 @@ def test_a_recorder_that_joins_a_realtime_run_stops_at_its_duration_or_at_ctrl_c
 def load_chain_b(name: str) -> float:
     from oddchain_nodes.core.scenario import load
     return load(name).chain.mean_b
+
+
+# ------------------------------------------------------------------ external vertices
+def _local_dtheta(name: str, duration: str) -> np.ndarray:
+    from oddchain_nodes.core.local_run import run_local
+    from oddchain_nodes.core.scenario import load
+    return np.array(run_local(load(name, {'duration': duration})).recording.dtheta)
+
+
+def _start_waiting_run(work, *run_args):
+    """``oddchain run RUN_ARGS --json --work-dir WORK`` whose launched nodes are up (tick 0 waits for
+    the external vertices): (the process, its node pids)."""
+    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', *run_args, '--json', '--work-dir', str(work)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = work / 'logs' / 'chain_bridge.log'
+    wait_for(lambda: log.is_file() and 'tick 0 waits for' in log.read_text() or run.poll() is not None, 120,
+             what='the bridge to wait for the external vertices')
+    return run, children(run.pid)
+
+
+@pytest.mark.integration
+def test_a_vertex_left_out_of_the_launch_runs_from_another_terminal_and_the_run_is_the_local_one(tmp_path):
+    """``run --external-vertices 2`` starts all but vertex 2 and waits for it; a vertex the run starts
+    itself is refused to ``oddchain vertex``; ``oddchain vertex 2``, started after the launched vertices'
+    own 10 s wait for their links has passed, joins, the lockstep run equals the local run to 1e-9 rad,
+    and the vertex ends by itself with the run."""
+    work = tmp_path / 'work'
+    run, nodes = _start_waiting_run(work, 'truss', '--duration', '10', '--external-vertices', '2')
+    try:
+        assert run.poll() is None, run.communicate()
+        assert '/chain/v02' not in ' '.join(p.name for p in (work / 'logs').iterdir())
+        r = oddchain('vertex', '1', '--timeout', '20', timeout=120)
+        assert r.returncode == 1 and 'vertex 1 is not allowed: the run on ROS_DOMAIN_ID=' in r.stderr, r.stderr
+        time.sleep(11.0)                     # past VertexNode.join's own default wait: the run gives them more
+        vx = subprocess.Popen([str(ROOT / 'oddchain'), 'vertex', '2', '--timeout', '20'],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_for(lambda: children(vx.pid) or vx.poll() is not None, 60, what='the vertex process')
+        nodes += children(vx.pid)
+        out, err = run.communicate(timeout=300)
+        v_out, v_err = vx.communicate(timeout=60)
+    finally:
+        for p in (run, locals().get('vx')):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+    assert run.returncode == 0, err
+    assert 'tick 0 waits (at most 300 s) for the external vertices /chain/v02' in err, err
+    assert vx.returncode == 0, v_err
+    assert 'the bridge has gone (the run has ended) after 1000 commands' in v_err, v_err
+    s = json.loads(out)
+    assert s['processes'] == 4 and s['tick_timeouts'] == 0, s
+    dth = np.load(work / 'result.json.npz')['dtheta']
+    assert np.max(np.abs(dth - _local_dtheta('truss', '10'))) < 1e-9
+    assert_no_leftovers(nodes)
+
+
+@pytest.mark.integration
+def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
+    """The README's example of a vertex of one's own (``oddchain_nodes/examples/own_vertex.py``: plain
+    rclpy and oddchain_msgs, nothing else of ours) as vertex 2 of a lockstep truss: the run equals the
+    local run to 1e-9 rad, and the node ends by itself when the run does."""
+    work = tmp_path / 'work'
+    run, nodes = _start_waiting_run(work, 'truss', '--duration', '10', '--external-vertices', '2')
+    own = subprocess.Popen([str(ROOT / 'tools' / 'in-env'), 'python', '-m', 'oddchain_nodes.examples.own_vertex', '2', '4',
+                            '--ros-args', '-p', 'ko:=0.006'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = run.communicate(timeout=300)
+        o_out, o_err = own.communicate(timeout=60)
+    finally:
+        for p in (run, own):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert run.returncode == 0, err
+    assert own.returncode == 0, o_err
+    s = json.loads(out)
+    assert s['tick_timeouts'] == 0 and s['tick_resends'] == 0, s
+    dth = np.load(work / 'result.json.npz')['dtheta']
+    assert np.max(np.abs(dth - _local_dtheta('truss', '10'))) < 1e-9
+    assert_no_leftovers(nodes)
+
+
+def test_external_vertices_that_cannot_be_left_out_are_refused_before_anything_starts():
+    for args, says in ((['truss', '--external-vertices', '9'], 'vertex 9 is not allowed: the chain has vertices 0 to 3'),
+                       (['crawler', '--external-vertices', '0'], 'vertex 0 is not allowed: it has no hinge'),
+                       (['truss', '--external-vertices', 'two'], "--external-vertices = 'two' is not allowed"),
+                       (['truss', '--external-vertices', '2', '--transport', 'local'],
+                        "is not allowed with --transport local"),
+                       (['truss', '--external-vertices', '2', '--external-wait', '0'], '--external-wait = 0.0 is not allowed')):
+        r = oddchain('run', *args, timeout=120)
+        assert r.returncode == 1 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)

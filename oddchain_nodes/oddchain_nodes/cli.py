@@ -59,7 +59,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides['duration'] = str(args.duration)
     scn = load(args.scenario, overrides)
     record = record_path(args.record) if args.record else None
+    external = _int_list(args.external_vertices, '--external-vertices') if args.external_vertices else []
     if args.transport == 'local':
+        if external:
+            raise ParameterError(f'--external-vertices = {args.external_vertices!r} is not allowed with --transport '
+                                 'local: a local run has no processes to leave out (use --transport dds)')
         if args.work_dir:
             raise ParameterError(f'--work-dir = {args.work_dir!r} is not allowed with --transport local: '
                                  'a local run starts no processes and writes no run files')
@@ -75,16 +79,28 @@ def cmd_run(args: argparse.Namespace) -> int:
             meta = run_metadata(scn, overrides, 'lockstep')
             summary['recording'] = record_local(record, scn, res, meta)
     else:
-        from .dds_run import run_dds
+        import os
+
+        from .dds_run import check_external, run_dds
+        if not args.external_wait > 0:
+            raise ParameterError(f'--external-wait = {args.external_wait!r} is not allowed: > 0 [s]')
+        external = check_external(scn, external)
+        domain = os.environ.get('ROS_DOMAIN_ID', '0')
         if sys.stderr.isatty() and not args.json:        # how to reach it while it runs (README, CLI)
-            import os
-            print(f'  over DDS on ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; from another terminal: '
+            print(f'  over DDS on ROS_DOMAIN_ID={domain}; from another terminal: '
                   './oddchain topic list, ./oddchain param set /chain/bridge ko VALUE, ./oddchain kick VERTEX --dy M',
                   file=sys.stderr)
+        if external:                                    # said always: the run waits for someone to start them
+            names = ', '.join(f'/chain/v{i:02d}' for i in external)
+            print(f'  tick 0 waits (at most {args.external_wait:g} s) for the external vertices {names} on '
+                  f'ROS_DOMAIN_ID={domain}: start each from another terminal with ./oddchain vertex INDEX '
+                  f'({", ".join(str(i) for i in external)}), or run your own node on its topics (README, External vertices)',
+                  file=sys.stderr, flush=True)
         summary = run_dds(scn, overrides, clock=args.clock,
                           say=(lambda s: None) if args.json else None, record=record,
                           record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds},
-                          keep_files=False, work_dir=args.work_dir, return_interrupted=True)
+                          keep_files=False, work_dir=args.work_dir, return_interrupted=True,
+                          external=external, external_wait=args.external_wait)
         summary.pop('pids', None)
     if record and not args.json:
         r = summary.get('recording', {})
@@ -109,6 +125,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if summary.get('interrupted'):
         return signal_exit_code(summary['interrupted'])
     return 1 if summary.get('error') else 0
+
+
+def _int_list(text: str, field_name: str) -> list[int]:
+    try:
+        return [int(x) for x in text.replace(',', ' ').split()]
+    except ValueError:
+        raise ParameterError(f'{field_name} = {text!r} is not allowed: vertex indices, e.g. 2 or 1,3') from None
 
 
 def record_path(value: str, field_name: str = '--record'):
@@ -246,6 +269,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help='chunk compression of the recording (default zstd)')
     run.add_argument('--chunk-seconds', type=float, default=1.0,
                      help='close a chunk every this many seconds: at most this much is lost on SIGKILL (default 1)')
+    run.add_argument('--external-vertices', metavar='LIST',
+                     help='dds: do not start these vertices (e.g. 2 or 1,3): someone else runs them on this '
+                     'ROS_DOMAIN_ID (./oddchain vertex INDEX, a node of your own, hardware); tick 0 waits for them')
+    from .dds_run import DEFAULT_EXTERNAL_WAIT
+    run.add_argument('--external-wait', type=float, default=DEFAULT_EXTERNAL_WAIT, metavar='S',
+                     help=f'with --external-vertices: how long tick 0 waits for them [s] (default {DEFAULT_EXTERNAL_WAIT:g})')
     run.add_argument('--work-dir', metavar='DIR',
                      help='dds: keep the run\'s files here (the bridge\'s result, its trajectory .npz, every '
                      'node\'s log). Without it they go to a temp dir that a successful run removes '

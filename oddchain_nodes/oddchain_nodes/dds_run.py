@@ -14,7 +14,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence
 
 from sim_bridge.controller import check as check_controller, source_text
 from sim_bridge.physics import ChainEngine
@@ -32,13 +32,32 @@ RUN_FILES = (RESULT_FILE, RESULT_FILE + '.npz', RECORDING_STATS, TRACKER_STATS)
 RUN_METADATA = 'run_metadata.json'
 #: The scenario's controller and its arguments, for the vertex processes.
 CONTROLLER_FILE = 'controller.json'
+#: [s] how long the bridge (tick 0) and the vertices (their links) wait for external vertices.
+DEFAULT_EXTERNAL_WAIT = 300.0
+
+
+def check_external(scn: Scenario, external: Sequence[int]) -> list[int]:
+    """The vertices to leave out of the launch (``run --external-vertices``): each must exist and have a
+    hinge (a free end has no motor and gets no reading: nothing to run outside); else a ParameterError."""
+    from sim_bridge.physics import ParameterError
+    n = scn.chain.n_vertices
+    hinged, _ = _vertex_roles(scn)
+    out = sorted(set(int(i) for i in external))
+    for i in out:
+        if not 0 <= i < n:
+            raise ParameterError(f'--external-vertices: vertex {i} is not allowed: the chain has vertices 0 to {n - 1}')
+        if i not in hinged:
+            raise ParameterError(f'--external-vertices: vertex {i} is not allowed: it has no hinge (a free end: no '
+                                 f'reading, no motor); vertices with a hinge: {hinged}')
+    return out
 
 
 def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
                  netns: Optional[dict[int, str]] = None, spin: str = 'waitset', recorders: int = 0,
-                 work: Optional[Path] = None) -> list[NodeSpec]:
+                 work: Optional[Path] = None, join_timeout: Optional[float] = None) -> list[NodeSpec]:
     """One vertex process per vertex. A scenario's ``controller`` reaches them in ``work``/controller.json
-    (its ``controller_args`` are a mapping, which a --ros-args value cannot carry)."""
+    (its ``controller_args`` are a mapping, which a --ros-args value cannot carry). ``join_timeout``:
+    how long each waits for its links (``VertexNode.join``; default its own 10 s)."""
     hinged_idx, _ = _vertex_roles(scn)
     controller_file = ''
     if scn.run['controller']:
@@ -57,6 +76,8 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
                 'digital_stiffness': float(p.digital_stiffness), 'enabled': enabled, 'has_hinge': hinged[i],
                 'control_rate': 1.0 / p.control_period, 'theta0': float(p.theta0), 'clock': clock,
                 'spin': spin, 'recorders': recorders}
+        if join_timeout is not None:
+            args['join_timeout'] = float(join_timeout)
         if controller_file:
             args['controller_file'] = controller_file
         cmd = [PY, '-m', 'oddchain_nodes.vertex_node', '--ros-args', '-r', f'__node:=v{i:02d}',
@@ -74,7 +95,8 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
 
 def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
                 wait_for_recorder: bool = False, wait_for_camera: bool = False, state_listeners: int = 0,
-                spin: str = 'waitset', run_info: Optional[Path] = None) -> NodeSpec:
+                spin: str = 'waitset', run_info: Optional[Path] = None,
+                start_timeout: Optional[float] = None) -> NodeSpec:
     # --set values travel in a file: a JSON string is not a valid --ros-args parameter value.
     ov = result_path.with_name('overrides.json')
     ov.write_text(json.dumps(overrides))
@@ -85,6 +107,8 @@ def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_pat
            '-p', f'spin:={spin}']
     if run_info is not None:
         cmd += ['-p', f'run_info_file:={run_info}']
+    if start_timeout is not None:
+        cmd += ['-p', f'start_timeout:={float(start_timeout)!r}']
     return NodeSpec('/chain/bridge', cmd, main=True)
 
 
@@ -132,10 +156,13 @@ def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
     return [NodeSpec('/camera/camera', cam), NodeSpec('/camera/tracker', trk)]
 
 
-def run_metadata(scn: Scenario, overrides: dict[str, Any], clock: str) -> dict[str, Any]:
-    """What a recording says about its run: scenario, every parameter, git revision, seed, and the
-    source of a user's controller (``controller_source``)."""
+def run_metadata(scn: Scenario, overrides: dict[str, Any], clock: str, external: Sequence[int] = ()) -> dict[str, Any]:
+    """What a recording says about its run: scenario, every parameter, git revision, seed, the
+    source of a user's controller (``controller_source``) and the vertices run outside the launch
+    (``external_vertices``)."""
     extra = {'controller_source': source_text(scn.run['controller'])} if scn.run['controller'] else {}
+    if external:
+        extra['external_vertices'] = sorted(int(i) for i in external)
     return {**extra, 'scenario': scn.name, 'scenario_source': scn.source or scn.name, 'description': scn.description,
             'parameters': scn.all_parameters(), 'overrides': overrides,
             'schedule': [{'t': e.t, e.kind: e.args} for e in scn.schedule], 'transport': 'dds', 'clock': clock,
@@ -177,7 +204,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             timeout: Optional[float] = None, say: Callable[[str], None] | None = None,
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
             netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset',
-            keep_files: bool = True, work_dir: Optional[Path] = None, return_interrupted: bool = False) -> dict:
+            keep_files: bool = True, work_dir: Optional[Path] = None, return_interrupted: bool = False,
+            external: Sequence[int] = (), external_wait: float = DEFAULT_EXTERNAL_WAIT) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -193,6 +221,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     ``work_dir``: a run that succeeded removes that directory before returning (the
     summary then has no ``trajectory_npz``, ``work_dir`` or ``log_dir`` inside it); a failed run
     always keeps it, so that its logs are not lost.
+    ``external`` vertices are not started: someone else runs them (``oddchain vertex I``, a node of
+    one's own, hardware) on this ROS_DOMAIN_ID; the bridge waits up to ``external_wait`` s for them
+    before tick 0, and the launched vertices as long for their links (``VertexNode.join``).
     A launch stopped by SIGINT/SIGTERM (the launcher takes the signal and stops the nodes) raises
     :class:`~oddchain_nodes.launcher.Interrupted` once the run's files are kept, so that a caller doing
     many runs (a benchmark) stops too; with ``return_interrupted`` it returns the bridge's summary of
@@ -215,12 +246,17 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     log_dir = Path(log_dir) if log_dir else work / 'logs'
     result = work / RESULT_FILE
     meta = work / RUN_METADATA          # the bridge publishes it (/oddchain/run_info); the recorder keeps it
-    meta.write_text(json.dumps(run_metadata(scn, overrides, clock), default=str))
+    external = check_external(scn, external)
+    # what an external vertex needs to know besides: how many recorders its links must reach
+    meta.write_text(json.dumps({**run_metadata(scn, overrides, clock, external), 'recorders': int(record is not None)},
+                               default=str))
+    wait = float(external_wait) if external else None
     specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
                          wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin,
-                         run_info=meta)]
-    specs += vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None),
-                          work=work) + list(extra_specs or [])
+                         run_info=meta, start_timeout=wait)]
+    specs += [v for i, v in enumerate(vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None),
+                                                   work=work, join_timeout=wait)) if i not in external]
+    specs += list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)
     if record is not None:

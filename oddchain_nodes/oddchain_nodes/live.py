@@ -13,7 +13,9 @@ the few things a researcher would do with ``ros2`` while a run goes on (``./oddc
 * ``kick VERTEX --dx DX --dy DY [--mode displacement|impulse]``: the bridge's ``/chain/kick`` service,
   the experimenters' hand (``oddchain_msgs/srv/Kick``);
 * ``record OUT.mcap [--duration S]``: join the run with a recorder (what ``ros2 bag record`` does), from
-  now until Ctrl-C, ``--duration`` or the end of the run (:func:`record`).
+  now until Ctrl-C, ``--duration`` or the end of the run (:func:`record`);
+* ``vertex INDEX``: run a vertex that the run left out of its launch (``run --external-vertices``),
+  as the launcher would have, from this terminal (:func:`vertex`).
 
 How the pieces fit: each command starts rclpy with one node of its own (``/oddchain/live_PID``, no
 parameter services, no rosout), waits up to ``--timeout`` for what it needs to appear on the graph
@@ -387,6 +389,55 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
             signal.signal(s, h)
 
 
+# ------------------------------------------------------------------ vertex
+def vertex(index: int, timeout: float, say=print) -> int:
+    """Run vertex ``index`` of the run going on, which left it out of its launch
+    (``run --external-vertices``): the vertex node the launcher would have started (``dds_run.vertex_specs``
+    of the run's scenario, overrides and clock, from ``/oddchain/run_info``), in a child process of this
+    one, with ``exit_with_bridge`` so that it ends with the run. Returns its exit code."""
+    import shutil
+    import signal
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    import rclpy
+
+    from .core.scenario import load
+    from .dds_run import vertex_specs
+    rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
+    try:
+        node = rclpy.create_node(f'vertex_{os.getpid()}_info', namespace='/oddchain', start_parameter_services=False)
+        meta = _RunInfo(node).wait(timeout)
+    finally:
+        rclpy.try_shutdown()
+    if meta is None:
+        raise LiveError(f'no run on ROS_DOMAIN_ID={_domain()} within {timeout:g} s (start it first: ./oddchain run '
+                        f'NAME --external-vertices {index})')
+    external = meta.get('external_vertices') or []
+    if index not in external:
+        raise LiveError(f'vertex {index} is not allowed: the run on ROS_DOMAIN_ID={_domain()} starts it itself (its '
+                        f'external vertices: {external or "none"}; leave one out with ./oddchain run NAME '
+                        f'--external-vertices {index})')
+    scn = load(meta.get('scenario_source') or meta['scenario'], meta.get('overrides') or {})
+    work = Path(tempfile.mkdtemp(prefix='oddchain-vertex-'))
+    try:
+        spec = vertex_specs(scn, meta['clock'], recorders=int(meta.get('recorders', 0)), work=work)[index]
+        say(f'vertex {index} of {scn.name} ({meta["clock"]}) on ROS_DOMAIN_ID={_domain()}: joining the run; it ends '
+            'with the run (Ctrl-C stops it sooner)')
+        proc = subprocess.Popen(spec.cmd + ['-p', 'exit_with_bridge:=true'])
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the vertex too: it ends, then we do
+        try:
+            return proc.wait()
+        finally:
+            signal.signal(signal.SIGINT, old)
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait()
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
 def _sim_time(rec) -> float | None:
     raw = rec.rec.last_data.get('/chain/state')
     if raw is None:
@@ -481,6 +532,16 @@ def add_parsers(sub) -> None:
     timeout_arg(rc, what="the run's /chain/state to appear")
     rc.set_defaults(func=main_args)
 
+    vx = sub.add_parser('vertex', help='run a vertex that a run left out of its launch (run --external-vertices)',
+                        description='Run vertex INDEX of the run going on on this ROS_DOMAIN_ID, which the run left '
+                        'out of its launch (./oddchain run NAME --external-vertices INDEX): the vertex node the '
+                        "launcher would have started, with the run's scenario, settings and clock. It ends with "
+                        'the run (Ctrl-C stops it sooner). A node of your own, or hardware, can take its place '
+                        '(README, External vertices).')
+    vx.add_argument('index', type=int, metavar='INDEX', help='vertex index, 0-based')
+    timeout_arg(vx, 30.0, "the run's description (/oddchain/run_info)")
+    vx.set_defaults(func=main_args)
+
 
 def _main_record(args) -> int:
     from sim_bridge.physics import ParameterError
@@ -531,6 +592,11 @@ def main_args(args) -> int:
     try:
         if cmd == 'record':
             return _main_record(args)
+        if cmd == 'vertex':
+            if args.index < 0:
+                print(f'oddchain vertex: INDEX = {args.index} is not allowed: >= 0', file=sys.stderr)
+                return 2
+            return vertex(args.index, args.timeout, lambda line: print(line, file=sys.stderr, flush=True))
         if cmd == 'kick':
             if args.vertex < 0:
                 print(f'oddchain kick: VERTEX = {args.vertex} is not allowed: >= 0', file=sys.stderr)

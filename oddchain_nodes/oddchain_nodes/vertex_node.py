@@ -19,6 +19,11 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
 
 Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
 tau_max, digital_stiffness, enabled, has_hinge, control_rate, theta0, clock, neighbor_timeout.
+Fixed at start: ``join_timeout`` (how long :meth:`VertexNode.join` waits for the vertex's links,
+10 s; a run with an external vertex gives its vertices as long as the bridge waits for it) and
+``exit_with_bridge`` (a vertex started on its own, ``oddchain vertex``: exit once the bridge's
+encoder writer has been gone for ``BRIDGE_GONE_S``, i.e. the run has ended; launched vertices are
+stopped by the launcher).
 ``controller_file`` (fixed at start; '' = the odd torque): a JSON file holding the scenario's
 ``controller`` and ``controller_args``; the law is built once, at start, and called once per tick.
 ``spin`` (fixed at start): ``waitset`` (default) takes the three subscriptions from the vertex's own
@@ -43,6 +48,9 @@ from sim_bridge.controller import VertexInfo, default_law, vertex_law
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
 
+#: [s] a vertex with ``exit_with_bridge`` exits once the bridge's encoder writer has been gone this long.
+BRIDGE_GONE_S = 1.0
+
 
 class VertexNode(Node):
     def __init__(self, **node_kwargs) -> None:       # node_kwargs: rclpy Node options (context, overrides)
@@ -61,6 +69,10 @@ class VertexNode(Node):
         self.spin_mode = self.declare_parameter('spin', 'waitset').value
         # Recorders of the run: readers of this vertex's angle and torque besides the control loop's.
         self.recorders = int(self.declare_parameter('recorders', 0).value)
+        self.join_timeout = declare_number(self, 'join_timeout', 10.0)
+        self.exit_with_bridge = bool(self.declare_parameter('exit_with_bridge', False).value)
+        self._bridge_seen = None      # monotonic time the bridge's encoder writer was last matched
+        self._bridge_checked = 0.0
         # Neighbours that share an angle (those with a hinge); [-1] = both adjacent indices.
         neighbors = list(self.declare_parameter('neighbors', [-1]).value)
         self._validate()
@@ -268,16 +280,33 @@ class VertexNode(Node):
         self._torque_pub.publish(msg)
 
 
+    def bridge_gone(self) -> bool:
+        """With ``exit_with_bridge``: the bridge's encoder writer was matched and has been gone for
+        BRIDGE_GONE_S (the run has ended). Checked at most twice a second."""
+        now = time.monotonic()
+        if not self.exit_with_bridge or now - self._bridge_checked < 0.5:
+            return False
+        self._bridge_checked = now
+        if self._enc_sub.get_publisher_count() >= 1:
+            self._bridge_seen = now
+            return False
+        if self._bridge_seen is not None and now - self._bridge_seen >= BRIDGE_GONE_S:
+            self.get_logger().info(f'the bridge has gone (the run has ended) after {self.commands} commands: exiting')
+            return True
+        return False
+
+
 def spin_vertex(node: VertexNode) -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    node.join(executor)
+    node.join(executor, node.join_timeout)
     if node.spin_mode == 'executor':
-        executor.spin()
+        while node.context.ok() and not node.bridge_gone():      # executor.spin(), and the bridge check
+            executor.spin_once(timeout_sec=0.1)
         return
     loop = TakeLoop(node, executor, node.hot)
     try:
-        while True:
+        while not node.bridge_gone():
             loop.spin_once(0.1)
             node._on_watchdog()                  # lockstep: a neighbour silent for neighbor_timeout
     finally:

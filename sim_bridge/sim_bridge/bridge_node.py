@@ -79,6 +79,8 @@ from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_R
 
 #: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
 FLUSH_TIMEOUT_S = 5.0
+#: [s] tick 0 still waiting after this long: the bridge logs for what (once), e.g. an external vertex.
+WAIT_SAY_S = 2.0
 #: The bridge's parameters that can be set while the run goes on (the keys of a schedule's ``set``).
 LIVE_SET_KEYS = ('ko', 'tau_max', 'digital_stiffness', 'strain')
 
@@ -340,9 +342,15 @@ class BridgeNode(Node):
         The recorder's readers are covered by its ready message (their own matched counts); the
         vertices' writers by their join (``VertexNode.join``). Links between other processes that
         neither covers (angles to a disabled vertex's neighbours, the camera) are seen on the graph."""
-        deadline = time.monotonic() + self.start_timeout
+        start = time.monotonic()
+        deadline = start + self.start_timeout
+        said = False
         while time.monotonic() < deadline:
             self.waiting_for = self._unmatched()
+            if self.waiting_for and not said and time.monotonic() - start > WAIT_SAY_S:   # once, in the log
+                said = True
+                self.get_logger().info(f'tick 0 waits for {", ".join(self.waiting_for[:8])}'
+                                       f'{" ..." if len(self.waiting_for) > 8 else ""}')
             if not self.waiting_for:
                 t_end = time.monotonic() + 0.3        # let the matched endpoints finish their handshake
                 while time.monotonic() < t_end:
