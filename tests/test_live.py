@@ -132,12 +132,14 @@ def test_a_running_emulation_is_listed_echoed_measured_reset_and_kicked_from_out
         topics = {r['topic']: r for r in json.loads(got['topics'][0])}
         assert topics['/chain/state']['type'] == 'oddchain_msgs/msg/ChainState'
 
-        def v01_angle_counts():
-            """A listing shows what discovery has found: on a loaded machine an endpoint can come after
-            the graph was still for a second (seen once with 0.5 s), so a list may be taken again."""
-            rows = {r['topic']: r for r in json.loads(oddchain('topic', 'list', '--json', timeout=120).stdout)}
-            return (rows['/chain/v01/angle']['publishers'], rows['/chain/v01/angle']['subscribers']) == (1, 2)
-        if (topics['/chain/v01/angle']['publishers'], topics['/chain/v01/angle']['subscribers']) != (1, 2):
+        def v01_angle_counts(rows=None):
+            """A listing shows what discovery has found: on a loaded machine a participant's endpoints can
+            come after the graph was still for a second (seen with 0.5 s; and once, in a make test of
+            2026-12-14, none of vertex 1's topics yet), so a list may be taken again."""
+            rows = rows or {r['topic']: r for r in json.loads(oddchain('topic', 'list', '--json', timeout=120).stdout)}
+            row = rows.get('/chain/v01/angle', {})
+            return (row.get('publishers'), row.get('subscribers')) == (1, 2)
+        if not v01_angle_counts(topics):
             wait_for(v01_angle_counts, 60, interval=0.5, what='/chain/v01/angle: 1 publisher, 2 subscribers')
         states = [json.loads(line) for line in got['echo'][0].splitlines()]
         assert len(states) == 3 and len(states[0]['x']) == 4

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import assert_no_leftovers, oddchain, pid_alive, wait_for
+from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
 from oddchain_nodes.dds_profile import fastdds_ports, fresh_domain_id, port_domain
 from oddchain_nodes.loadgen import expected, publishes_at, topics
@@ -229,3 +229,32 @@ def test_recorder_listens_on_a_deep_shared_memory_port(tmp_path):
     # cleanly: exit 0, a readable file (it used to die of KeyboardInterrupt there, or hang once).
     assert codes['recorder'] == 0, (codes, (tmp_path / 'rec.log').read_text()[-2000:])
     assert read_recording(tmp_path / 'r.mcap').complete
+
+
+@pytest.mark.integration
+def test_a_replay_recorded_by_oddchain_record_holds_the_same_messages_and_its_run(tmp_path):
+    """``oddchain record`` of an ``oddchain replay``: the replay says what it replays on /oddchain/run_info
+    (as a live run's bridge does), waits for the recorder's subscriptions, and the new file holds the
+    same states, in order, with the original run's metadata; the recorder stops when the replay ends."""
+    first = tmp_path / 'truss.mcap'
+    r = oddchain('run', 'truss', '--duration', '2', '--transport', 'local', '--record', str(first))
+    assert r.returncode == 0, r.stderr
+    got = read_recording(first)
+    again = tmp_path / 'again.mcap'
+    rec = subprocess.Popen([str(ROOT / 'oddchain'), 'record', str(again), '--json', '--timeout', '60'],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        rp = oddchain('replay', str(first), '--wait', '60', '--json', timeout=180)
+        out, err = rec.communicate(timeout=60)
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+            rec.wait()
+    assert rp.returncode == 0, rp.stderr
+    assert rec.returncode == 0, err
+    st = json.loads(out)
+    assert st['stopped_because'] == 'run ended' and st['lost'] == 0, st
+    new = read_recording(again)
+    assert _data(new, '/chain/state') == _data(got, '/chain/state')
+    meta = new.run_metadata()
+    assert meta['scenario'] == 'truss' and meta['replayed_from'] == str(first) and meta['parameters'] == got.run_metadata()['parameters']

@@ -13,6 +13,9 @@ sent at wall time start + (log_time_k - log_time_first) / rate.
   nodes with ``use_sim_time`` (e.g. the tracker) follow the replay; a recorded ``/clock`` is then
   not republished.
 
+* The recording's run metadata goes out latched on ``/oddchain/run_info`` (with ``replayed_from``),
+  as the bridge of a live run sends it, so that ``oddchain record`` of a replay says what it holds.
+
 Transport: on one host, the shared-memory segments of a whole run (``dds_profile.use_profile``,
 as the load generator's), since one process sends what all of them sent.
 QoS: reliable, keep last REPLAY_DEPTH, volatile (what the recorder and the analysis tools subscribe
@@ -52,6 +55,21 @@ def plan(contents: RecordingContents, topics: Optional[list[str]], start: float,
     t_start = t_first + int(start * 1e9)
     msgs = [m for m in contents.messages if m.topic in keep and m.log_time_ns >= t_start]
     return [((m.log_time_ns - t_start) * 1e-9, m) for m in msgs]
+
+
+def _publish_run_info(node, contents: RecordingContents, path: Path, rate: float):
+    """The recording's ``oddchain_run`` metadata, latched, as a live run's bridge publishes it."""
+    import json
+
+    from std_msgs.msg import String
+
+    from sim_bridge.topics import RUN_INFO_TOPIC, latched_qos
+    meta = contents.run_metadata()
+    if not meta:
+        return None
+    pub = node.create_publisher(String, RUN_INFO_TOPIC, latched_qos())
+    pub.publish(String(data=json.dumps({**meta, 'replayed_from': str(path), 'replay_rate': rate}, default=str)))
+    return pub
 
 
 def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[list[str]] = None,
@@ -94,6 +112,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
                          durability=DurabilityPolicy.VOLATILE)
         pubs = {t: node.create_publisher(msg_class(contents.topics[t]), t, qos) for t in used}
         clock_pub = node.create_publisher(Clock, '/clock', qos) if clock else None
+        _publish_run_info(node, contents, path, rate)     # the node keeps the writer (latched) to the end
         t_rec0 = schedule[0][1].log_time_ns * 1e-9 - schedule[0][0]
         waiting = wait_for_subscribers(list(pubs.values()) + ([clock_pub] if clock_pub else []), wait)
         if waiting:
