@@ -298,6 +298,46 @@ class _RunInfo:
         return self.value
 
 
+class _StopWhen:
+    """Asked by the recorder between rounds (``RecorderNode.spin``): stop at Ctrl-C, after ``duration``
+    s (0: never) or once the bridge's /chain/state writer has been gone BRIDGE_GONE_S (the run ended);
+    meanwhile it puts the run's metadata into the file when it comes and calls ``progress`` once a
+    second."""
+
+    def __init__(self, rec, info: _RunInfo, duration: float, stop_asked: list, progress=None) -> None:
+        self.rec, self.info, self.duration, self.stop_asked, self.progress = rec, info, duration, stop_asked, progress
+        self.t0 = self.bridge_seen = self.shown = time.monotonic()
+        self.why, self.after, self.meta = '', None, False
+
+    def take_run_info(self) -> None:
+        if not self.meta and self.info.value is not None:
+            self.rec.rec.add_metadata('oddchain_run', self.info.value)
+            self.meta = True
+
+    def __call__(self) -> bool:
+        from sim_bridge.topics import STATE_TOPIC
+        now = time.monotonic()
+        if not self.meta:
+            self.info.poll()
+            self.take_run_info()
+        if self.why:
+            return True
+        if self.rec.count_publishers(STATE_TOPIC) > 0:
+            self.bridge_seen = now
+        if self.stop_asked:
+            self.why = 'interrupted'
+        elif self.duration and now - self.t0 >= self.duration:
+            self.why = 'duration'
+        elif now - self.bridge_seen > BRIDGE_GONE_S:
+            self.why = 'run ended'
+        if self.progress is not None and now - self.shown >= 1.0:
+            self.shown = now
+            self.progress(now - self.t0, self.rec.rec.summary(), _sim_time(self.rec))
+        if self.why:
+            self.after = now - self.t0
+        return bool(self.why)
+
+
 def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = False, compression: str = 'zstd',
            chunk_seconds: float = 1.0, progress=None) -> dict:
     """Record the run going on to the MCAP file ``out`` until Ctrl-C (SIGINT or SIGTERM), ``duration``
@@ -341,43 +381,18 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
                   Parameter('chunk_seconds', value=float(chunk_seconds))]
         rec = RecorderNode(f'record_{os.getpid()}', '/oddchain', params, attach=True)
         rec.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)     # the command prints the summary
-        t0 = time.monotonic()
-        state = {'why': '', 'bridge_seen': t0, 'shown': t0, 'meta': False, 'after': None}
-
-        def should_stop() -> bool:
-            now = time.monotonic()
-            if not state['meta']:
-                info.poll()
-                if info.value is not None:
-                    state['meta'] = True
-                    rec.rec.add_metadata('oddchain_run', info.value)
-            if rec.count_publishers(STATE_TOPIC) > 0:
-                state['bridge_seen'] = now
-            if state['why']:
-                return True
-            if stop_asked:
-                state['why'] = 'interrupted'
-            elif duration and now - t0 >= duration:
-                state['why'] = 'duration'
-            elif now - state['bridge_seen'] > BRIDGE_GONE_S:
-                state['why'] = 'run ended'
-            if progress is not None and now - state['shown'] >= 1.0:
-                state['shown'] = now
-                progress(now - t0, rec.rec.summary(), _sim_time(rec))
-            if state['why']:
-                state['after'] = now - t0
-            return bool(state['why'])
-        while not rec.subs and not should_stop():         # a wait set needs one subscription
+        stop = _StopWhen(rec, info, duration, stop_asked, progress)
+        while not rec.subs and not stop():                # a wait set needs one subscription
             rec.discover_topics()
             time.sleep(POLL_S)
         if rec.subs:
-            rec.spin(should_stop)
-        if not state['meta'] and info.wait(RUN_INFO_WAIT_S) is not None:
-            rec.rec.add_metadata('oddchain_run', info.value)
-            state['meta'] = True
-        rec.extra_stats = {'attached': True, 'stopped_because': state['why'] or 'interrupted',
-                           'ros_domain_id': _domain(), 'stopped_after_s': state['after']}
-        if not state['meta']:
+            rec.spin(stop)
+        if not stop.meta:                                  # it ended before the metadata came: wait a little
+            info.wait(RUN_INFO_WAIT_S)
+            stop.take_run_info()
+        rec.extra_stats = {'attached': True, 'stopped_because': stop.why or 'interrupted',
+                           'ros_domain_id': _domain(), 'stopped_after_s': stop.after}
+        if not stop.meta:
             rec.extra_stats['run_metadata'] = f'missing: nothing came on {RUN_INFO_TOPIC}'
         return rec.close()
     finally:

@@ -143,10 +143,9 @@ class RecorderNode(Node):
             reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
             latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
             try:
-                # the changes from outside always reliably (as when given at start); latched ones too,
-                # or a late reader would not get them
-                self.add_topic(topic, types[0], reliable=(reliable and (self.reliable or latched or topic == EVENTS_TOPIC)),
-                               latched=latched)
+                # latched ones (the changes from outside, the calibration) reliably even in a realtime
+                # run, as a late reader gets them only so
+                self.add_topic(topic, types[0], reliable=reliable and (self.reliable or latched), latched=latched)
                 added = True
             except (FileNotFoundError, ImportError, AttributeError, ValueError) as exc:
                 self.get_logger().warning(f'not recording {topic} ({types[0]}): {exc}')
