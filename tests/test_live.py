@@ -416,6 +416,37 @@ def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
     assert_no_leftovers(nodes)
 
 
+@pytest.mark.integration
+def test_an_external_vertex_can_have_its_own_gain_a_defect_in_the_chain(tmp_path):
+    """``oddchain vertex 2 --set ko=0``: vertex 2 alone without its odd torque (a dead motor), the rest as
+    the run says; the lockstep run equals the local run with vertex 2's motor disabled, to 1e-9 rad.
+    A key that is the run's, not the vertex's, is refused."""
+    from oddchain_nodes.core.local_run import run_local
+    from oddchain_nodes.core.scenario import load
+    work = tmp_path / 'work'
+    run, nodes = _start_waiting_run(work, 'truss', '--duration', '5', '--external-vertices', '2')
+    try:
+        r = oddchain('vertex', '2', '--set', 'strain=0.1', '--timeout', '20', timeout=120)
+        assert r.returncode == 1 and '--set strain is not allowed here' in r.stderr, r.stderr
+        vx = subprocess.Popen([str(ROOT / 'oddchain'), 'vertex', '2', '--set', 'ko=0', '--timeout', '20'],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out, err = run.communicate(timeout=300)
+        _v_out, v_err = vx.communicate(timeout=60)
+    finally:
+        for p in (run, locals().get('vx')):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+    assert run.returncode == 0 and vx.returncode == 0, (err, v_err)
+    assert 'with ko=0 for it alone' in v_err, v_err
+    tq = np.load(work / 'result.json.npz')['torques']
+    assert np.all(tq[:, 2] == 0) and np.any(tq[:, 1] != 0)
+    local = run_local(load('truss', {'duration': '5', 'disabled_vertices': '[2]'}))
+    dth = np.load(work / 'result.json.npz')['dtheta']
+    assert np.max(np.abs(dth - np.array(local.recording.dtheta))) < 1e-9
+    assert_no_leftovers(nodes)
+
+
 def test_external_vertices_that_cannot_be_left_out_are_refused_before_anything_starts():
     for args, says in ((['truss', '--external-vertices', '9'], 'vertex 9 is not allowed: the chain has vertices 0 to 3'),
                        (['crawler', '--external-vertices', '0'], 'vertex 0 is not allowed: it has no hinge'),

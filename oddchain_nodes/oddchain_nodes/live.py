@@ -405,11 +405,22 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
 
 
 # ------------------------------------------------------------------ vertex
-def vertex(index: int, timeout: float, say=print) -> int:
+#: What ``vertex --set`` may change: what a vertex holds by itself (its law and its gains). The bridge,
+#: the other vertices and the run's analysis keep the run's values (the bridge clamps at its tau_max).
+VERTEX_SET_KEYS = ('ko', 'tau_max', 'digital_stiffness', 'controller', 'controller_args')
+
+
+def vertex(index: int, timeout: float, say=print, overrides: dict | None = None) -> int:
     """Run vertex ``index`` of the run going on, which left it out of its launch
     (``run --external-vertices``): the vertex node the launcher would have started (``dds_run.vertex_specs``
-    of the run's scenario, overrides and clock, from ``/oddchain/run_info``), in a child process of this
-    one, with ``exit_with_bridge`` so that it ends with the run. Returns its exit code."""
+    of the run's scenario, overrides and clock, from ``/oddchain/run_info``; ``overrides`` of
+    VERTEX_SET_KEYS for this vertex alone on top), in a child process of this one, with
+    ``exit_with_bridge`` so that it ends with the run. Returns its exit code."""
+    from sim_bridge.physics import ParameterError
+    bad = sorted(set(overrides or {}) - set(VERTEX_SET_KEYS))
+    if bad:
+        raise ParameterError(f'--set {bad[0]} is not allowed here: a vertex on its own takes only '
+                             f'{", ".join(VERTEX_SET_KEYS)} (the rest is the run\'s)')
     import shutil
     import signal
     import subprocess
@@ -434,12 +445,13 @@ def vertex(index: int, timeout: float, say=print) -> int:
         raise LiveError(f'vertex {index} is not allowed: the run on ROS_DOMAIN_ID={_domain()} starts it itself (its '
                         f'external vertices: {external or "none"}; leave one out with ./oddchain run NAME '
                         f'--external-vertices {index})')
-    scn = load(meta.get('scenario_source') or meta['scenario'], meta.get('overrides') or {})
+    scn = load(meta.get('scenario_source') or meta['scenario'], {**(meta.get('overrides') or {}), **(overrides or {})})
     work = Path(tempfile.mkdtemp(prefix='oddchain-vertex-'))
     try:
         spec = vertex_specs(scn, meta['clock'], recorders=int(meta.get('recorders', 0)), work=work)[index]
-        say(f'vertex {index} of {scn.name} ({meta["clock"]}) on ROS_DOMAIN_ID={_domain()}: joining the run; it ends '
-            'with the run (Ctrl-C stops it sooner)')
+        own = f' with {", ".join(f"{k}={v}" for k, v in overrides.items())} for it alone' if overrides else ''
+        say(f'vertex {index} of {scn.name} ({meta["clock"]}) on ROS_DOMAIN_ID={_domain()}{own}: joining the run; it '
+            'ends with the run (Ctrl-C stops it sooner)')
         proc = subprocess.Popen(spec.cmd + ['-p', 'exit_with_bridge:=true'])
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the vertex too: it ends, then we do
         try:
@@ -554,6 +566,9 @@ def add_parsers(sub) -> None:
                         'the run (Ctrl-C stops it sooner). A node of your own, or hardware, can take its place '
                         '(README, External vertices).')
     vx.add_argument('index', type=int, metavar='INDEX', help='vertex index, 0-based')
+    vx.add_argument('--set', action='append', metavar='KEY=VALUE',
+                    help=f'for this vertex alone: one of {", ".join(VERTEX_SET_KEYS)} (SI units; a defect, '
+                    'another law at one vertex); the bridge, the other vertices and the analysis keep the run\'s')
     timeout_arg(vx, 30.0, "the run's description (/oddchain/run_info)")
     vx.set_defaults(func=main_args)
 
@@ -611,7 +626,9 @@ def main_args(args) -> int:
             if args.index < 0:
                 print(f'oddchain vertex: INDEX = {args.index} is not allowed: >= 0', file=sys.stderr)
                 return 2
-            return vertex(args.index, args.timeout, lambda line: print(line, file=sys.stderr, flush=True))
+            from .core.scenario import parse_set
+            return vertex(args.index, args.timeout, lambda line: print(line, file=sys.stderr, flush=True),
+                          parse_set(args.set or []))
         if cmd == 'kick':
             if args.vertex < 0:
                 print(f'oddchain kick: VERTEX = {args.vertex} is not allowed: >= 0', file=sys.stderr)
