@@ -343,6 +343,14 @@ def _local_dtheta(name: str, duration: str) -> np.ndarray:
     return np.array(run_local(load(name, {'duration': duration})).recording.dtheta)
 
 
+def _reap(*procs) -> None:
+    """Kill the processes of ``procs`` (None: not started) that a failed test left running."""
+    for p in procs:
+        if p is not None and p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 def _start_waiting_run(work, *run_args):
     """``oddchain run RUN_ARGS --json --work-dir WORK`` whose launched nodes are up (tick 0 waits for
     the external vertices): (the process, its node pids)."""
@@ -375,10 +383,7 @@ def test_a_vertex_left_out_of_the_launch_runs_from_another_terminal_and_the_run_
         out, err = run.communicate(timeout=300)
         v_out, v_err = vx.communicate(timeout=60)
     finally:
-        for p in (run, locals().get('vx')):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait()
+        _reap(run, locals().get('vx'))
     assert run.returncode == 0, err
     assert 'tick 0 waits (at most 300 s) for the external vertices /chain/v02' in err, err
     assert vx.returncode == 0, v_err
@@ -403,10 +408,7 @@ def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
         out, err = run.communicate(timeout=300)
         o_out, o_err = own.communicate(timeout=60)
     finally:
-        for p in (run, own):
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+        _reap(run, own)
     assert run.returncode == 0, err
     assert own.returncode == 0, o_err
     s = json.loads(out)
@@ -433,10 +435,7 @@ def test_an_external_vertex_can_have_its_own_gain_a_defect_in_the_chain(tmp_path
         out, err = run.communicate(timeout=300)
         _v_out, v_err = vx.communicate(timeout=60)
     finally:
-        for p in (run, locals().get('vx')):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait()
+        _reap(run, locals().get('vx'))
     assert run.returncode == 0 and vx.returncode == 0, (err, v_err)
     assert 'with ko=0 for it alone' in v_err, v_err
     tq = np.load(work / 'result.json.npz')['torques']
