@@ -7,12 +7,18 @@
   beside it, whose vertices then answered this session's bridge.
 * ``wait_for(cond, timeout)`` polls on a steady clock: no bare sleeps in tests.
 * Integration tests are marked ``integration`` and start real processes through the launcher.
+* SIGINT is not ignored in the processes the tests start. A shell without job control that runs the
+  suite in the background (``make test &`` in a script) ignores it for the suite, and every process
+  inherits that: a SIGINT that comes before a process has installed its own handler (a Ctrl-C test
+  while Python is still importing) is then lost instead of stopping it. In one such run
+  (2026-12-14) 4 Ctrl-C tests failed that pass in the foreground.
 * The session's temp files go to its own pytest dir; at its end, the Fast DDS SHM files that no
   process uses any more (left by the processes the tests kill) are removed.
 """
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import tempfile
 import time
@@ -26,6 +32,8 @@ from oddchain_nodes.dds_profile import fresh_domain_id  # noqa: E402 (pure: no r
 os.environ['ROS_DOMAIN_ID'] = str(fresh_domain_id(10, 159, start=10 + os.getpid() % 150))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:     # handled, not ignored: children get the default
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope='session', autouse=True)
