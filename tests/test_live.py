@@ -337,10 +337,13 @@ def load_chain_b(name: str) -> float:
 
 
 # ------------------------------------------------------------------ external vertices
-def _local_dtheta(name: str, duration: str) -> np.ndarray:
+def _assert_as_local(work, name: str, **overrides) -> None:
+    """The DDS run in ``work`` has the trajectory of the local run of ``name`` with ``overrides``, to 1e-9 rad."""
     from oddchain_nodes.core.local_run import run_local
     from oddchain_nodes.core.scenario import load
-    return np.array(run_local(load(name, {'duration': duration})).recording.dtheta)
+    local = np.array(run_local(load(name, {k: str(v) for k, v in overrides.items()})).recording.dtheta)
+    dth = np.load(work / 'result.json.npz')['dtheta']
+    assert dth.shape == local.shape and np.max(np.abs(dth - local)) < 1e-9
 
 
 def _reap(*procs) -> None:
@@ -390,8 +393,7 @@ def test_a_vertex_left_out_of_the_launch_runs_from_another_terminal_and_the_run_
     assert 'the bridge has gone (the run has ended) after 1000 commands' in v_err, v_err
     s = json.loads(out)
     assert s['processes'] == 4 and s['tick_timeouts'] == 0, s
-    dth = np.load(work / 'result.json.npz')['dtheta']
-    assert np.max(np.abs(dth - _local_dtheta('truss', '10'))) < 1e-9
+    _assert_as_local(work, 'truss', duration=10)
     assert_no_leftovers(nodes)
 
 
@@ -413,8 +415,7 @@ def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
     assert own.returncode == 0, o_err
     s = json.loads(out)
     assert s['tick_timeouts'] == 0 and s['tick_resends'] == 0, s
-    dth = np.load(work / 'result.json.npz')['dtheta']
-    assert np.max(np.abs(dth - _local_dtheta('truss', '10'))) < 1e-9
+    _assert_as_local(work, 'truss', duration=10)
     assert_no_leftovers(nodes)
 
 
@@ -423,8 +424,6 @@ def test_an_external_vertex_can_have_its_own_gain_a_defect_in_the_chain(tmp_path
     """``oddchain vertex 2 --set ko=0``: vertex 2 alone without its odd torque (a dead motor), the rest as
     the run says; the lockstep run equals the local run with vertex 2's motor disabled, to 1e-9 rad.
     A key that is the run's, not the vertex's, is refused."""
-    from oddchain_nodes.core.local_run import run_local
-    from oddchain_nodes.core.scenario import load
     work = tmp_path / 'work'
     run, nodes = _start_waiting_run(work, 'truss', '--duration', '5', '--external-vertices', '2')
     try:
@@ -440,9 +439,7 @@ def test_an_external_vertex_can_have_its_own_gain_a_defect_in_the_chain(tmp_path
     assert 'with ko=0 for it alone' in v_err, v_err
     tq = np.load(work / 'result.json.npz')['torques']
     assert np.all(tq[:, 2] == 0) and np.any(tq[:, 1] != 0)
-    local = run_local(load('truss', {'duration': '5', 'disabled_vertices': '[2]'}))
-    dth = np.load(work / 'result.json.npz')['dtheta']
-    assert np.max(np.abs(dth - np.array(local.recording.dtheta))) < 1e-9
+    _assert_as_local(work, 'truss', duration=5, disabled_vertices=[2])
     assert_no_leftovers(nodes)
 
 

@@ -265,9 +265,6 @@ def kick(vertex: int, dx: float, dy: float, mode: str, timeout: float) -> str:
 
 
 # ------------------------------------------------------------------ record
-#: [s] the bridge's /chain/state publisher gone this long: the run has ended (its last samples are ours:
-#: the bridge waits for every reader's acknowledgement before it exits).
-BRIDGE_GONE_S = 0.5
 #: [s] how long a recording that ended before the run's metadata came waits for it (a heartbeat period).
 RUN_INFO_WAIT_S = 4.0
 STOP_REASONS = ('interrupted', 'duration', 'run ended')
@@ -300,13 +297,15 @@ class _RunInfo:
 
 class _StopWhen:
     """Asked by the recorder between rounds (``RecorderNode.spin``): stop at Ctrl-C, after ``duration``
-    s (0: never) or once the bridge's /chain/state writer has been gone BRIDGE_GONE_S (the run ended);
+    s (0: never) or once the bridge's /chain/state writer has gone (``node_main.Departure``: the run ended);
     meanwhile it puts the run's metadata into the file when it comes and calls ``progress`` once a
     second."""
 
     def __init__(self, rec, info: _RunInfo, duration: float, stop_asked: list, progress=None) -> None:
         self.rec, self.info, self.duration, self.stop_asked, self.progress = rec, info, duration, stop_asked, progress
-        self.t0 = self.bridge_seen = self.shown = time.monotonic()
+        from .node_main import Departure
+        self.t0 = self.shown = time.monotonic()
+        self.bridge = Departure(present_now=True)          # the command saw it before it started
         self.why, self.after, self.meta = '', None, False
 
     def take_run_info(self) -> None:
@@ -322,13 +321,12 @@ class _StopWhen:
             self.take_run_info()
         if self.why:
             return True
-        if self.rec.count_publishers(STATE_TOPIC) > 0:
-            self.bridge_seen = now
+        bridge_gone = self.bridge.gone(self.rec.count_publishers(STATE_TOPIC) > 0)
         if self.stop_asked:
             self.why = 'interrupted'
         elif self.duration and now - self.t0 >= self.duration:
             self.why = 'duration'
-        elif now - self.bridge_seen > BRIDGE_GONE_S:
+        elif bridge_gone:
             self.why = 'run ended'
         if self.progress is not None and now - self.shown >= 1.0:
             self.shown = now

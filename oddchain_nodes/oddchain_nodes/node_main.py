@@ -48,6 +48,27 @@ def wait_for_subscribers(pubs: list, timeout: float, settle: float = 0.3) -> int
         time.sleep(0.02)
 
 
+#: [s] the bridge's writer gone this long: the run has ended (a vertex run on its own exits, a
+#: recorder that joined stops; the bridge exits only once every reader has acknowledged its last state).
+BRIDGE_GONE_S = 1.0
+
+
+class Departure:
+    """Whether something once present (a matched writer) has now been absent for ``seconds``: how a
+    process that joined a run notices that the run has ended. ``present_now``: count it as just seen."""
+
+    def __init__(self, seconds: float = BRIDGE_GONE_S, present_now: bool = False) -> None:
+        self.seconds = seconds
+        self.seen: Optional[float] = time.monotonic() if present_now else None
+
+    def gone(self, present: bool) -> bool:
+        now = time.monotonic()
+        if present:
+            self.seen = now
+            return False
+        return self.seen is not None and now - self.seen >= self.seconds
+
+
 def wait_for_acks(pubs: list, timeout: float) -> list[str]:
     """Wait (at most ``timeout`` s in all) until every matched reader has acknowledged the samples of
     each publisher; returns the topics whose samples are not all acknowledged. A writer's samples die

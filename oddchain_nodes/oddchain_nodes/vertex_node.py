@@ -22,7 +22,7 @@ tau_max, digital_stiffness, enabled, has_hinge, control_rate, theta0, clock, nei
 Fixed at start: ``join_timeout`` (how long :meth:`VertexNode.join` waits for the vertex's links,
 10 s; a run with an external vertex gives its vertices as long as the bridge waits for it) and
 ``exit_with_bridge`` (a vertex started on its own, ``oddchain vertex``: exit once the bridge's
-encoder writer has been gone for ``BRIDGE_GONE_S``, i.e. the run has ended; launched vertices are
+encoder writer has been gone for ``node_main.BRIDGE_GONE_S``, i.e. the run has ended; launched vertices are
 stopped by the launcher).
 ``controller_file`` (fixed at start; '' = the odd torque): a JSON file holding the scenario's
 ``controller`` and ``controller_args``; the law is built once, at start, and called once per tick.
@@ -42,14 +42,11 @@ from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 
 from oddchain_msgs.msg import EncoderReading, TorqueCommand, VertexAngle
-from oddchain_nodes.node_main import run_node
+from oddchain_nodes.node_main import Departure, run_node
 from oddchain_nodes.take_loop import TakeLoop
 from sim_bridge.controller import VertexInfo, default_law, vertex_law
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
-
-#: [s] a vertex with ``exit_with_bridge`` exits once the bridge's encoder writer has been gone this long.
-BRIDGE_GONE_S = 1.0
 
 
 class VertexNode(Node):
@@ -71,7 +68,7 @@ class VertexNode(Node):
         self.recorders = int(self.declare_parameter('recorders', 0).value)
         self.join_timeout = declare_number(self, 'join_timeout', 10.0)
         self.exit_with_bridge = bool(self.declare_parameter('exit_with_bridge', False).value)
-        self._bridge_seen = None      # monotonic time the bridge's encoder writer was last matched
+        self._bridge = Departure()     # the bridge's encoder writer
         self._bridge_checked = 0.0
         # Neighbours that share an angle (those with a hinge); [-1] = both adjacent indices.
         neighbors = list(self.declare_parameter('neighbors', [-1]).value)
@@ -282,15 +279,12 @@ class VertexNode(Node):
 
     def bridge_gone(self) -> bool:
         """With ``exit_with_bridge``: the bridge's encoder writer was matched and has been gone for
-        BRIDGE_GONE_S (the run has ended). Checked at most twice a second."""
+        ``node_main.BRIDGE_GONE_S`` (the run has ended). Checked at most twice a second."""
         now = time.monotonic()
         if not self.exit_with_bridge or now - self._bridge_checked < 0.5:
             return False
         self._bridge_checked = now
-        if self._enc_sub.get_publisher_count() >= 1:
-            self._bridge_seen = now
-            return False
-        if self._bridge_seen is not None and now - self._bridge_seen >= BRIDGE_GONE_S:
+        if self._bridge.gone(self._enc_sub.get_publisher_count() >= 1):
             self.get_logger().info(f'the bridge has gone (the run has ended) after {self.commands} commands: exiting')
             return True
         return False
