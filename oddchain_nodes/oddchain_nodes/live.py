@@ -15,7 +15,9 @@ the few things a researcher would do with ``ros2`` while a run goes on (``./oddc
 * ``record OUT.mcap [--duration S]``: join the run with a recorder (what ``ros2 bag record`` does), from
   now until Ctrl-C, ``--duration`` or the end of the run (:func:`record`);
 * ``vertex INDEX``: run a vertex that the run left out of its launch (``run --external-vertices``),
-  as the launcher would have, from this terminal (:func:`vertex`).
+  as the launcher would have, from this terminal (:func:`vertex`);
+* ``viz``: draw the chain for RViz2 / Foxglove (``visualization_msgs/MarkerArray`` on
+  ``/chain/visualization``, ``viz_node``) until Ctrl-C, ``--duration`` or the end of the run (:func:`viz`).
 
 How the pieces fit: each command starts rclpy with one node of its own (``/oddchain/live_PID``, no
 parameter services, no rosout), waits up to ``--timeout`` for what it needs to appear on the graph
@@ -402,6 +404,55 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
             signal.signal(s, h)
 
 
+# ------------------------------------------------------------------ viz
+def viz(rate: float, frame_id: str, duration: float = 0.0, timeout: float = 5.0, say=print) -> dict:
+    """Draw the run going on (or a replay) for RViz2 and Foxglove: the viz node (``viz_node.VizNode``:
+    ``visualization_msgs/MarkerArray`` on ``/chain/visualization``) in this process, from once the
+    bridge's ``/chain/state`` is on the graph until Ctrl-C (SIGINT or SIGTERM), ``duration`` s of
+    wall-clock time (0: no limit) or the end of the run (its state writer gone,
+    ``node_main.Departure``). Returns ``published`` (marker arrays), ``scene`` (whether the run's
+    metadata came), ``stopped_because`` and ``stopped_after_s``."""
+    import signal
+
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    from sim_bridge.topics import STATE_TOPIC
+
+    from .node_main import Departure
+    from .viz_node import VIZ_TOPIC, VizNode
+    stop_asked: list[int] = []
+    old = {s: signal.signal(s, lambda sig, _f: stop_asked.append(sig)) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=['--ros-args', '--disable-rosout-logs'], signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = VizNode(f'viz_{os.getpid()}', '/oddchain', [Parameter('rate', value=float(rate)),
+                                                          Parameter('frame_id', value=str(frame_id))])
+        if not _spin_until(node, lambda: node.count_publishers(STATE_TOPIC) > 0 or stop_asked, timeout):
+            raise LiveError(f'no run on ROS_DOMAIN_ID={_domain()} within {timeout:g} s: nothing publishes '
+                            f'{STATE_TOPIC} (is a run or a replay going on?)')
+        say(f'drawing the chain on {VIZ_TOPIC} (visualization_msgs/MarkerArray, frame {frame_id!r}) at up to '
+            f'{rate:g} Hz; in RViz2: fixed frame {frame_id!r}, add a MarkerArray display of {VIZ_TOPIC}. '
+            'Ctrl-C stops')
+        t0 = time.monotonic()
+        bridge = Departure(present_now=True)
+        why = ''
+        while not why:
+            rclpy.spin_once(node, timeout_sec=POLL_S)
+            if stop_asked:
+                why = 'interrupted'
+            elif duration and time.monotonic() - t0 >= duration:
+                why = 'duration'
+            elif bridge.gone(node.count_publishers(STATE_TOPIC) > 0):
+                why = 'run ended'
+        return {'published': node.published, 'scene': node.have_scene, 'stopped_because': why,
+                'stopped_after_s': time.monotonic() - t0}
+    finally:
+        rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 # ------------------------------------------------------------------ vertex
 #: What ``vertex --set`` may change: what a vertex holds by itself (its law and its gains). The bridge,
 #: the other vertices and the run's analysis keep the run's values (the bridge clamps at its tau_max).
@@ -557,6 +608,23 @@ def add_parsers(sub) -> None:
     timeout_arg(rc, what="the run's /chain/state to appear")
     rc.set_defaults(func=main_args)
 
+    from .core.chain_markers import DEFAULT_FRAME, DEFAULT_RATE_HZ
+    vz = sub.add_parser('viz', help='draw a running emulation or a replay for RViz2 / Foxglove (MarkerArray)',
+                        description='Draw the chain of the run (or replay) going on on this ROS_DOMAIN_ID as '
+                        'visualization_msgs/MarkerArray on /chain/visualization, for RViz2 or Foxglove: the bonds, '
+                        'the vertices coloured by their torque (blue -tau_max, grey 0, red +tau_max; dark grey: no '
+                        'motor), the ground line and obstacles, the time. Until Ctrl-C, --duration or the end of '
+                        'the run. A recorder (run --record, record) records the markers too.')
+    vz.add_argument('--rate', type=float, default=DEFAULT_RATE_HZ, metavar='HZ',
+                    help=f'draw at most HZ times a second of wall-clock time (default {DEFAULT_RATE_HZ:g})')
+    vz.add_argument('--frame', default=DEFAULT_FRAME, metavar='ID',
+                    help=f"the markers' frame id: the table plane (default {DEFAULT_FRAME!r}, RViz2's default fixed frame)")
+    vz.add_argument('--duration', type=float, default=0.0, metavar='S',
+                    help='stop after S seconds of wall-clock time (default 0: at Ctrl-C or when the run ends)')
+    vz.add_argument('--json', action='store_true', help='print the summary as one JSON object')
+    timeout_arg(vz, what="the run's /chain/state to appear")
+    vz.set_defaults(func=main_args)
+
     vx = sub.add_parser('vertex', help='run a vertex that a run left out of its launch (run --external-vertices)',
                         description='Run vertex INDEX of the run going on on this ROS_DOMAIN_ID, which the run left '
                         'out of its launch (./oddchain run NAME --external-vertices INDEX): the vertex node the '
@@ -620,6 +688,17 @@ def main_args(args) -> int:
     try:
         if cmd == 'record':
             return _main_record(args)
+        if cmd == 'viz':
+            for name, v, ok, allowed in (('--rate', args.rate, 0 < args.rate <= 1000, 'in (0, 1000] Hz'),
+                                         ('--duration', args.duration, args.duration >= 0, '>= 0 [s]')):
+                if not ok:
+                    print(f'oddchain viz: {name} = {v} is not allowed: {allowed}', file=sys.stderr)
+                    return 2
+            s = viz(args.rate, args.frame, args.duration, args.timeout,
+                    lambda line: print(line, file=sys.stderr, flush=True))
+            print(json.dumps(s) if args.json else
+                  f'drew {s["published"]} marker arrays in {s["stopped_after_s"]:.1f} s; stopped: {s["stopped_because"]}')
+            return 0
         if cmd == 'vertex':
             if args.index < 0:
                 print(f'oddchain vertex: INDEX = {args.index} is not allowed: >= 0', file=sys.stderr)

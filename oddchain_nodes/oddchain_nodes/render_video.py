@@ -124,14 +124,21 @@ def render(recording: Path, out: Path, fps: float = 50.0, metres_per_pixel: floa
 
 
 def add_parser(sub) -> None:
-    rn = sub.add_parser('render', help='film a recording as the lab camera would: a video for looking or for track',
+    rn = sub.add_parser('render', help='film a recording as the lab camera would (a video for looking or for track), '
+                        'or add the chain drawn for Foxglove / RViz2 (OUT.mcap)',
                         description='Render a recording (its /chain/state, else its tracked markers) to a video, '
                         'frame by frame as the camera node draws it (markers, arms, bodies, light gradient, blur, '
                         'noise), with its calibration beside it (OUT.calibration.json): `oddchain track OUT '
-                        '--markers N --calibration OUT.calibration.json` reads it back.')
+                        '--markers N --calibration OUT.calibration.json` reads it back. With OUT.mcap instead: a copy '
+                        'of the recording with the chain drawn for Foxglove / RViz2 (what oddchain viz draws live; '
+                        'the video options do not apply).')
     rn.add_argument('recording', help='an MCAP recording (oddchain run --record, or track --record)')
-    rn.add_argument('out', help='the video to write (.avi or .mkv for ffv1; .avi/.mp4 for mjpg/mp4v)')
-    rn.add_argument('--fps', type=float, default=50.0, help='frames per second (default 50, the lab camera)')
+    rn.add_argument('out', help='the video to write (.avi or .mkv for ffv1; .avi/.mp4 for mjpg/mp4v), or a .mcap: '
+                    'a copy of the recording with the chain drawn as visualization_msgs/MarkerArray on '
+                    '/chain/visualization, for Foxglove or RViz2 (oddchain viz offline)')
+    rn.add_argument('--fps', type=float, default=None, help='frames per second (default 50, the lab camera); for a '
+                    '.mcap, marker arrays per simulated second (default 30)')
+    rn.add_argument('--frame', default='map', metavar='ID', help="for a .mcap: the markers' frame id (default 'map')")
     rn.add_argument('--metres-per-pixel', type=float, default=1e-3, help='scale [m/px] (default 1e-3)')
     rn.add_argument('--size', default='auto', metavar='WxH', help='frame size in pixels, e.g. 1920x1080 (the lab '
                     "camera's); default auto: every recorded position with 5 cm around it, in multiples of 16 px")
@@ -158,6 +165,34 @@ def _pair(text: str, sep: str, what: str, kind: type):
         raise RenderError(f'{what} = {text!r} is not allowed: two numbers separated by {sep!r}') from None
 
 
+def _main_markers(args) -> int:
+    """``render RECORDING.mcap OUT.mcap``: the recording with the chain drawn for Foxglove / RViz2."""
+    from .core.mcap_io import RecordingError
+    from .viz_node import add_markers
+
+    def progress(done, total):
+        if sys.stderr.isatty() and (done % 500 == 0 or done == total):
+            sys.stderr.write(f'\r  drew from {done}/{total} states')
+            if done == total:
+                sys.stderr.write('\n')
+            sys.stderr.flush()
+    fps = 30.0 if args.fps is None else args.fps
+    try:
+        out = add_markers(Path(args.recording), Path(args.out), fps, args.frame, progress)
+    except (RecordingError, ValueError, OSError) as exc:
+        print(f'oddchain render: {exc}', file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f'{out["marker_arrays"]} marker arrays ({out["rate_hz"]:g} per simulated second, frame '
+              f'{out["frame_id"]!r}) on {out["topic"]} -> {out["output"]} ({out["bytes"] / 1e6:.1f} MB, with every '
+              f'record of {out["recording"]})')
+        print(f'  open it in Foxglove (a 3D panel, display frame {out["frame_id"]!r}), or replay it into RViz2: '
+              f'./oddchain replay {out["output"]}')
+    return 0
+
+
 def main_args(args) -> int:
     from .core.mcap_io import RecordingError
     from .core.recording_analysis import AnalysisError
@@ -168,10 +203,13 @@ def main_args(args) -> int:
             if done == total:
                 sys.stderr.write('\n')
             sys.stderr.flush()
+    if Path(args.out).suffix.lower() == '.mcap':
+        return _main_markers(args)
     try:
         size = None if args.size == 'auto' else _pair(args.size, 'x', '--size', int)
         origin = _pair(args.origin, ',', '--origin', float) if args.origin else None
-        out = render(Path(args.recording), Path(args.out), args.fps, args.metres_per_pixel, size, origin,
+        out = render(Path(args.recording), Path(args.out), 50.0 if args.fps is None else args.fps,
+                     args.metres_per_pixel, size, origin,
                      args.noise, args.blur, args.seed, args.codec, args.source, progress)
     except (RenderError, RecordingError, AnalysisError, OSError) as exc:
         print(f'oddchain render: {exc}', file=sys.stderr)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -184,25 +184,31 @@ def recorded_events(contents: RecordingContents) -> list[dict[str, Any]]:
     return [{'t': float(m.t), m.kind: json.loads(m.args_json)} for _raw, m in contents.decoded(EVENTS_TOPIC)]
 
 
-def _scenario_observables(meta: dict[str, Any], tr: Trajectory, events: list[dict[str, Any]]) -> dict[str, Any]:
-    """The observables the run itself reported (walking velocity, wave direction, recovery, ...), from the
-    recorded trajectory: the scenario is rebuilt from the recorded parameters and schedule (with the
-    ``events`` made live during the run, :func:`recorded_events`, in time order), and a fresh
-    engine of it supplies the set-up (hinges, fixed vertices, ground line). Not from a recording: the
-    digger's final bed (the beads are not recorded), so no hole width."""
+def engine_of(meta: dict[str, Any], events: Sequence[dict[str, Any]] = ()):
+    """(scenario, engine) of a recorded run: the scenario rebuilt from the recorded parameters and
+    schedule (with ``events``, the changes made live, in time order), and a fresh engine of it for
+    the set-up (hinges, fixed vertices, ground line); without the digger's bed, which is not
+    recorded. AnalysisError where the parameters do not make a scenario."""
     from sim_bridge.physics import ChainEngine
 
-    from .local_run import kick_vertex, scenario_observables
     from .scenario import ParameterError, build
     params = dict(meta.get('parameters', {}))
     params['bed_beads'] = 0                       # the set-up only: no bed to settle
     try:
-        schedule = sorted(list(meta.get('schedule') or []) + events, key=lambda e: float(e['t']))
+        schedule = sorted(list(meta.get('schedule') or []) + list(events), key=lambda e: float(e['t']))
         scn = build(meta.get('scenario') or 'recording', '', params, schedule)
     except (ParameterError, TypeError, ValueError) as exc:
         raise AnalysisError(f'the recording\'s parameters do not make a scenario ({exc}); '
                             'its scenario observables cannot be computed') from None
-    eng = ChainEngine(scn.chain)
+    return scn, ChainEngine(scn.chain)
+
+
+def _scenario_observables(meta: dict[str, Any], tr: Trajectory, events: list[dict[str, Any]]) -> dict[str, Any]:
+    """The observables the run itself reported (walking velocity, wave direction, recovery, ...), from the
+    recorded trajectory and the run's engine (:func:`engine_of`). Not from a recording: the
+    digger's final bed (the beads are not recorded), so no hole width."""
+    from .local_run import kick_vertex, scenario_observables
+    scn, eng = engine_of(meta, events)
     return scenario_observables(scn, tr, eng, kick_vertex(scn, eng))
 
 
