@@ -1,4 +1,5 @@
-"""The Fast DDS profiles of the recorder and the load generator (pure: no DDS started)."""
+"""The Fast DDS profiles: SHM sizes of the recorder and the load generator, every node's announcement
+period, stale SHM and profile files."""
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
@@ -28,6 +29,20 @@ def test_without_transports_only_the_reader_settings_remain():
     assert root.find(f'{NS}transport_descriptors') is None and root.find(f'{NS}participant') is None
     assert root.find(f'{NS}data_reader') is not None
     assert ET.fromstring(profile_xml()).find(f'{NS}participant') is None      # nothing asked: Fast DDS defaults
+
+
+def test_the_announcement_period_is_set_with_or_without_transports():
+    from oddchain_nodes.dds_profile import ANNOUNCEMENT_S
+    for transports in (True, False):
+        root = ET.fromstring(profile_xml(segment_bytes=2 ** 20, transports=transports, announcement_s=0.25))
+        lease = root.find(f'{NS}participant/{NS}rtps/{NS}builtin/{NS}discovery_config/{NS}leaseAnnouncement')
+        assert (lease.findtext(f'{NS}sec'), lease.findtext(f'{NS}nanosec')) == ('0', '250000000')
+        assert (root.find(f'{NS}transport_descriptors') is not None) == transports
+    lease = ET.fromstring(profile_xml(announcement_s=2.5)).find(f'.//{NS}leaseAnnouncement')
+    assert (lease.findtext(f'{NS}sec'), lease.findtext(f'{NS}nanosec')) == ('2', '500000000')
+    assert 0 < ANNOUNCEMENT_S < 1
+    with pytest.raises(ValueError, match='announcement_s = -1'):
+        profile_xml(announcement_s=-1)
 
 
 def test_negative_sizes_are_refused_by_name():

@@ -24,6 +24,9 @@ response -- the paper's 2-unit impulse test (scenario ``response-time``) over DD
             runs tick, normal and SCHED_FIFO): its own wake-up stalls beside the runs' latency maxima.
             A timing on a shared machine, so a benchmark and not a test: the tests check only that
             the neighbour reacts after the kick.
+discovery -- how long a process that joins a running realtime truss (a recorder, ``topic list``, RViz2)
+            takes to see every publisher of the run, with the run's processes announcing themselves at
+            Fast DDS's default period (3 s) and at ours (``dds_profile.ANNOUNCEMENT_S``), side by side.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
@@ -572,7 +575,103 @@ def bench_response(quick: bool) -> dict:
             'within_bound_fraction': sum(1 for r in rows if r.get('response_within_paper_bound')) / len(rows)}
 
 
+def discovery_probe(topics: list[str], timeout: float) -> dict:
+    """What a process that joins a running run sees (run in a fresh process, with plain rclpy and no
+    profile of ours, as a user's own tool would be): the time from its node's creation until each of
+    ``topics`` has a publisher on its graph [s] (None: not within ``timeout``)."""
+    import rclpy
+    rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
+    try:
+        node = rclpy.create_node(f'discovery_probe_{os.getpid()}', start_parameter_services=False)
+        t0 = time.monotonic()
+        seen: dict[str, float] = {}
+        while len(seen) < len(topics) and time.monotonic() - t0 < timeout:
+            for t in topics:
+                if t not in seen and node.count_publishers(t) > 0:
+                    seen[t] = time.monotonic() - t0
+            time.sleep(0.005)
+        return {'seen_s': {t: seen.get(t) for t in topics},
+                'all_s': max(seen.values()) if len(seen) == len(topics) else None}
+    finally:
+        rclpy.try_shutdown()
+
+
+def bench_discovery(quick: bool) -> dict:
+    """A realtime truss over DDS run twice, its processes announcing themselves at Fast DDS's default
+    period and at ours (``dds_profile.ANNOUNCEMENT_S``), each on a fresh domain; while each runs, new
+    processes join one after another (``discovery_probe``) and time how long until they see every
+    publisher of the run (the bridge's state, every vertex's angle and torque)."""
+    import shutil
+    import signal
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from sim_bridge.topics import STATE_TOPIC, angle_topic, torque_topic
+
+    from .dds_profile import ANNOUNCEMENT_ENV, ANNOUNCEMENT_S, fresh_domain_id
+    n_probes = 4 if quick else 10
+    n = load('truss').chain.n_vertices
+    topics = [STATE_TOPIC] + [f(i) for i in range(n) for f in (angle_topic, torque_topic)]
+    code = ('import json, sys; from oddchain_nodes.bench import discovery_probe; '
+            'print(json.dumps(discovery_probe(json.loads(sys.argv[1]), 20.0)))')
+    rows = []
+    tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-discovery-'))
+    try:
+        for label, period in (('Fast DDS default', 0.0), ('ours', ANNOUNCEMENT_S)):
+            env = dict(os.environ, **{ANNOUNCEMENT_ENV: repr(period), 'ROS_DOMAIN_ID': str(fresh_domain_id())})
+            env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+            work = tmp / label.replace(' ', '_')
+            run = subprocess.Popen([sys.executable, '-m', 'oddchain_nodes.cli', 'run', 'truss', '--clock', 'realtime',
+                                    '--duration', '600', '--json', '--work-dir', str(work)], env=env,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            probes = []
+            try:
+                log = work / 'logs' / 'chain_bridge.log'
+                deadline = time.monotonic() + 120
+                while not (log.is_file() and 'first tick done' in log.read_text()):
+                    if run.poll() is not None or time.monotonic() > deadline:
+                        raise RuntimeError(f'bench discovery: the truss run ({label}) did not start (exit {run.poll()})')
+                    time.sleep(0.05)
+                time.sleep(1.0)                      # every participant has announced itself at least once
+                for k in range(n_probes):
+                    out = subprocess.run([sys.executable, '-c', code, json.dumps(topics)], env=env,
+                                         capture_output=True, text=True, timeout=120)
+                    probes.append(json.loads(out.stdout.strip().splitlines()[-1])['all_s'] if out.returncode == 0
+                                  else None)
+                    _progress(f'{label}: probe {k + 1}/{n_probes} saw every publisher after '
+                              + (f'{probes[-1]:.3f} s' if probes[-1] is not None else 'more than 20 s'), 'discovery')
+            finally:
+                if run.poll() is None:
+                    run.send_signal(signal.SIGINT)
+                    try:
+                        run.wait(timeout=60)
+                    except subprocess.TimeoutExpired:
+                        run.kill()
+                        run.wait()
+            got = [p for p in probes if p is not None]
+            rows.append({'setting': label, 'announcement_period_s': period or 3.0, 'probes': probes,
+                         'median_s': float(np.median(got)) if got else None, 'max_s': max(got) if got else None,
+                         'missed': len(probes) - len(got)})
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    base, ours = rows
+    ratio = (base['median_s'] / ours['median_s']) if base['median_s'] and ours['median_s'] else None
+    return {'bench': 'discovery', 'scenario': 'truss', 'clock': 'realtime', 'topics': len(topics),
+            'probes_per_setting': n_probes, 'rows': rows, 'median_ratio_default_over_ours': ratio}
+
+
 def _print(res: dict) -> None:
+    if res['bench'] == 'discovery':
+        print(f'a process joining a realtime truss over DDS: seconds until it sees all {res["topics"]} publishers '
+              f'({res["probes_per_setting"]} joiners per setting, one after another)')
+        for r in res['rows']:
+            f = lambda v: f'{v:.3f}' if v is not None else '  -  '        # noqa: E731
+            print(f'  {r["setting"]:17s} (announces every {r["announcement_period_s"]:g} s): median {f(r["median_s"])} s, '
+                  f'max {f(r["max_s"])} s' + (f', {r["missed"]} saw not all within 20 s' if r['missed'] else ''))
+        if res['median_ratio_default_over_ours']:
+            print(f'  median, default / ours: {res["median_ratio_default_over_ours"]:.1f}x')
+        return
     if res['bench'] == 'response':
         b, per = res['paper_bound_s'], res['control_period_s']
         print(f'bench response: 2-unit impulse test (response-time scenario), DDS realtime, {len(res["runs"])} runs; '
@@ -738,6 +837,8 @@ def main(args) -> int:
         res = bench_recorder(args.quick)
     elif args.which == 'response':
         res = bench_response(args.quick)
+    elif args.which == 'discovery':
+        res = bench_discovery(args.quick)
     else:
         res = bench_tracker(args.quick)
     if args.json:

@@ -361,8 +361,10 @@ def build_parser() -> argparse.ArgumentParser:
                            'SCHED_FIFO), realtime latency at N = 22, the largest N holding each target, and the '
                            'per-message DDS profile (~5 min); tracker: our tracker vs cv2.HoughCircles; '
                            'recorder: the MCAP recorder under the N = 22 load and multiples of it; response: the 2-unit '
-                           'impulse test over DDS in realtime, repeated, against the paper\'s 50 ms bound.')
-    bench.add_argument('which', choices=('physics', 'dds', 'tracker', 'recorder', 'response'))
+                           'impulse test over DDS in realtime, repeated, against the paper\'s 50 ms bound; discovery: '
+                           'how long a process joining a running run takes to see all of it, at Fast DDS\'s '
+                           'announcement period and at ours.')
+    bench.add_argument('which', choices=('physics', 'dds', 'tracker', 'recorder', 'response', 'discovery'))
     bench.add_argument('--json', action='store_true', help='print one JSON object with the figures')
     bench.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests; dds: no largest-N search)')
     bench.set_defaults(func=cmd_bench)

@@ -1,4 +1,6 @@
-"""Fast DDS XML profiles for the processes that carry a run's whole message load (recorder, load generator).
+"""Fast DDS XML profiles: the SHM sizes of the processes that carry a run's whole message load
+(recorder, load generator, camera, replay), and for every process the announcement period
+(ANNOUNCEMENT_S: a process that joins a running run finds every participant within ~0.3 s).
 
 Fast DDS moves samples between processes on one host through its shared-memory (SHM) transport:
 
@@ -204,14 +206,50 @@ def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) 
     return n
 
 
+#: How often every participant of ours announces itself (SPDP) [s]; Fast DDS's default is 3 s. A
+#: process that joins a running run (``record``, ``topic list``, ``viz``, an external vertex, a user's
+#: RViz2) learns of most of the run's participants only from their periodic announcement, whatever
+#: its own profile says. ``oddchain bench discovery`` (2026-12-17, realtime truss, 10 joiners each):
+#: every publisher seen after a median of 1.63 s with the default, 0.38 s with 0.25 s. The run's
+#: CPU did not change measurably (README, Benchmarks).
+ANNOUNCEMENT_S = 0.25
+
+
+#: Environment variable that sets the announcement period [s] of the processes started with it ('0':
+#: Fast DDS's default), for a comparison (``oddchain bench discovery``).
+ANNOUNCEMENT_ENV = 'ODDCHAIN_DDS_ANNOUNCEMENT_S'
+
+
+def announcement_period() -> float:
+    """ANNOUNCEMENT_S, or the period in ``$ODDCHAIN_DDS_ANNOUNCEMENT_S`` (0: Fast DDS's default)."""
+    text = os.environ.get(ANNOUNCEMENT_ENV, '')
+    if not text:
+        return ANNOUNCEMENT_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0 <= value <= 60:
+        raise ValueError(f'{ANNOUNCEMENT_ENV} = {text!r} is not allowed: a period in [0, 60] s (0: Fast DDS default)')
+    return value
+
+
 def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
-                transports: bool = True) -> str:
+                transports: bool = True, announcement_s: float = 0.0) -> str:
     """The profiles document: a default participant with a sized SHM transport (where ``transports``
-    and either size is set) and, without ``reader_data_sharing``, default readers without data sharing."""
+    and either size is set) and its announcement period (``announcement_s`` > 0; 0: Fast DDS's
+    default) and, without ``reader_data_sharing``, default readers without data sharing."""
     if port_queue_capacity < 0 or segment_bytes < 0:
         raise ValueError(f'port_queue_capacity = {port_queue_capacity}, segment_bytes = {segment_bytes}: '
                          'must be >= 0 (0: Fast DDS default)')
-    body = ''
+    if not announcement_s >= 0:
+        raise ValueError(f'announcement_s = {announcement_s}: must be >= 0 [s] (0: Fast DDS default)')
+    body, rtps = '', ''
+    if announcement_s:
+        sec = int(announcement_s)
+        nsec = int(round((announcement_s - sec) * 1e9))
+        rtps += ('    <builtin><discovery_config><leaseAnnouncement>'
+                 f'<sec>{sec}</sec><nanosec>{nsec}</nanosec></leaseAnnouncement></discovery_config></builtin>\n')
     if transports and (port_queue_capacity or segment_bytes):
         shm = ''.join([f'<segment_size>{segment_bytes}</segment_size>' if segment_bytes else '',
                        f'<port_queue_capacity>{port_queue_capacity}</port_queue_capacity>'
@@ -222,12 +260,13 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
                  '    <transport_descriptor><transport_id>oddchain_udp_lo</transport_id><type>UDPv4</type>'
                  '<interfaces><allowlist><interface name="127.0.0.1"/></allowlist></interfaces>'
                  '</transport_descriptor>\n'
-                 '  </transport_descriptors>\n'
-                 '  <participant profile_name="oddchain_participant" is_default_profile="true"><rtps>\n'
-                 '    <userTransports><transport_id>oddchain_shm</transport_id>'
+                 '  </transport_descriptors>\n')
+        rtps += ('    <userTransports><transport_id>oddchain_shm</transport_id>'
                  '<transport_id>oddchain_udp_lo</transport_id></userTransports>\n'
-                 '    <useBuiltinTransports>false</useBuiltinTransports>\n'
-                 '  </rtps></participant>\n')
+                 '    <useBuiltinTransports>false</useBuiltinTransports>\n')
+    if rtps:
+        body += ('  <participant profile_name="oddchain_participant" is_default_profile="true"><rtps>\n'
+                 f'{rtps}  </rtps></participant>\n')
     if not reader_data_sharing:
         body += ('  <data_reader profile_name="oddchain_reader" is_default_profile="true">\n'
                  '    <qos><data_sharing><kind>OFF</kind></data_sharing></qos>\n'
@@ -236,12 +275,16 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
 
 
 def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True) -> str:
-    """Write the profile and set ``FASTDDS_DEFAULT_PROFILES_FILE`` (call before ``rclpy.init``).
+    """Write the profile (with the announcement period ANNOUNCEMENT_S) and set
+    ``FASTDDS_DEFAULT_PROFILES_FILE`` (call before ``rclpy.init``). Every node process of ours calls
+    it (``node_main.run_node`` for those that need nothing else).
 
-    Returns the file's path, or '' where the user already set a profiles file."""
+    Returns the file's path, or '' where a profiles file is already set (by the user, or by this
+    process for a node with its own sizes)."""
     if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
         return ''
-    xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host())
+    xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host(),
+                      announcement_s=announcement_period())
     fd, path = tempfile.mkstemp(prefix=f'{PROFILE_PREFIX}{os.getpid()}-', suffix='.xml')
     with os.fdopen(fd, 'w') as fh:
         fh.write(xml)

@@ -60,9 +60,9 @@ def _domain() -> str:
 @contextmanager
 def _node(images: bool = False):
     import rclpy
-    if images:
-        from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
-        use_profile(segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES)
+
+    from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
+    use_profile(segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES if images else 0)   # and the announcement period
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     try:
         node = rclpy.create_node(f'live_{os.getpid()}', namespace='/oddchain', start_parameter_services=False)
@@ -273,9 +273,9 @@ STOP_REASONS = ('interrupted', 'duration', 'run ended')
 
 
 class _RunInfo:
-    """The run's metadata, latched on /oddchain/run_info by its bridge. A late reader of a latched
-    topic gets it at the writer's next heartbeat (Fast DDS: up to 3 s), so the recorder starts at once
-    and the metadata goes into the file when it comes."""
+    """The run's metadata, latched on /oddchain/run_info by its bridge. A late reader gets it once the
+    bridge's participant and this one have discovered each other (0.1-1 s here: dds_profile.ANNOUNCEMENT_S),
+    so the recorder starts at once and the metadata goes into the file when it comes."""
 
     def __init__(self, node) -> None:
         from std_msgs.msg import String
@@ -420,10 +420,12 @@ def viz(rate: float, frame_id: str, duration: float = 0.0, timeout: float = 5.0,
 
     from sim_bridge.topics import STATE_TOPIC
 
+    from .dds_profile import use_profile
     from .node_main import Departure
     from .viz_node import VIZ_TOPIC, VizNode
     stop_asked: list[int] = []
     old = {s: signal.signal(s, lambda sig, _f: stop_asked.append(sig)) for s in (signal.SIGINT, signal.SIGTERM)}
+    use_profile()                 # the announcement period (dds_profile.ANNOUNCEMENT_S)
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'], signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = VizNode(f'viz_{os.getpid()}', '/oddchain', [Parameter('rate', value=float(rate)),

@@ -6,8 +6,8 @@ second of wall-clock time, publishes the markers of the newest state it has not 
 with that state's stamp, in the frame ``frame_id`` (default ``map``, RViz2's default fixed frame:
 the table plane, no TF needed). The run's scene (tau_max for the colour scale, the ground line,
 obstacles, which vertices drive a motor) comes from the run's metadata, latched on
-``/oddchain/run_info`` by the bridge (and by ``replay``); until it arrives (a late reader gets it at
-the writer's next heartbeat, up to ~3 s) the chain is drawn with the default scene. The markers are
+``/oddchain/run_info`` by the bridge (and by ``replay``); until it arrives (once discovery has
+matched the two, 0.1-1 s here) the chain is drawn with the default scene. The markers are
 published reliable, keep last 1, volatile: what RViz2's MarkerArray display asks for by default.
 
 ``oddchain viz`` builds it in the command's process (``live.viz``), from a second terminal on the
