@@ -96,7 +96,7 @@ def _check_markers_against_states(contents, scene: Scene) -> int:
         assert v.header.frame_id == 'map'
         assert _close([p.x for p in v.points], s.x) and _close([p.y for p in v.points], s.y)
         want = [torque_colour(t, scene.tau_max) if on else DARK for t, on in zip(s.torques, scene.motors)]
-        assert _close([(c.r, c.g, c.b) for c in v.colors], want)
+        assert np.allclose([(c.r, c.g, c.b) for c in v.colors], want, atol=1e-6)      # float32 colours
         assert _close([p.x for p in ms['bonds'].points], s.x)
         if scene.ground_y is not None:
             assert _close([p.y for p in ms['ground'].points], [scene.ground_y] * 2)

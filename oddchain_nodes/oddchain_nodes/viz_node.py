@@ -6,8 +6,10 @@ second of wall-clock time, publishes the markers of the newest state it has not 
 with that state's stamp, in the frame ``frame_id`` (default ``map``, RViz2's default fixed frame:
 the table plane, no TF needed). The run's scene (tau_max for the colour scale, the ground line,
 obstacles, which vertices drive a motor) comes from the run's metadata, latched on
-``/oddchain/run_info`` by the bridge (and by ``replay``); until it arrives (once discovery has
-matched the two, 0.1-1 s here) the chain is drawn with the default scene. The markers are
+``/oddchain/run_info`` by the bridge (and by ``replay``). The node draws nothing until it has come
+(once discovery has matched the two, 0.1-1 s here), so that no frame shows a wrong scene; a run that
+never publishes it (not one of ours) is drawn with the default scene (no ground, every vertex a
+motor) from SCENE_WAIT_S after its first state. The markers are
 published reliable, keep last 1, volatile: what RViz2's MarkerArray display asks for by default.
 
 ``oddchain viz`` builds it in the command's process (``live.viz``), from a second terminal on the
@@ -16,6 +18,7 @@ run's ROS_DOMAIN_ID, for a run or a replay.
 from __future__ import annotations
 
 import json
+import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -25,6 +28,9 @@ from sim_bridge.topics import NAMESPACE, RUN_INFO_TOPIC, STATE_TOPIC, latched_qo
 from .core.chain_markers import DEFAULT_FRAME, DEFAULT_RATE_HZ, Scene, chain_markers, scene_from_metadata
 
 VIZ_TOPIC = f'{NAMESPACE}/visualization'
+#: How long the node waits for the run's metadata after the first state before it draws with the
+#: default scene [s].
+SCENE_WAIT_S = 5.0
 
 
 def marker_array(markers: list[dict], stamp, frame_id: str):
@@ -64,7 +70,7 @@ class VizNode(Node):
         if not self.frame_id:
             raise ValueError('frame_id = "" is not allowed: RViz2 and Foxglove need a frame to draw in')
         self.scene, self.have_scene = Scene(), False
-        self.newest = None
+        self.newest, self.first_state = None, None
         self.published = 0
         self.pub = self.create_publisher(MarkerArray, VIZ_TOPIC, QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -77,15 +83,17 @@ class VizNode(Node):
 
     def _state(self, msg) -> None:
         self.newest = msg
+        if self.first_state is None:
+            self.first_state = time.monotonic()
 
     def _run_info(self, msg) -> None:
         if not self.have_scene:
             self.scene, self.have_scene = scene_from_metadata(json.loads(msg.data)), True
 
     def _draw(self) -> None:
-        s, self.newest = self.newest, None
-        if s is None:
+        if self.newest is None or (not self.have_scene and time.monotonic() - self.first_state < SCENE_WAIT_S):
             return
+        s, self.newest = self.newest, None
         markers = chain_markers(s.x, s.y, s.torques, self.scene, sim_time=s.sim_time, tick=s.tick)
         self.pub.publish(marker_array(markers, s.stamp, self.frame_id))
         self.published += 1
