@@ -31,8 +31,8 @@ def test_without_transports_only_the_reader_settings_remain():
     assert ET.fromstring(profile_xml()).find(f'{NS}participant') is None      # nothing asked: Fast DDS defaults
 
 
-def test_the_announcement_period_is_set_with_or_without_transports():
-    from oddchain_nodes.dds_profile import ANNOUNCEMENT_S
+def test_the_announcement_period_is_set_with_or_without_transports(monkeypatch):
+    from oddchain_nodes.dds_profile import ANNOUNCEMENT_ENV, ANNOUNCEMENT_S, announcement_period
     for transports in (True, False):
         root = ET.fromstring(profile_xml(segment_bytes=2 ** 20, transports=transports, announcement_s=0.25))
         lease = root.find(f'{NS}participant/{NS}rtps/{NS}builtin/{NS}discovery_config/{NS}leaseAnnouncement')
@@ -40,9 +40,15 @@ def test_the_announcement_period_is_set_with_or_without_transports():
         assert (root.find(f'{NS}transport_descriptors') is not None) == transports
     lease = ET.fromstring(profile_xml(announcement_s=2.5)).find(f'.//{NS}leaseAnnouncement')
     assert (lease.findtext(f'{NS}sec'), lease.findtext(f'{NS}nanosec')) == ('2', '500000000')
-    assert 0 < ANNOUNCEMENT_S < 1
     with pytest.raises(ValueError, match='announcement_s = -1'):
         profile_xml(announcement_s=-1)
+    monkeypatch.delenv(ANNOUNCEMENT_ENV, raising=False)
+    assert announcement_period() == ANNOUNCEMENT_S == 0.0           # runs keep Fast DDS's default (why: dds_profile)
+    monkeypatch.setenv(ANNOUNCEMENT_ENV, '0.25')
+    assert announcement_period() == 0.25
+    monkeypatch.setenv(ANNOUNCEMENT_ENV, 'fast')
+    with pytest.raises(ValueError, match="ODDCHAIN_DDS_ANNOUNCEMENT_S = 'fast' is not allowed"):
+        announcement_period()
 
 
 def test_negative_sizes_are_refused_by_name():

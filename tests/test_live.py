@@ -94,14 +94,15 @@ def test_with_no_run_each_command_says_so_in_one_line_and_exits_1(tmp_path):
                        (['node', 'list', '--timeout', '0.5'], 'no node on ROS_DOMAIN_ID='),
                        (['topic', 'echo', '/chain/state', '--timeout', '0.5'], 'no publisher of /chain/state'),
                        (['param', 'get', '/chain/v01', 'ko', '--timeout', '0.5'], 'node /chain/v01 has no parameter services'),
-                       (['record', str(tmp_path / 'none.mcap'), '--timeout', '0.5'], 'no run on ROS_DOMAIN_ID=')):
+                       (['record', str(tmp_path / 'none.mcap'), '--timeout', '0.5'], 'no run on ROS_DOMAIN_ID='),
+                       (['viz', '--timeout', '0.5'], 'no run on ROS_DOMAIN_ID=')):
         r = oddchain(*args, timeout=60)
         assert r.returncode == 1, (args, r.stderr)
         assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
     for args in (['kick', '-1'], ['topic', 'hz', '/x', '--window', '0'], ['topic', 'echo', '/x', '--count', '-2'],
                  ['node', 'list', '--timeout', '0'], ['kick', '1', '--mode', 'push'], ['record', 'out.txt'],
                  ['record', str(tmp_path), '--duration', '1'], ['record', 'x.mcap', '--duration', '-1'],
-                 ['record', 'x.mcap', '--chunk-seconds', '0']):
+                 ['record', 'x.mcap', '--chunk-seconds', '0'], ['viz', '--rate', '0'], ['viz', '--duration', '-1']):
         r = oddchain(*args, timeout=60)
         assert r.returncode == 2, (args, r.stderr)
         assert 'is not allowed' in r.stderr or 'invalid choice' in r.stderr, (args, r.stderr)

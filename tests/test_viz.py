@@ -6,14 +6,11 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conftest import ROOT, assert_no_leftovers, children, oddchain, wait_for
-from oddchain_nodes.dds_profile import ANNOUNCEMENT_S, PROFILE_PREFIX
 from oddchain_nodes.core.chain_markers import (BLUE, DARK, GREY, LINE_LIST, LINE_STRIP, RED, SPHERE_LIST, Scene,
                                                chain_markers, scene_from_metadata, torque_colour)
 
@@ -151,8 +148,7 @@ def test_the_viz_node_draws_a_realtime_run_and_the_runs_recorder_records_it(tmp_
     """``oddchain viz`` joins a realtime crawler over DDS; the run's own recorder discovers its
     /chain/visualization and records it beside the states. Every recorded marker array draws a
     recorded state (same stamp, same positions, colours from its torques, the crawler's ground line),
-    at no more than the asked rate; the viz command ends by itself when the run does. And every node
-    process of the run wrote its Fast DDS profile with our announcement period."""
+    at no more than the asked rate; the viz command ends by itself when the run does."""
     from oddchain_nodes.core.mcap_io import read_recording
     work, rec = tmp_path / 'work', tmp_path / 'crawler.mcap'
     run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'crawler', '--clock', 'realtime', '--duration', '8',
@@ -164,12 +160,6 @@ def test_the_viz_node_draws_a_realtime_run_and_the_runs_recorder_records_it(tmp_
         wait_for(lambda: log.is_file() and 'first tick done' in log.read_text() or run.poll() is not None, 120,
                  what='the first tick')
         nodes = children(run.pid)
-        # every node process announces itself at our period (dds_profile.ANNOUNCEMENT_S), in its own profile
-        lease = (f'<leaseAnnouncement><sec>{int(ANNOUNCEMENT_S)}</sec>'
-                 f'<nanosec>{round(ANNOUNCEMENT_S % 1 * 1e9)}</nanosec></leaseAnnouncement>')
-        for pid in nodes:
-            profiles = list(Path(tempfile.gettempdir()).glob(f'{PROFILE_PREFIX}{pid}-*.xml'))
-            assert len(profiles) == 1 and lease in profiles[0].read_text(), (pid, profiles)
         viz = subprocess.Popen([str(ROOT / 'oddchain'), 'viz', '--rate', '20', '--json', '--timeout', '20'],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         v_out, v_err = viz.communicate(timeout=120)

@@ -26,7 +26,8 @@ response -- the paper's 2-unit impulse test (scenario ``response-time``) over DD
             the neighbour reacts after the kick.
 discovery -- how long a process that joins a running realtime truss (a recorder, ``topic list``, RViz2)
             takes to see every publisher of the run, with the run's processes announcing themselves at
-            Fast DDS's default period (3 s) and at ours (``dds_profile.ANNOUNCEMENT_S``), side by side.
+            Fast DDS's default period (3 s, what runs use) and at 0.25 s (``ODDCHAIN_DDS_ANNOUNCEMENT_S``),
+            side by side.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
@@ -575,6 +576,11 @@ def bench_response(quick: bool) -> dict:
             'within_bound_fraction': sum(1 for r in rows if r.get('response_within_paper_bound')) / len(rows)}
 
 
+#: The announcement period the discovery bench sets beside Fast DDS's default [s] (dds_profile.ANNOUNCEMENT_S
+#: says why runs keep the default).
+TRIAL_ANNOUNCEMENT_S = 0.25
+
+
 def discovery_probe(topics: list[str], timeout: float) -> dict:
     """What a process that joins a running run sees (run in a fresh process, with plain rclpy and no
     profile of ours, as a user's own tool would be): the time from its node's creation until each of
@@ -598,7 +604,7 @@ def discovery_probe(topics: list[str], timeout: float) -> dict:
 
 def bench_discovery(quick: bool) -> dict:
     """A realtime truss over DDS run twice, its processes announcing themselves at Fast DDS's default
-    period and at ours (``dds_profile.ANNOUNCEMENT_S``), each on a fresh domain; while each runs, new
+    period (what runs use) and at TRIAL_ANNOUNCEMENT_S, each on a fresh domain; while each runs, new
     processes join one after another (``discovery_probe``) and time how long until they see every
     publisher of the run (the bridge's state, every vertex's angle and torque)."""
     import shutil
@@ -609,7 +615,7 @@ def bench_discovery(quick: bool) -> dict:
 
     from sim_bridge.topics import STATE_TOPIC, angle_topic, torque_topic
 
-    from .dds_profile import ANNOUNCEMENT_ENV, ANNOUNCEMENT_S, fresh_domain_id
+    from .dds_profile import ANNOUNCEMENT_ENV, fresh_domain_id
     n_probes = 4 if quick else 10
     n = load('truss').chain.n_vertices
     topics = [STATE_TOPIC] + [f(i) for i in range(n) for f in (angle_topic, torque_topic)]
@@ -618,7 +624,7 @@ def bench_discovery(quick: bool) -> dict:
     rows = []
     tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-discovery-'))
     try:
-        for label, period in (('Fast DDS default', 0.0), ('ours', ANNOUNCEMENT_S)):
+        for label, period in (('Fast DDS default', 0.0), (f'{TRIAL_ANNOUNCEMENT_S:g} s', TRIAL_ANNOUNCEMENT_S)):
             env = dict(os.environ, **{ANNOUNCEMENT_ENV: repr(period), 'ROS_DOMAIN_ID': str(fresh_domain_id())})
             env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
             work = tmp / label.replace(' ', '_')
@@ -655,10 +661,10 @@ def bench_discovery(quick: bool) -> dict:
                          'missed': len(probes) - len(got)})
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    base, ours = rows
-    ratio = (base['median_s'] / ours['median_s']) if base['median_s'] and ours['median_s'] else None
+    base, trial = rows
+    ratio = (base['median_s'] / trial['median_s']) if base['median_s'] and trial['median_s'] else None
     return {'bench': 'discovery', 'scenario': 'truss', 'clock': 'realtime', 'topics': len(topics),
-            'probes_per_setting': n_probes, 'rows': rows, 'median_ratio_default_over_ours': ratio}
+            'probes_per_setting': n_probes, 'rows': rows, 'median_ratio_default_over_trial': ratio}
 
 
 def _print(res: dict) -> None:
@@ -669,8 +675,8 @@ def _print(res: dict) -> None:
             f = lambda v: f'{v:.3f}' if v is not None else '  -  '        # noqa: E731
             print(f'  {r["setting"]:17s} (announces every {r["announcement_period_s"]:g} s): median {f(r["median_s"])} s, '
                   f'max {f(r["max_s"])} s' + (f', {r["missed"]} saw not all within 20 s' if r['missed'] else ''))
-        if res['median_ratio_default_over_ours']:
-            print(f'  median, default / ours: {res["median_ratio_default_over_ours"]:.1f}x')
+        if res['median_ratio_default_over_trial']:
+            print(f'  median, default / {res["rows"][1]["setting"]}: {res["median_ratio_default_over_trial"]:.1f}x')
         return
     if res['bench'] == 'response':
         b, per = res['paper_bound_s'], res['control_period_s']

@@ -1,6 +1,6 @@
 """Fast DDS XML profiles: the SHM sizes of the processes that carry a run's whole message load
-(recorder, load generator, camera, replay), and for every process the announcement period
-(ANNOUNCEMENT_S: a process that joins a running run finds every participant within ~0.3 s).
+(recorder, load generator, camera, replay), and, where asked for, every process's announcement
+period (ANNOUNCEMENT_S: how fast a process that joins a running run finds its participants).
 
 Fast DDS moves samples between processes on one host through its shared-memory (SHM) transport:
 
@@ -206,13 +206,16 @@ def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) 
     return n
 
 
-#: How often every participant of ours announces itself (SPDP) [s]; Fast DDS's default is 3 s. A
-#: process that joins a running run (``record``, ``topic list``, ``viz``, an external vertex, a user's
-#: RViz2) learns of most of the run's participants only from their periodic announcement, whatever
-#: its own profile says. ``oddchain bench discovery`` (2026-12-17, realtime truss, 10 joiners each):
-#: every publisher seen after a median of 1.63 s with the default, 0.38 s with 0.25 s. The run's
-#: CPU did not change measurably (README, Benchmarks).
-ANNOUNCEMENT_S = 0.25
+#: How often the participants of ours announce themselves (SPDP) [s]; 0: Fast DDS's default (3 s).
+#: A process that joins a running run (``record``, ``topic list``, ``viz``, a user's RViz2) learns of
+#: most of the run's participants only from their periodic announcement, whatever its own profile
+#: says: ``oddchain bench discovery`` (2026-12-17, realtime truss, 10 joiners each) saw every
+#: publisher after a median of 1.63 s with the default and 0.38 s with 0.25 s, at no measurable CPU
+#: cost. Not adopted: with 0.25 s, in 3 of ~20 runs of a test that joins a realtime run again and
+#: again (tests/test_live.py, live sets and kicks) the run's recorder stopped receiving every topic
+#: mid-run, and never in 8 runs at the default. ``$ODDCHAIN_DDS_ANNOUNCEMENT_S`` sets it for the
+#: processes started with it (the bench, or a user who prefers fast discovery to that risk).
+ANNOUNCEMENT_S = 0.0
 
 
 #: Environment variable that sets the announcement period [s] of the processes started with it ('0':
@@ -275,16 +278,18 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
 
 
 def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True) -> str:
-    """Write the profile (with the announcement period ANNOUNCEMENT_S) and set
+    """Write the profile (with the announcement period of :func:`announcement_period`) and set
     ``FASTDDS_DEFAULT_PROFILES_FILE`` (call before ``rclpy.init``). Every node process of ours calls
     it (``node_main.run_node`` for those that need nothing else).
 
     Returns the file's path, or '' where a profiles file is already set (by the user, or by this
-    process for a node with its own sizes)."""
+    process for a node with its own sizes) or where there is nothing to set."""
     if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
         return ''
     xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host(),
                       announcement_s=announcement_period())
+    if xml == profile_xml():                  # nothing to set: Fast DDS's defaults, no file
+        return ''
     fd, path = tempfile.mkstemp(prefix=f'{PROFILE_PREFIX}{os.getpid()}-', suffix='.xml')
     with os.fdopen(fd, 'w') as fh:
         fh.write(xml)

@@ -62,7 +62,7 @@ def _node(images: bool = False):
     import rclpy
 
     from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
-    use_profile(segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES if images else 0)   # and the announcement period
+    use_profile(segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES if images else 0)   # and any announcement period
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     try:
         node = rclpy.create_node(f'live_{os.getpid()}', namespace='/oddchain', start_parameter_services=False)
@@ -274,7 +274,7 @@ STOP_REASONS = ('interrupted', 'duration', 'run ended')
 
 class _RunInfo:
     """The run's metadata, latched on /oddchain/run_info by its bridge. A late reader gets it once the
-    bridge's participant and this one have discovered each other (0.1-1 s here: dds_profile.ANNOUNCEMENT_S),
+    bridge's participant and this one have discovered each other (up to ~3 s here: dds_profile.ANNOUNCEMENT_S),
     so the recorder starts at once and the metadata goes into the file when it comes."""
 
     def __init__(self, node) -> None:
@@ -297,18 +297,46 @@ class _RunInfo:
         return self.value
 
 
-class _StopWhen:
-    """Asked by the recorder between rounds (``RecorderNode.spin``): stop at Ctrl-C, after ``duration``
-    s (0: never) or once the bridge's /chain/state writer has gone (``node_main.Departure``: the run ended);
+class _Until:
+    """When a process that joined a run stops (``record``, ``viz``): at Ctrl-C (``stop_asked`` not
+    empty), after ``duration`` s of wall-clock time (0: never) or once the bridge's /chain/state
+    writer has gone (``node_main.Departure``: the run ended). ``reason(node)`` gives one of
+    STOP_REASONS, or '' to go on; ``after`` the seconds from the start to the stop."""
+
+    def __init__(self, duration: float, stop_asked: list) -> None:
+        from .node_main import Departure
+        self.duration, self.stop_asked = duration, stop_asked
+        self.t0 = time.monotonic()
+        self.bridge = Departure(present_now=True)          # the command saw it before it started
+        self.why, self.after = '', None
+
+    def reason(self, node) -> str:
+        from sim_bridge.topics import STATE_TOPIC
+        if self.why:
+            return self.why
+        now = time.monotonic()
+        gone = self.bridge.gone(node.count_publishers(STATE_TOPIC) > 0)
+        if self.stop_asked:
+            self.why = 'interrupted'
+        elif self.duration and now - self.t0 >= self.duration:
+            self.why = 'duration'
+        elif gone:
+            self.why = 'run ended'
+        if self.why:
+            self.after = now - self.t0
+        return self.why
+
+
+class _StopWhen(_Until):
+    """Asked by the recorder between rounds (``RecorderNode.spin``): stop as :class:`_Until` says;
     meanwhile it puts the run's metadata into the file when it comes and calls ``progress`` once a
     second."""
 
     def __init__(self, rec, info: _RunInfo, duration: float, stop_asked: list, progress=None) -> None:
-        self.rec, self.info, self.duration, self.stop_asked, self.progress = rec, info, duration, stop_asked, progress
-        from .node_main import Departure
-        self.t0 = self.shown = time.monotonic()
-        self.bridge = Departure(present_now=True)          # the command saw it before it started
-        self.why, self.after, self.meta = '', None, False
+        super().__init__(duration, stop_asked)
+        self.rec, self.info, self.progress = rec, info, progress
+        self.shown = self.t0
+        self.meta = False
 
     def take_run_info(self) -> None:
         if not self.meta and self.info.value is not None:
@@ -316,26 +344,15 @@ class _StopWhen:
             self.meta = True
 
     def __call__(self) -> bool:
-        from sim_bridge.topics import STATE_TOPIC
-        now = time.monotonic()
         if not self.meta:
             self.info.poll()
             self.take_run_info()
-        if self.why:
-            return True
-        bridge_gone = self.bridge.gone(self.rec.count_publishers(STATE_TOPIC) > 0)
-        if self.stop_asked:
-            self.why = 'interrupted'
-        elif self.duration and now - self.t0 >= self.duration:
-            self.why = 'duration'
-        elif bridge_gone:
-            self.why = 'run ended'
+        stop = bool(self.reason(self.rec))
+        now = time.monotonic()
         if self.progress is not None and now - self.shown >= 1.0:
             self.shown = now
             self.progress(now - self.t0, self.rec.rec.summary(), _sim_time(self.rec))
-        if self.why:
-            self.after = now - self.t0
-        return bool(self.why)
+        return stop
 
 
 def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = False, compression: str = 'zstd',
@@ -421,11 +438,10 @@ def viz(rate: float, frame_id: str, duration: float = 0.0, timeout: float = 5.0,
     from sim_bridge.topics import STATE_TOPIC
 
     from .dds_profile import use_profile
-    from .node_main import Departure
     from .viz_node import VIZ_TOPIC, VizNode
     stop_asked: list[int] = []
     old = {s: signal.signal(s, lambda sig, _f: stop_asked.append(sig)) for s in (signal.SIGINT, signal.SIGTERM)}
-    use_profile()                 # the announcement period (dds_profile.ANNOUNCEMENT_S)
+    use_profile()                 # the announcement period, where asked for (dds_profile.ANNOUNCEMENT_S)
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'], signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = VizNode(f'viz_{os.getpid()}', '/oddchain', [Parameter('rate', value=float(rate)),
@@ -436,19 +452,11 @@ def viz(rate: float, frame_id: str, duration: float = 0.0, timeout: float = 5.0,
         say(f'drawing the chain on {VIZ_TOPIC} (visualization_msgs/MarkerArray, frame {frame_id!r}) at up to '
             f'{rate:g} Hz; in RViz2: fixed frame {frame_id!r}, add a MarkerArray display of {VIZ_TOPIC}. '
             'Ctrl-C stops')
-        t0 = time.monotonic()
-        bridge = Departure(present_now=True)
-        why = ''
-        while not why:
+        until = _Until(duration, stop_asked)
+        while not until.reason(node):
             rclpy.spin_once(node, timeout_sec=POLL_S)
-            if stop_asked:
-                why = 'interrupted'
-            elif duration and time.monotonic() - t0 >= duration:
-                why = 'duration'
-            elif bridge.gone(node.count_publishers(STATE_TOPIC) > 0):
-                why = 'run ended'
-        return {'published': node.published, 'scene': node.have_scene, 'stopped_because': why,
-                'stopped_after_s': time.monotonic() - t0}
+        return {'published': node.published, 'scene': node.have_scene, 'stopped_because': until.why,
+                'stopped_after_s': until.after}
     finally:
         rclpy.try_shutdown()
         for s, h in old.items():

@@ -102,7 +102,7 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
              on_exit: Optional[Callable[[object], None]] = None, args=None) -> None:
     from .dds_profile import use_profile
     use_rt_priority()
-    use_profile()              # the announcement period; a node that set its own sizes keeps them
+    use_profile()              # an announcement period asked for; a node that set its own sizes keeps them
     rclpy.init(args=args)
     node = None
     try:

@@ -7,7 +7,7 @@ with that state's stamp, in the frame ``frame_id`` (default ``map``, RViz2's def
 the table plane, no TF needed). The run's scene (tau_max for the colour scale, the ground line,
 obstacles, which vertices drive a motor) comes from the run's metadata, latched on
 ``/oddchain/run_info`` by the bridge (and by ``replay``). The node draws nothing until it has come
-(once discovery has matched the two, 0.1-1 s here), so that no frame shows a wrong scene; a run that
+(once discovery has matched the two, up to ~3 s here), so that no frame shows a wrong scene; a run that
 never publishes it (not one of ours) is drawn with the default scene (no ground, every vertex a
 motor) from SCENE_WAIT_S after its first state. The markers are
 published reliable, keep last 1, volatile: what RViz2's MarkerArray display asks for by default.
