@@ -219,9 +219,13 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, udp_only):
     # which then waits for that angle once more. Not "both": the new process can send its first angle
     # to one neighbour within that neighbour's 0.5 s wait, which then never takes it for silent; a
     # run here had v03 so, with v01 waiting.)
+    # Unless the old process died after it had sent that tick's angle and the new one answered the very
+    # next tick (the bridge missed only that one torque): then the neighbours never lacked an angle, and
+    # their logs are rightly silent (a fresh-clone CI run of 2026-12-17: both empty, one zero torque).
     logs = {nb: (tmp_path / f'chain_{nb}.log').read_text() for nb in ('v01', 'v03')}
-    assert any('no angle from neighbour 2 within 0.5 s' in t and 'neighbour 2 answers again' in t
-               for t in logs.values()), logs
+    back_next_tick = ends[k] - starts[k] == 1 and not any(logs.values())
+    assert back_next_tick or any('no angle from neighbour 2 within 0.5 s' in t and 'neighbour 2 answers again' in t
+                                 for t in logs.values()), (logs, runs)
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 

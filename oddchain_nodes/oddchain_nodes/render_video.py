@@ -165,20 +165,25 @@ def _pair(text: str, sep: str, what: str, kind: type):
         raise RenderError(f'{what} = {text!r} is not allowed: two numbers separated by {sep!r}') from None
 
 
+def _progress(every: int, did: str, what: str):
+    """A progress line on stderr when it is a terminal: every ``every`` items and at the last."""
+    def show(done, total):
+        if sys.stderr.isatty() and (done % every == 0 or done == total):
+            sys.stderr.write(f'\r  {did} {done}/{total} {what}')
+            if done == total:
+                sys.stderr.write('\n')
+            sys.stderr.flush()
+    return show
+
+
 def _main_markers(args) -> int:
     """``render RECORDING.mcap OUT.mcap``: the recording with the chain drawn for Foxglove / RViz2."""
     from .core.mcap_io import RecordingError
     from .viz_node import add_markers
 
-    def progress(done, total):
-        if sys.stderr.isatty() and (done % 500 == 0 or done == total):
-            sys.stderr.write(f'\r  drew from {done}/{total} states')
-            if done == total:
-                sys.stderr.write('\n')
-            sys.stderr.flush()
     fps = 30.0 if args.fps is None else args.fps
     try:
-        out = add_markers(Path(args.recording), Path(args.out), fps, args.frame, progress)
+        out = add_markers(Path(args.recording), Path(args.out), fps, args.frame, _progress(500, 'drew from', 'states'))
     except (RecordingError, ValueError, OSError) as exc:
         print(f'oddchain render: {exc}', file=sys.stderr)
         return 1
@@ -197,12 +202,7 @@ def main_args(args) -> int:
     from .core.mcap_io import RecordingError
     from .core.recording_analysis import AnalysisError
 
-    def progress(done, total):
-        if sys.stderr.isatty() and (done % 25 == 0 or done == total):
-            sys.stderr.write(f'\r  rendered {done}/{total} frames')
-            if done == total:
-                sys.stderr.write('\n')
-            sys.stderr.flush()
+    progress = _progress(25, 'rendered', 'frames')
     if Path(args.out).suffix.lower() == '.mcap':
         return _main_markers(args)
     try:
