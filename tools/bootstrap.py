@@ -148,7 +148,10 @@ def _install_with_uv() -> bool:
             _say('uv did not install; pip installs the requirements instead')
             return False
     try:
-        _run_logged([str(uv), 'pip', 'install', '--python', str(_venv_python()), '--compile-bytecode', '-q',
+        # --link-mode copy: uv hard-links from its cache by default, and rewrite_cmake_paths would then
+        # rewrite the cache's own files (seen: a second clone found nothing to rewrite)
+        _run_logged([str(uv), 'pip', 'install', '--python', str(_venv_python()), '--compile-bytecode',
+                     '--link-mode', 'copy', '-q',
                      '-r', str(ROOT / 'requirements.txt')], STAMPS / 'pip.log',
                     what='uv pip install -r requirements.txt')
     except BootstrapError as exc:
@@ -188,7 +191,9 @@ def rewrite_cmake_paths() -> int:
             continue
         new = _BUILDER_INCLUDE.sub(py_inc, _BUILDER_NUMPY.sub(np_inc, text))
         if new != text:
-            Path(f).write_text(new)
+            tmp = Path(f + '.oddchain-tmp')
+            tmp.write_text(new)
+            os.replace(tmp, f)          # a new file: a hard link to an installer's cache stays as it was
             changed += 1
     _say(f'rewrote wheel-builder paths in {changed} CMake files')
     return changed
