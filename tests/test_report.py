@@ -12,19 +12,71 @@ KO_C_TOL = 0.05                    # issue 6: onset ko_c/B within 5 % of 1/(2 sq
 EXPONENT, EXPONENT_TOL = 0.5, 0.1  # issue 6: fitted frequency exponent 0.5 +- 0.1
 
 
-def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
-    out = tmp_path / 'report'
-    r = oddchain('report', str(out), timeout=600)
-    assert r.returncode == 0, r.stderr
-    md = (out / 'report.md').read_text()
+FIGURES = ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
+           'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
+           'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'walker_lean_stability.png',
+           'kick_recovery.png', 'follower.png', 'digger_holes.png', 'digger_depth.png')
+SECTIONS = ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger',
+            '### Hole width vs bed depth')
+
+#: A report of every experiment on small grids and short runs (the figures are drawn from real runs,
+#: each section's code is the report's own): the suite's check that every figure and table is written.
+#: The full report (~6 min on the 2-core machine on a slow day) is the ``long`` test below.
+SMALL = {'ONSET_RESOLUTION': 0.05, 'KO_GRID': [0.1, 0.2, 0.3, 0.4, 0.5], 'EXPONENT_DELTAS': (0.02, 0.08),
+         'STRAINS': (0.02, 0.06), 'CRAWLER_KO': (0.006, 0.060), 'WALKER_TILT': (0.0, 0.2),
+         'WALKER_REGIME_KO': (0.00846, 0.030), 'WALKER_HELD_TILT': (0.0, 0.2), 'WALKER_REGIME_RUN': {'duration': '10'},
+         'WALKER_WINDOW': ((0.019, 0.15), (0.019, 0.15)), 'WALKER_WINDOW_TILT': (0.0, 0.2),
+         'WALKER_WINDOW_RUN': {'duration': '10'}, 'WALKER_STABILITY_KO': (0.004, 0.00846, 0.03),
+         'WALKER_STABILITY_GAMMA': (2e-3, 7.38e-3), 'WALKER_STABILITY_VARIANTS': (('gravity', 0.25),),
+         'WALKER_STABILITY_TILTS': (0.0, 0.2), 'WALKER_STABILITY_SETTLE_S': 10.0, 'FOLLOWER_FORCES': (0.0, 1.0, -1.0),
+         'DIGGER_SEEDS': (0,), 'DIGGER_DEPTH_BEADS': (100,)}
+
+
+def _figures_and_sections(out, md: str):
     assert not (out / 'partial.json').exists()             # results.json replaces it at the end
-    for fig in ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagram.png', 'waves_kymograph.png',
-                'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
-                'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'walker_lean_stability.png', 'kick_recovery.png', 'follower.png', 'digger_holes.png', 'digger_depth.png'):
+    for fig in FIGURES:
         assert (out / fig).stat().st_size > 10_000, fig
         assert fig in md or fig.split('/')[-1] in md, fig
-    for section in ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger'):
+    for section in SECTIONS:
         assert section in md, section
+
+
+def test_a_small_report_writes_every_figure_and_table_and_redraws_them_from_its_results(tmp_path, monkeypatch,
+                                                                                          capsys):
+    import argparse
+    from oddchain_nodes import report
+    for name, value in SMALL.items():
+        assert hasattr(report, name), name
+        monkeypatch.setattr(report, name, value)
+    out = tmp_path / 'report'
+    assert report.main_args(argparse.Namespace(out_dir=str(out), reuse=False, jobs=2)) == 0
+    md = (out / 'report.md').read_text()
+    _figures_and_sections(out, md)
+    res = json.loads((out / 'results.json').read_text())
+    assert [s['hinge_stiffness'] for s in res['truss']] == [20e-3, 8.5e-3, 6.8e-3]
+    assert len(res['phase_diagram']) == 2 * 5 and len(res['crawler']['grid']) == 3
+    rg = res['walker']['regimes']
+    assert len(res['walker']['grid']) == 2 and len(rg['free_rail']) == 4 and len(rg['held_rail']) == 2
+    st = res['walker']['stability']
+    assert len(st['gamma']) == 2 and len(st['variants']) == 1 and len(st['tilts']) == 2
+    assert [len(d['runs']) for d in res['digger'].values()] == [1, 1, 1] and list(res['digger_depths']) == ['100']
+    assert 'walker (ko = 30 mN m/rad): velocity toward the lean increasing with phi' in capsys.readouterr().out
+    # --reuse redraws the figures and rewrites the Markdown from results.json, running nothing
+    (out / 'truss_collapse.png').unlink()
+    (out / 'report.md').unlink()
+    monkeypatch.setattr(report, 'SECTIONS', ())
+    assert report.main_args(argparse.Namespace(out_dir=str(out), reuse=True, jobs=1)) == 0
+    assert 'reusing' in capsys.readouterr().err
+    assert (out / 'report.md').read_text() == md and (out / 'truss_collapse.png').is_file()
+
+
+@pytest.mark.long
+def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
+    out = tmp_path / 'report'
+    r = oddchain('report', str(out), timeout=900)
+    assert r.returncode == 0, r.stderr
+    md = (out / 'report.md').read_text()
+    _figures_and_sections(out, md)
     res = json.loads((out / 'results.json').read_text())
     theory = 1 / (2 * math.sqrt(5))
     assert [s['hinge_stiffness'] for s in res['truss']] == [20e-3, 8.5e-3, 6.8e-3]
@@ -62,7 +114,6 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     for d in depths.values():
         assert set(d['by_ko']) == {'+0.0423', '-0.0423'}
         assert all(len(b['hole_widths_m']) == 4 and min(b['hole_widths_m']) > 0 for b in d['by_ko'].values())
-    assert '### Hole width vs bed depth' in md
     # --reuse rewrites the figures and the Markdown from results.json without rerunning
     (out / 'truss_collapse.png').unlink()
     r2 = oddchain('report', str(out), '--reuse', timeout=120)
