@@ -124,3 +124,21 @@ def test_walker_window_has_the_papers_gait_locally():
         assert abs(v(0.0, kick)) < 5e-5                    # < 0.05 mm/s: a step forward, an equal step back
         v1, v2 = v(0.1, kick), v(0.2, kick)
         assert v1 < -1e-4 and v2 < v1 - 1e-4, (v1, v2)     # toward the lean (-x), faster with phi
+
+
+def test_in_the_walker_window_only_waves_led_from_the_foot_walk_locally():
+    """Paper: "only waves leading from the foot result in a persistent walking gait". For ko > 0 waves
+    amplify toward vertex 0 (the wave test above), which is the walker's clamped top: they lead from the
+    foot. In the window (ko = 19 mN m/rad, mu = 0.15) that sign strokes and walks; the other rests in
+    its lean. (At the scenario's 30 mN m/rad both signs walk: README, Known gaps.)"""
+    wave = run_local(load('wave', {'ko': '0.034', 'duration': WAVE_DURATION})).summary
+    assert wave['wave_direction'] == -1                    # toward vertex 0: the clamp of the walker
+    from oddchain_nodes.report import WALKER_WINDOW_RUN
+
+    def walker(ko):
+        s = run_local(load('walker', dict(WALKER_WINDOW_RUN, ko=ko, friction_coefficient='0.15', tilt='0.2'))).summary
+        assert not s.get('error'), s
+        return s
+    foot, clamp = walker('0.019'), walker('-0.019')
+    assert foot['com_stroke_m'] > 5e-3 and foot['velocity_m_s'] < -1e-4, foot      # strokes, walks toward the lean
+    assert clamp['com_stroke_m'] < 1e-3 and abs(clamp['velocity_m_s']) < 1e-5, clamp   # at rest

@@ -16,7 +16,7 @@ FIGURES = ('truss_frequency_vs_ko.png', 'truss_collapse.png', 'truss_phase_diagr
            'buckled-chain/kymograph_torques.png', 'buckled-chain/modes.png', 'crawler_speed_vs_ko.png',
            'walker_velocity_vs_tilt.png', 'walker_regimes.png', 'walker_window.png', 'walker_lean_stability.png',
            'kick_recovery.png', 'follower.png', 'digger_holes.png', 'digger_depth.png')
-SECTIONS = ('## Crawler', '## Walker', '## Recovery after kicks', '## Follower forces', '## Digger',
+SECTIONS = ('## Crawler', '## Walker', '### Which sign of ko walks', '## Recovery after kicks', '## Follower forces', '## Digger',
             '### Hole width vs bed depth')
 
 #: A report of every experiment on small grids and short runs (the figures are drawn from real runs,
@@ -26,7 +26,8 @@ SMALL = {'ONSET_RESOLUTION': 0.05, 'KO_GRID': [0.1, 0.2, 0.3, 0.4, 0.5], 'EXPONE
          'STRAINS': (0.02, 0.06), 'CRAWLER_KO': (0.006, 0.060), 'WALKER_TILT': (0.0, 0.2),
          'WALKER_REGIME_KO': (0.00846, 0.030), 'WALKER_HELD_TILT': (0.0, 0.2), 'WALKER_REGIME_RUN': {'duration': '10'},
          'WALKER_WINDOW': ((0.019, 0.15), (0.019, 0.15)), 'WALKER_WINDOW_TILT': (0.0, 0.2),
-         'WALKER_WINDOW_RUN': {'duration': '10'}, 'WALKER_STABILITY_KO': (0.004, 0.00846, 0.03),
+         'WALKER_WINDOW_RUN': {'duration': '10'}, 'WALKER_SIGNS': ((0.019, 0.15, {'duration': '10'}),),
+         'WALKER_SIGNS_TILT': (0.0, 0.2), 'WALKER_STABILITY_KO': (0.004, 0.00846, 0.03),
          'WALKER_STABILITY_GAMMA': (2e-3, 7.38e-3), 'WALKER_STABILITY_VARIANTS': (('gravity', 0.25),),
          'WALKER_STABILITY_TILTS': (0.0, 0.2), 'WALKER_STABILITY_SETTLE_S': 10.0, 'FOLLOWER_FORCES': (0.0, 1.0, -1.0),
          'DIGGER_SEEDS': (0,), 'DIGGER_DEPTH_BEADS': (100,)}
@@ -59,6 +60,7 @@ def test_a_small_report_writes_every_figure_and_table_and_redraws_them_from_its_
     assert len(res['walker']['grid']) == 2 and len(rg['free_rail']) == 4 and len(rg['held_rail']) == 2
     st = res['walker']['stability']
     assert len(st['gamma']) == 2 and len(st['variants']) == 1 and len(st['tilts']) == 2
+    assert [r['ko_nm_per_rad'] for r in res['walker']['signs']['rows']] == [0.019, -0.019]
     assert [len(d['runs']) for d in res['digger'].values()] == [1, 1, 1] and list(res['digger_depths']) == ['100']
     assert 'walker (ko = 30 mN m/rad): velocity toward the lean increasing with phi' in capsys.readouterr().out
     # --reuse redraws the figures and rewrites the Markdown from results.json, running nothing
@@ -94,6 +96,7 @@ def test_report_writes_markdown_figures_and_paper_numbers(tmp_path):
     assert len(rg['free_rail']) == 18 and len(rg['held_rail']) == 4
     assert all(not r.get('error') and r['com_stroke_m'] >= 0 and r['ground_slip_m'] >= 0
                for r in rg['free_rail'] + rg['held_rail'])
+    assert [r['ko_nm_per_rad'] for r in res['walker']['signs']['rows']] == [0.019, -0.019, 0.030, -0.030]
     wn = res['walker']['window']['rows']
     assert len(wn) == 4 and all(len(r['grid']) == 7 and math.isfinite(r['at_zero_tilt_m_s']) for r in wn)
     st = res['walker']['stability']

@@ -372,10 +372,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser('report', help='rerun the paper\'s experiments and write a Markdown report with figures',
                         description='Runs the truss (onset, frequencies, exponent, collapse, phase diagram), the '
                         'buckled chain (analysed from its MCAP recording), the one-way waves, the crawler (speed, '
-                        'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, the '
-                        'stability of its lean), kick recovery, the follower-force truss and the digger (hole width '
+                        'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, which '
+                        'sign of ko walks, the stability of its lean), kick recovery, the follower-force truss and the digger (hole width '
                         'for both signs of ko), and '
-                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~2.5 min on '
+                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~4-6 min on '
                         '2 cores). Each finished experiment is kept in OUT_DIR/partial.json: started again at the '
                         'same clean git revision, an interrupted report goes on from there.')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')

@@ -15,6 +15,8 @@ the lockstep tests show to agree to 1e-9 rad; sweeps of hundreds of runs stay in
   kick (at phi = 0 the two are mirror images); and why it differs from the paper: on the free rail,
   the stroke and speed on a ko grid at phi = 0 and 0.2 (from which ko the chain moves at all), and
   at the paper's ko on a rail that holds (rail friction), the speed, stroke and foot slip vs phi.
+  Which sign of ko walks (WALKER_SIGNS: in the window and at the scenario's ko, both signs): the paper
+  says only waves leading from the foot walk.
   All walker runs use the scenario's stick velocity of 1e-4 m/s, so that creep of the regularised
   friction cannot pass for walking.
   And the linear stability of the static lean the free-rail chain settles into, in the second,
@@ -79,6 +81,10 @@ WALKER_MOVES_STROKE = 5e-3                      # [m]: a centre-of-mass stroke a
 WALKER_WINDOW = ((0.0185, 0.15), (0.019, 0.15), (0.0195, 0.15), (0.019, 1.0))
 WALKER_WINDOW_TILT = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)    # phi [rad]
 WALKER_WINDOW_RUN = {'duration': '150'}
+# Which sign of ko walks (paper: "only waves leading from the foot result in a persistent walking gait"):
+# both signs in the window and at the scenario's ko; (|ko| [N m/rad], foot mu, run overrides).
+WALKER_SIGNS = ((0.019, 0.15, WALKER_WINDOW_RUN), (0.030, 1.0, {}))
+WALKER_SIGNS_TILT = (0.0, 0.1, 0.2)             # phi [rad]
 # Linear stability of the walker's lean in the rigid-arm model (sim_bridge/physics/standing.py): on a ko
 # grid at phi = 0.1, for the scenario's hinge damping and others, and the onset for single-parameter changes.
 WALKER_STABILITY_TILT = 0.1                     # phi [rad]
@@ -272,7 +278,20 @@ def walker(tick: Callable[[], None]) -> dict:
     scn = load('walker', {})
     return {'grid': grid, 'ko_nm_per_rad': float(scn.chain.ko), 'stick_velocity_m_s': float(scn.chain.stick_velocity),
             'increasing_with_phi': _increasing_up_to(grid) == WALKER_TILT[-1],
-            'regimes': walker_regimes(tick), 'window': walker_window(tick), 'stability': walker_stability(tick)}
+            'regimes': walker_regimes(tick), 'window': walker_window(tick), 'signs': walker_signs(tick),
+            'stability': walker_stability(tick)}
+
+
+def walker_signs(tick: Callable[[], None]) -> dict:
+    """v(phi), both kicks, for +ko and -ko at each setting of WALKER_SIGNS: which sign of the wave walks."""
+    settings = [(sign * ko, mu, run) for ko, mu, run in WALKER_SIGNS for sign in (1, -1)]
+    grids = _tilt_grids(tick, WALKER_SIGNS_TILT, [dict(run, ko=ko, friction_coefficient=mu) for ko, mu, run in settings])
+    default_s = float(load('walker', {}).run['duration'])
+    rows = [{'ko_nm_per_rad': ko, 'friction_coefficient': mu, 'duration_s': float(run.get('duration', default_s)),
+             'grid': grid, 'moves': any(g[k]['com_stroke_m'] > WALKER_MOVES_STROKE for g in grid
+                                        for k in ('kick+1', 'kick-1'))}
+            for (ko, mu, run), grid in zip(settings, grids)]
+    return {'rows': rows, 'moves_stroke_m': WALKER_MOVES_STROKE}
 
 
 def walker_window(tick: Callable[[], None]) -> dict:
@@ -851,6 +870,39 @@ def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
     return L
 
 
+def _walker_signs_markdown(sg: dict, waves: dict) -> list[str]:
+    """Which sign of ko walks. The walker's vertex 0 is its clamped top, so a wave that amplifies toward
+    vertex 0 (the wave scenario's wave_direction -1) leads from the foot."""
+    toward = waves.get(f'{WAVE_KO:+.3f}', {}).get('summary', {}).get('wave_direction', 0)
+    foot_led = -toward                  # the sign of ko whose waves run toward the clamp (0: not known)
+
+    def led(ko: float) -> str:
+        return 'from the foot' if foot_led and np.sign(ko) == foot_led else 'from the clamp' if foot_led else '?'
+    phis = [g['tilt_rad'] for g in sg['rows'][0]['grid']]
+    L = ['### Which sign of ko walks', '',
+         'Both kicks; v_x [mm/s] for kick + / kick -, and the centre-of-mass stroke [mm] (kick +). Waves amplify '
+         f'toward the clamp (lead from the foot) for ko {"> 0" if foot_led > 0 else "< 0" if foot_led else "?"} '
+         '(the one-way waves above: the walker\'s vertex 0 is its clamped top).', '',
+         '| ko [mN m/rad] | mu | run [s] | waves lead | ' + ' | '.join(f'phi = {p:g}' for p in phis)
+         + ' | moves (stroke > %g mm) |' % (sg['moves_stroke_m'] * 1e3), '|---|---|---|---|' + '---|' * len(phis) + '---|']
+    for r in sg['rows']:
+        cells = [f"{g['kick+1']['velocity_m_s'] * 1e3:+.2f} / {g['kick-1']['velocity_m_s'] * 1e3:+.2f} "
+                 f"({g['kick+1']['com_stroke_m'] * 1e3:.1f})" for g in r['grid']]
+        L.append(f"| {r['ko_nm_per_rad'] * 1e3:+g} | {r['friction_coefficient']:g} | {r['duration_s']:g} | "
+                 f"{led(r['ko_nm_per_rad'])} | " + ' | '.join(cells) + f" | {'yes' if r['moves'] else 'no'} |")
+    moving = {r['ko_nm_per_rad'] for r in sg['rows'] if r['moves']}
+    found = []
+    for a in sorted({abs(r['ko_nm_per_rad']) for r in sg['rows']}):
+        by_lead = {'foot-led': foot_led * a in moving, 'clamp-led': -foot_led * a in moving} if foot_led else {}
+        which = [k for k, m in by_lead.items() if m]
+        found.append(f'at |ko| = {a * 1e3:g} mN m/rad ' + ('the sign of the waves is not known' if not foot_led
+                     else 'both signs move' if len(which) == 2 else f'only the {which[0]} sign moves' if which
+                     else 'neither sign moves'))
+    L += ['', 'Paper: only waves leading from the foot give a persistent walking gait. Ours: ' + '; '.join(found)
+          + '. See the README, Known gaps.', '']
+    return L
+
+
 def _walker_stability_markdown(st: dict) -> list[str]:
     b, paper = st['base'], st['paper_ko_nm_per_rad']
 
@@ -938,6 +990,8 @@ def _locomotion_markdown(results: dict) -> list[str]:
         L += _walker_regimes_markdown(wk['regimes'], vs)
     if wk.get('window'):
         L += _walker_window_markdown(wk['window'], vs)
+    if wk.get('signs'):
+        L += _walker_signs_markdown(wk['signs'], results.get('waves', {}))
     if wk.get('stability'):
         L += _walker_stability_markdown(wk['stability'])
     kc = results['kicks']['summary']
