@@ -218,6 +218,10 @@ def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) 
 ANNOUNCEMENT_S = 0.0
 
 
+#: Fast DDS's own announcement period [s] (its default ``leaseDuration_announcementperiod``).
+FASTDDS_ANNOUNCEMENT_S = 3.0
+
+
 #: Environment variable that sets the announcement period [s] of the processes started with it ('0':
 #: Fast DDS's default), for a comparison (``oddchain bench discovery``).
 ANNOUNCEMENT_ENV = 'ODDCHAIN_DDS_ANNOUNCEMENT_S'
@@ -235,6 +239,13 @@ def announcement_period() -> float:
     if not 0 <= value <= 60:
         raise ValueError(f'{ANNOUNCEMENT_ENV} = {text!r} is not allowed: a period in [0, 60] s (0: Fast DDS default)')
     return value
+
+
+def discovery_period() -> float:
+    """The announcement period in force [s]: :func:`announcement_period`, or Fast DDS's 3 s where that is 0.
+    A process that joins a running run has seen every participant's periodic announcement only once
+    it has been on the domain this long."""
+    return announcement_period() or FASTDDS_ANNOUNCEMENT_S
 
 
 def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,

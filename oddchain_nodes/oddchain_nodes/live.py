@@ -47,6 +47,11 @@ POLL_S = 0.05
 #: A listing waits until the graph has not changed for this long [s] (discovery comes in bursts; on a
 #: loaded 2-core machine one participant's endpoints once came over 0.5 s after its neighbours').
 SETTLE_S = 1.0
+#: ... and until this command has been on the domain for one announcement period of the run's
+#: participants plus this margin [s]: it learns of most of them only from their periodic announcement
+#: (dds_profile.ANNOUNCEMENT_S), so the graph can stand still for over SETTLE_S with participants still
+#: unseen (a CI run, 2026-12-17: `node list` without 3 of a truss's 4 vertices, after 1 s of a still graph).
+ANNOUNCEMENT_MARGIN_S = 0.5
 
 
 class LiveError(Exception):
@@ -108,9 +113,14 @@ def _others(node) -> set[str]:
 def _settle(node, timeout: float) -> None:
     """Discovery takes a moment: wait until other nodes are on the graph and the graph (its nodes, its
     topics and every topic's publishers and subscribers: a topic can be seen through one endpoint
-    before the other) has not changed for SETTLE_S (a LiveError after ``timeout`` with no other node)."""
+    before the other) has not changed for SETTLE_S, and this node has been on the domain for one
+    announcement period plus ANNOUNCEMENT_MARGIN_S (a LiveError after ``timeout`` with no other node;
+    with other nodes, what has been found by then)."""
     import rclpy
+
+    from .dds_profile import discovery_period
     last, stable_since = None, time.monotonic()
+    heard_all = time.monotonic() + discovery_period() + ANNOUNCEMENT_MARGIN_S
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         others = _others(node)
@@ -118,7 +128,7 @@ def _settle(node, timeout: float) -> None:
         size = (len(others), tuple((node.count_publishers(t), node.count_subscribers(t)) for t in topics))
         if size != last:
             last, stable_since = size, time.monotonic()
-        elif others and time.monotonic() - stable_since > SETTLE_S:
+        elif others and time.monotonic() - stable_since > SETTLE_S and time.monotonic() >= heard_all:
             return
         rclpy.spin_once(node, timeout_sec=POLL_S)
     if not _others(node):
@@ -546,7 +556,7 @@ def add_parsers(sub) -> None:
     tsub = tp.add_subparsers(dest='action', metavar='ACTION', required=True)
     tl = tsub.add_parser('list', help='every topic with its type and publisher / subscriber counts')
     tl.add_argument('--json', action='store_true', help='print one JSON list')
-    timeout_arg(tl, 2.0)
+    timeout_arg(tl, 5.0, what='discovery to find the run (a listing ends once the graph has been still for 1 s and one announcement period, 3 s, has passed)')
     te = tsub.add_parser('echo', help="print a topic's messages")
     te.add_argument('topic')
     te.add_argument('--count', type=int, default=0, metavar='N', help='stop after N messages (default 0: until Ctrl-C)')
@@ -566,7 +576,7 @@ def add_parsers(sub) -> None:
     nsub = nd.add_subparsers(dest='action', metavar='ACTION', required=True)
     nl = nsub.add_parser('list', help='every node on the graph')
     nl.add_argument('--json', action='store_true', help='print one JSON list')
-    timeout_arg(nl, 2.0)
+    timeout_arg(nl, 5.0, what='discovery to find the run (a listing ends once the graph has been still for 1 s and one announcement period, 3 s, has passed)')
     nd.set_defaults(func=main_args)
 
     pp = sub.add_parser('param', help="list, get or set a running node's parameters (a vertex's ko, live)",
