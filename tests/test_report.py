@@ -25,7 +25,8 @@ SECTIONS = ('## Crawler', '## Walker', '### Which sign of ko walks', '## Recover
 SMALL = {'ONSET_RESOLUTION': 0.05, 'KO_GRID': [0.1, 0.2, 0.3, 0.4, 0.5], 'EXPONENT_DELTAS': (0.02, 0.08),
          'STRAINS': (0.02, 0.06), 'CRAWLER_KO': (0.006, 0.060), 'WALKER_TILT': (0.0, 0.2),
          'WALKER_REGIME_KO': (0.00846, 0.030), 'WALKER_HELD_TILT': (0.0, 0.2), 'WALKER_REGIME_RUN': {'duration': '10'},
-         'WALKER_WINDOW': ((0.019, 0.15), (0.019, 0.15)), 'WALKER_WINDOW_TILT': (0.0, 0.2),
+         'WALKER_WINDOW': ((0.019, 0.15), (0.019, 0.15)),        # the stability takes its mu from row 1
+         'WALKER_WINDOW_TILT': (0.0, 0.2),
          'WALKER_WINDOW_RUN': {'duration': '10'}, 'WALKER_SIGNS': ((0.019, 0.15, {'duration': '10'}),),
          'WALKER_SIGNS_TILT': (0.0, 0.2), 'WALKER_STABILITY_KO': (0.004, 0.00846, 0.03),
          'WALKER_STABILITY_GAMMA': (2e-3, 7.38e-3), 'WALKER_STABILITY_VARIANTS': (('gravity', 0.25),),
@@ -45,12 +46,16 @@ def _figures_and_sections(out, md: str):
 def test_a_small_report_writes_every_figure_and_table_and_redraws_them_from_its_results(tmp_path, monkeypatch,
                                                                                           capsys):
     import argparse
+    import multiprocessing
     from oddchain_nodes import report
+    # The workers see the small grids only if they are forked from this process (CPython 3.11-3.13 on
+    # Linux); with another start method they would import the report afresh, so run in this process.
+    jobs = 2 if multiprocessing.get_start_method() == 'fork' else 1
     for name, value in SMALL.items():
         assert hasattr(report, name), name
         monkeypatch.setattr(report, name, value)
     out = tmp_path / 'report'
-    assert report.main_args(argparse.Namespace(out_dir=str(out), reuse=False, jobs=2)) == 0
+    assert report.main_args(argparse.Namespace(out_dir=str(out), reuse=False, jobs=jobs)) == 0
     md = (out / 'report.md').read_text()
     _figures_and_sections(out, md)
     res = json.loads((out / 'results.json').read_text())
