@@ -550,13 +550,16 @@ def add_parsers(sub) -> None:
         p.add_argument('--timeout', type=float, default=default, metavar='S',
                        help=f'wait at most S seconds for {what} (default {default:g})')
 
+    listing = ('discovery to find the run (a listing ends once the graph has been still for 1 s and one '
+               'announcement period, 3 s by default, has passed)')
+
     tp = sub.add_parser('topic', help='list, echo or measure the rate of the topics of a running emulation',
                         description='Topics of a running emulation on this ROS_DOMAIN_ID (what ros2 topic does; '
                         'no ros2cli wheels here).')
     tsub = tp.add_subparsers(dest='action', metavar='ACTION', required=True)
     tl = tsub.add_parser('list', help='every topic with its type and publisher / subscriber counts')
     tl.add_argument('--json', action='store_true', help='print one JSON list')
-    timeout_arg(tl, 5.0, what='discovery to find the run (a listing ends once the graph has been still for 1 s and one announcement period, 3 s, has passed)')
+    timeout_arg(tl, 5.0, listing)
     te = tsub.add_parser('echo', help="print a topic's messages")
     te.add_argument('topic')
     te.add_argument('--count', type=int, default=0, metavar='N', help='stop after N messages (default 0: until Ctrl-C)')
@@ -576,7 +579,7 @@ def add_parsers(sub) -> None:
     nsub = nd.add_subparsers(dest='action', metavar='ACTION', required=True)
     nl = nsub.add_parser('list', help='every node on the graph')
     nl.add_argument('--json', action='store_true', help='print one JSON list')
-    timeout_arg(nl, 5.0, what='discovery to find the run (a listing ends once the graph has been still for 1 s and one announcement period, 3 s, has passed)')
+    timeout_arg(nl, 5.0, listing)
     nd.set_defaults(func=main_args)
 
     pp = sub.add_parser('param', help="list, get or set a running node's parameters (a vertex's ko, live)",

@@ -278,15 +278,16 @@ def walker(tick: Callable[[], None]) -> dict:
     scn = load('walker', {})
     return {'grid': grid, 'ko_nm_per_rad': float(scn.chain.ko), 'stick_velocity_m_s': float(scn.chain.stick_velocity),
             'increasing_with_phi': _increasing_up_to(grid) == WALKER_TILT[-1],
-            'regimes': walker_regimes(tick), 'window': walker_window(tick), 'signs': walker_signs(tick),
+            'regimes': walker_regimes(tick), 'window': walker_window(tick),
+            'signs': walker_signs(tick, float(scn.run['duration'])),
             'stability': walker_stability(tick)}
 
 
-def walker_signs(tick: Callable[[], None]) -> dict:
-    """v(phi), both kicks, for +ko and -ko at each setting of WALKER_SIGNS: which sign of the wave walks."""
+def walker_signs(tick: Callable[[], None], default_s: float) -> dict:
+    """v(phi), both kicks, for +ko and -ko at each setting of WALKER_SIGNS: which sign of the wave walks
+    (``default_s``: the scenario's duration, for a setting that does not set one)."""
     settings = [(sign * ko, mu, run) for ko, mu, run in WALKER_SIGNS for sign in (1, -1)]
     grids = _tilt_grids(tick, WALKER_SIGNS_TILT, [dict(run, ko=ko, friction_coefficient=mu) for ko, mu, run in settings])
-    default_s = float(load('walker', {}).run['duration'])
     rows = [{'ko_nm_per_rad': ko, 'friction_coefficient': mu, 'duration_s': float(run.get('duration', default_s)),
              'grid': grid, 'moves': any(g[k]['com_stroke_m'] > WALKER_MOVES_STROKE for g in grid
                                         for k in ('kick+1', 'kick-1'))}
@@ -876,8 +877,8 @@ def _walker_signs_markdown(sg: dict, waves: dict) -> list[str]:
     toward = waves.get(f'{WAVE_KO:+.3f}', {}).get('summary', {}).get('wave_direction', 0)
     foot_led = -toward                  # the sign of ko whose waves run toward the clamp (0: not known)
 
-    def led(ko: float) -> str:
-        return 'from the foot' if foot_led and np.sign(ko) == foot_led else 'from the clamp' if foot_led else '?'
+    def lead(ko: float) -> str:
+        return '?' if not foot_led else 'foot-led' if np.sign(ko) == foot_led else 'clamp-led'
     phis = [g['tilt_rad'] for g in sg['rows'][0]['grid']]
     L = ['### Which sign of ko walks', '',
          'Both kicks; v_x [mm/s] for kick + / kick -, and the centre-of-mass stroke [mm] (kick +). Waves amplify '
@@ -889,15 +890,12 @@ def _walker_signs_markdown(sg: dict, waves: dict) -> list[str]:
         cells = [f"{g['kick+1']['velocity_m_s'] * 1e3:+.2f} / {g['kick-1']['velocity_m_s'] * 1e3:+.2f} "
                  f"({g['kick+1']['com_stroke_m'] * 1e3:.1f})" for g in r['grid']]
         L.append(f"| {r['ko_nm_per_rad'] * 1e3:+g} | {r['friction_coefficient']:g} | {r['duration_s']:g} | "
-                 f"{led(r['ko_nm_per_rad'])} | " + ' | '.join(cells) + f" | {'yes' if r['moves'] else 'no'} |")
-    moving = {r['ko_nm_per_rad'] for r in sg['rows'] if r['moves']}
-    found = []
-    for a in sorted({abs(r['ko_nm_per_rad']) for r in sg['rows']}):
-        by_lead = {'foot-led': foot_led * a in moving, 'clamp-led': -foot_led * a in moving} if foot_led else {}
-        which = [k for k, m in by_lead.items() if m]
-        found.append(f'at |ko| = {a * 1e3:g} mN m/rad ' + ('the sign of the waves is not known' if not foot_led
-                     else 'both signs move' if len(which) == 2 else f'only the {which[0]} sign moves' if which
-                     else 'neither sign moves'))
+                 f"{lead(r['ko_nm_per_rad'])} | " + ' | '.join(cells) + f" | {'yes' if r['moves'] else 'no'} |")
+    found = [] if foot_led else ["the waves' direction is not known (no wave runs in the results)"]
+    for a in ([] if not foot_led else sorted({abs(r['ko_nm_per_rad']) for r in sg['rows']})):
+        moving = sorted(lead(r['ko_nm_per_rad']) for r in sg['rows'] if abs(r['ko_nm_per_rad']) == a and r['moves'])
+        found.append(f'at |ko| = {a * 1e3:g} mN m/rad ' + ('neither sign moves' if not moving else 'both signs move'
+                     if len(moving) == 2 else f'only the {moving[0]} sign moves'))
     L += ['', 'Paper: only waves leading from the foot give a persistent walking gait. Ours: ' + '; '.join(found)
           + '. See the README, Known gaps.', '']
     return L
