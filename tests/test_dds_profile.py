@@ -54,6 +54,33 @@ def test_the_announcement_period_is_set_with_or_without_transports(monkeypatch):
 def test_negative_sizes_are_refused_by_name():
     with pytest.raises(ValueError, match='port_queue_capacity = -1'):
         profile_xml(port_queue_capacity=-1)
+    with pytest.raises(ValueError, match='health_check_ms = -5'):
+        profile_xml(health_check_ms=-5)
+
+
+def test_the_recorders_profile_has_a_long_shm_health_check(monkeypatch, tmp_path):
+    """The recorder's SHM port: 65 536 descriptors and a 5 s health check (its own profile sets it:
+    the timeout that counts is the one of the process that creates the port); the environment's values
+    replace them, 0 leaves Fast DDS's default out of the file, and a bad value is refused by name."""
+    from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS
+    from oddchain_nodes.recorder_node import use_recorder_profile
+    shm = ET.fromstring(profile_xml(health_check_ms=5000)).find(f'.//{NS}transport_descriptor')
+    assert shm.findtext(f'{NS}healthy_check_timeout_ms') == '5000' and shm.find(f'{NS}port_queue_capacity') is None
+    monkeypatch.setattr('tempfile.tempdir', str(tmp_path))
+    for env, want in (({}, (str(RECORDER_HEALTH_CHECK_MS), '65536')),
+                      ({'ODDCHAIN_RECORDER_SHM_HEALTH_MS': '0', 'ODDCHAIN_RECORDER_PORT_QUEUE': '1024'}, (None, '1024'))):
+        for k in ('FASTDDS_DEFAULT_PROFILES_FILE', 'ODDCHAIN_RECORDER_SHM_HEALTH_MS', 'ODDCHAIN_RECORDER_PORT_QUEUE'):
+            monkeypatch.delenv(k, raising=False)
+        for k, v in env.items():
+            monkeypatch.setenv(k, v)
+        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        path = use_recorder_profile()
+        shm = ET.parse(path).getroot().find(f'.//{NS}transport_descriptor')
+        assert (shm.findtext(f'{NS}healthy_check_timeout_ms'), shm.findtext(f'{NS}port_queue_capacity')) == want
+    monkeypatch.delenv('FASTDDS_DEFAULT_PROFILES_FILE')
+    monkeypatch.setenv('ODDCHAIN_RECORDER_SHM_HEALTH_MS', 'long')
+    with pytest.raises(SystemExit, match="ODDCHAIN_RECORDER_SHM_HEALTH_MS = 'long' is not allowed"):
+        use_recorder_profile()
 
 
 def test_single_host_only_with_localhost_discovery_and_builtin_transports(monkeypatch):

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -13,7 +14,9 @@ import pytest
 
 from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
+from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_profile import fastdds_ports, fresh_domain_id, port_domain
+from oddchain_nodes.dds_run import per_tick_topics, recording_against_run, run_dds
 from oddchain_nodes.loadgen import expected, publishes_at, topics
 
 pytestmark = pytest.mark.integration
@@ -163,6 +166,64 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
     slow = _replayed(tmp_path, first, got, tops, rate=0.5)
     assert all(_data(slow, t) == _data(got, t) for t in tops)
     assert _span(slow) == pytest.approx(_span(got) * 2, rel=0.15, abs=0.05)
+
+
+PAUSE_S = 2.5      # [s] the recorder held up: over twice Fast DDS's default 1 s port health check
+
+
+def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing_the_vertices_sent(tmp_path):
+    """A realtime run's recorder stopped (SIGSTOP) for 2.5 s and continued. With Fast DDS's default
+    health check (1 s) every process that had the recorder's SHM port open took it for dead: the port
+    was reset, everything queued in it lost, and in some runs the recorder never received again
+    (dds_profile.RECORDER_HEALTH_CHECK_MS). With the recorder's 5 s check its port stays: every angle
+    and torque the vertices published during the pause is in the file, and it records to the last tick."""
+    ov = {'duration': '8'}
+    scn = load('truss', ov)
+    held: dict = {}
+
+    def on_start(launcher):
+        def go():
+            log = tmp_path / 'chain_bridge.log'
+            wait_for(lambda: log.is_file() and 'tick loop started' in log.read_text(), 60,
+                     what='the bridge to start ticking')
+            time.sleep(2.0)
+            held['pid'] = pid = launcher.pids()['/chain/recorder']
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                time.sleep(PAUSE_S)
+            finally:
+                os.kill(pid, signal.SIGCONT)
+                held['done'] = True
+        threading.Thread(target=go, daemon=True).start()
+    out = run_dds(scn, ov, clock='realtime', log_dir=tmp_path, record=tmp_path / 'held.mcap', on_start=on_start,
+                  say=lambda s: None)
+    assert not out.get('error') and held.get('done'), (out.get('error'), held)
+    rec = out['recording']
+    assert rec['bridge_ticks'] == out['ticks'] == 800 and 'problem' not in rec, \
+        {k: rec.get(k) for k in ('bridge_ticks', 'problem', 'missing_by_topic')}
+    vertex_topics = {t: v for t, v in rec['topics'].items() if t.endswith(('/angle', '/torque'))}
+    assert len(vertex_topics) == 8
+    assert all(v['lost'] == 0 for v in vertex_topics.values()), {t: v['lost'] for t, v in vertex_topics.items()}
+    assert read_recording(tmp_path / 'held.mcap').complete
+    assert_no_leftovers(list(out['pids'].values()))
+
+
+def test_a_recording_that_ends_before_the_run_is_counted_against_the_runs_ticks():
+    """The recorder counts what is missing up to the last state it got; one that stopped receiving at
+    tick 1016 of 2500 (seen with the default health check) said nothing was missing."""
+    scn = load('truss', {})
+    per_tick = per_tick_topics(scn, 'realtime')
+    assert per_tick[:2] == ['/chain/state', '/clock'] and len(per_tick) == 6        # + 4 encoders
+    topics = {t: {'messages': 1016, 'lost': 0} for t in per_tick}
+    topics['/chain/v01/angle'] = {'messages': 1016, 'lost': 0}
+    stats = {'bridge_ticks': 1016, 'missing_vs_ticks': 0, 'missing_by_topic': {}, 'topics': topics}
+    got = recording_against_run(stats, 2500, per_tick)
+    assert got['missing_by_topic'] == {t: 1484 for t in per_tick} and got['missing_vs_ticks'] == 6 * 1484
+    assert got['run_ticks'] == 2500 and 'tick 1016 of the run\'s 2500' in got['problem']
+    assert stats['missing_vs_ticks'] == 0                       # a new dict
+    complete = dict(stats, bridge_ticks=2500)
+    assert recording_against_run(complete, 2500, per_tick) is complete
+    assert recording_against_run(stats, None, per_tick) is stats     # a run that wrote no result
 
 
 def _data(c, topic: str) -> list[bytes]:

@@ -108,6 +108,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f'recorded {r.get("messages", 0)} messages on {len(r.get("topics", {}))} topics to {record} '
               f'({r.get("bytes", 0) / 1e6:.2f} MB of messages, {r.get("compression", "")}); lost {lost}',
               file=sys.stderr)
+        if r.get('problem'):
+            print(f'  warning: {r["problem"]}', file=sys.stderr)
     odd_truss = scn.analysis == 'truss' and not scn.chain.follower_force
     if odd_truss:
         summary['paper_ko_c_over_b'] = PAPER_KO_C_OVER_B

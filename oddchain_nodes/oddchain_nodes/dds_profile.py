@@ -206,6 +206,28 @@ def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) 
     return n
 
 
+#: The health-check timeout of the SHM listening ports of the recorder (``run --record``, ``record``),
+#: the process whose job is to lose nothing [ms]; Fast DDS's default is 1000. Fast DDS checks its
+#: ports from every process that has one open (``SharedMemGlobal``, the port watchdog): about once a
+#: second, each listener waiting on a port must have woken since the last check (an idle one wakes
+#: every timeout / 3) and none may still be processing the message it was processing then. A port
+#: that fails is marked dead in shared memory; its listener builds a new, empty one (what was queued
+#: in it is gone) and the senders find that one again. The timeout that counts is the one of the
+#: process that created the port, its listener, so the recorder's own profile sets it. A listener held
+#: up for more than about a second (its process stopped, starved of CPU on a loaded machine, or a
+#: receive thread waiting on a lock) thus has its port reset, and a reset does not always recover.
+#: Measured (2026-12-17, realtime truss runs of 25 s with ``--record``, the recorder stopped with
+#: SIGSTOP and continued): with the default, one 3 s pause lost every message of the pause, and in
+#: 1 of 5 runs the recording ended at the pause (every topic; its stats said nothing was missing),
+#: in 2 of 7 more one vertex's topics never came back. With 5000 ms and three 2.5 s pauses per run,
+#: in 5 of 5 runs every vertex's topics were complete (2500 of 2500 ticks; the bridge's states lost
+#: ~500: its 512 KiB segment filled while the recorder slept) against 1750 with the default. The
+#: cost: a process that opens the port of a recorder that died (SIGKILL) waits up to this long before
+#: it takes the port for dead, and an idle recorder's listener wakes every 1.7 s.
+#: ``$ODDCHAIN_RECORDER_SHM_HEALTH_MS`` sets another value (0: Fast DDS's default).
+RECORDER_HEALTH_CHECK_MS = 5000
+
+
 #: How often the participants of ours announce themselves (SPDP) [s]; 0: Fast DDS's default (3 s).
 #: A process that joins a running run (``record``, ``topic list``, ``viz``, a user's RViz2) learns of
 #: most of the run's participants only from their periodic announcement, whatever its own profile
@@ -249,13 +271,14 @@ def discovery_period() -> float:
 
 
 def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
-                transports: bool = True, announcement_s: float = 0.0) -> str:
+                transports: bool = True, announcement_s: float = 0.0, health_check_ms: int = 0) -> str:
     """The profiles document: a default participant with a sized SHM transport (where ``transports``
-    and either size is set) and its announcement period (``announcement_s`` > 0; 0: Fast DDS's
-    default) and, without ``reader_data_sharing``, default readers without data sharing."""
-    if port_queue_capacity < 0 or segment_bytes < 0:
-        raise ValueError(f'port_queue_capacity = {port_queue_capacity}, segment_bytes = {segment_bytes}: '
-                         'must be >= 0 (0: Fast DDS default)')
+    and a size or ``health_check_ms`` is set; ``health_check_ms``: the SHM ports' health-check timeout,
+    :data:`LISTENER_HEALTH_CHECK_MS`) and its announcement period (``announcement_s`` > 0; 0: Fast
+    DDS's default) and, without ``reader_data_sharing``, default readers without data sharing."""
+    if port_queue_capacity < 0 or segment_bytes < 0 or health_check_ms < 0:
+        raise ValueError(f'port_queue_capacity = {port_queue_capacity}, segment_bytes = {segment_bytes}, '
+                         f'health_check_ms = {health_check_ms}: must be >= 0 (0: Fast DDS default)')
     if not announcement_s >= 0:
         raise ValueError(f'announcement_s = {announcement_s}: must be >= 0 [s] (0: Fast DDS default)')
     body, rtps = '', ''
@@ -264,10 +287,12 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
         nsec = int(round((announcement_s - sec) * 1e9))
         rtps += ('    <builtin><discovery_config><leaseAnnouncement>'
                  f'<sec>{sec}</sec><nanosec>{nsec}</nanosec></leaseAnnouncement></discovery_config></builtin>\n')
-    if transports and (port_queue_capacity or segment_bytes):
+    if transports and (port_queue_capacity or segment_bytes or health_check_ms):
         shm = ''.join([f'<segment_size>{segment_bytes}</segment_size>' if segment_bytes else '',
                        f'<port_queue_capacity>{port_queue_capacity}</port_queue_capacity>'
-                       if port_queue_capacity else ''])
+                       if port_queue_capacity else '',
+                       f'<healthy_check_timeout_ms>{health_check_ms}</healthy_check_timeout_ms>'
+                       if health_check_ms else ''])
         body += ('  <transport_descriptors>\n'
                  f'    <transport_descriptor><transport_id>oddchain_shm</transport_id><type>SHM</type>{shm}'
                  '</transport_descriptor>\n'
@@ -288,7 +313,8 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
     return _HEAD + body + '</profiles>\n'
 
 
-def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True) -> str:
+def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
+                health_check_ms: int = 0) -> str:
     """Write the profile (with the announcement period of :func:`announcement_period`) and set
     ``FASTDDS_DEFAULT_PROFILES_FILE`` (call before ``rclpy.init``). Every node process of ours calls
     it (``node_main.run_node`` for those that need nothing else).
@@ -298,7 +324,7 @@ def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
     if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
         return ''
     xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host(),
-                      announcement_s=announcement_period())
+                      announcement_s=announcement_period(), health_check_ms=health_check_ms)
     if xml == profile_xml():                  # nothing to set: Fast DDS's defaults, no file
         return ''
     fd, path = tempfile.mkstemp(prefix=f'{PROFILE_PREFIX}{os.getpid()}-', suffix='.xml')

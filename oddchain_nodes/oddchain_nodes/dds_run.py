@@ -112,6 +112,39 @@ def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_pat
     return NodeSpec('/chain/bridge', cmd, main=True)
 
 
+def per_tick_topics(scn: Scenario, clock: str) -> list[str]:
+    """The recorded topics with one message per control tick, checked against the bridge's tick count
+    (in realtime the best-effort control loop's angles and torques may drop, so only the bridge's own)."""
+    from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
+    hinged, enabled = _vertex_roles(scn)
+    per_tick = [STATE_TOPIC, '/clock'] + [encoder_topic(i) for i in hinged]
+    if clock == 'lockstep':
+        per_tick += [angle_topic(i) for i in hinged] + [torque_topic(i) for i in enabled]
+    return per_tick
+
+
+def recording_against_run(recording: dict[str, Any], run_ticks: int | None, per_tick: list[str]) -> dict[str, Any]:
+    """The recorder's stats checked against the ticks the bridge says it ran. The recorder counts what
+    is missing up to the last state it received, so a recorder that stopped receiving before the end
+    (``dds_profile.RECORDER_HEALTH_CHECK_MS``) would count nothing: every per-tick topic is then
+    counted against ``run_ticks`` in ``missing_by_topic`` / ``missing_vs_ticks``, and a ``problem``
+    says where the file ends. Returns a new dict."""
+    last = recording.get('bridge_ticks')
+    if run_ticks is None or last is None or last >= run_ticks:
+        return recording
+    out = dict(recording, run_ticks=run_ticks)
+    by_topic = dict(out.get('missing_by_topic', {}))
+    for t in per_tick:
+        got = out.get('topics', {}).get(t, {}).get('messages')
+        if got is not None and got < run_ticks:
+            by_topic[t] = run_ticks - got
+    out['missing_by_topic'] = by_topic
+    out['missing_vs_ticks'] = sum(by_topic.values())
+    out['problem'] = (f'the recording ends at tick {last} of the run\'s {run_ticks}: the recorder stopped '
+                      'receiving before the run ended')
+    return out
+
+
 def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
                   options: dict[str, Any] | None = None) -> NodeSpec:
     """The recorder node: every chain topic of the scenario from the start, the rest discovered;
@@ -125,10 +158,7 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
         topics[angle_topic(i)] = 'oddchain_msgs/msg/VertexAngle'
     for i in enabled:
         topics[torque_topic(i)] = 'oddchain_msgs/msg/TorqueCommand'
-    # Topics with one message per control tick, checked against the bridge's tick count.
-    per_tick = [STATE_TOPIC, '/clock'] + [encoder_topic(i) for i in hinged]
-    if clock == 'lockstep':
-        per_tick += [angle_topic(i) for i in hinged] + [torque_topic(i) for i in enabled]
+    per_tick = per_tick_topics(scn, clock)
     opts = dict(options or {})
     cmd = [PY, '-m', 'oddchain_nodes.recorder_node', '--ros-args', '-p', f'output:={path}',
            '-p', 'topics:=[' + ','.join(f'{t}={ty}' for t, ty in topics.items()) + ']',
@@ -272,7 +302,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         out['trajectory_npz'] = str(result) + '.npz'
     rec_stats = work / RECORDING_STATS
     if record is not None:
-        out['recording'] = (json.loads(rec_stats.read_text()) if rec_stats.is_file()
+        out['recording'] = (recording_against_run(json.loads(rec_stats.read_text()), out.get('ticks'),
+                                                  per_tick_topics(scn, clock)) if rec_stats.is_file()
                             else {'path': str(record), 'error': 'the recorder wrote no stats (see its log)'})
     if scn.run['camera']:
         tf = work / TRACKER_STATS

@@ -388,12 +388,11 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
 
     from sim_bridge.topics import RUN_INFO_TOPIC, STATE_TOPIC
 
-    from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
-    from .recorder_node import DEFAULT_PREFIXES, IMAGE_PREFIX, PORT_QUEUE_DEFAULT, RecorderNode
+    from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES
+    from .recorder_node import DEFAULT_PREFIXES, IMAGE_PREFIX, RecorderNode, use_recorder_profile
     stop_asked: list[int] = []
     old = {s: signal.signal(s, lambda sig, _f: stop_asked.append(sig)) for s in (signal.SIGINT, signal.SIGTERM)}
-    use_profile(port_queue_capacity=PORT_QUEUE_DEFAULT, reader_data_sharing=False,
-                segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES if images else 0)
+    use_recorder_profile(segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES if images else 0)
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'], signal_handler_options=SignalHandlerOptions.NO)
     rec = None
     try:

@@ -18,8 +18,9 @@ its subscriptions and, for each ready one, takes every queued message in a tight
   control loop is best effort: the writers then spend nothing on the recorder's acknowledgements);
   ``/chain/events`` (kicks and live sets) always reliable.
 * Transport (``dds_profile``): on one host a deep shared-memory listening port (65 536 descriptors,
-  ``ODDCHAIN_RECORDER_PORT_QUEUE``), so a best-effort recorder a moment late loses nothing; readers
-  without data sharing. ``bench recorder``: zero loss at 10x the N = 22 realtime load.
+  ``ODDCHAIN_RECORDER_PORT_QUEUE``), so a best-effort recorder a moment late loses nothing, with a
+  5 s health check (``dds_profile.RECORDER_HEALTH_CHECK_MS``), so that a recorder held up for a few
+  seconds keeps its port and what was queued in it; readers without data sharing. ``bench recorder``: zero loss at 10x the N = 22 realtime load.
 * Loss: per topic and publisher, gaps in the publication sequence numbers (``lost``); messages a
   publisher sent before its first one reached us are counted apart (``before_first``).
 * Durability: transient local where every publisher keeps its last samples for late readers
@@ -52,7 +53,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Empty
 
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
-from oddchain_nodes.dds_profile import use_profile
+from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS, use_profile
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import EVENTS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
@@ -269,18 +270,28 @@ class RecorderNode(Node):
 PORT_QUEUE_DEFAULT = 65536
 
 
-def _use_reader_profile() -> None:
-    raw = os.environ.get('ODDCHAIN_RECORDER_PORT_QUEUE', '') or str(PORT_QUEUE_DEFAULT)
+def _env_count(name: str, default: int) -> int:
+    raw = os.environ.get(name, '') or str(default)
     try:
-        queue = int(raw)
+        value = int(raw)
     except ValueError:
-        raise SystemExit(f'ODDCHAIN_RECORDER_PORT_QUEUE = {raw!r} is not allowed: an integer >= 0 '
-                         '(0: Fast DDS default)') from None
-    use_profile(port_queue_capacity=queue, reader_data_sharing=False)
+        value = -1
+    if value < 0:
+        raise SystemExit(f'{name} = {raw!r} is not allowed: an integer >= 0 (0: Fast DDS default)')
+    return value
+
+
+def use_recorder_profile(segment_bytes: int = 0) -> str:
+    """The recorder's DDS profile (before ``rclpy.init``): readers without data sharing, a deep SHM
+    port (``$ODDCHAIN_RECORDER_PORT_QUEUE``) with a long health check (``$ODDCHAIN_RECORDER_SHM_HEALTH_MS``,
+    ``dds_profile.RECORDER_HEALTH_CHECK_MS``: a recorder held up for a few seconds keeps its port)."""
+    return use_profile(port_queue_capacity=_env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT),
+                       reader_data_sharing=False, segment_bytes=segment_bytes,
+                       health_check_ms=_env_count('ODDCHAIN_RECORDER_SHM_HEALTH_MS', RECORDER_HEALTH_CHECK_MS))
 
 
 def main(args=None) -> None:
-    _use_reader_profile()
+    use_recorder_profile()
     use_rt_priority()                     # a run with rt_priority: keep up with the FIFO control loop
     # The handler goes in before rclpy starts: a signal during start-up (a launch stopped at once)
     # then ends the recorder cleanly too. It used to be installed after the node was built, so a
