@@ -235,8 +235,11 @@ RECORDER_HEALTH_CHECK_MS = 5000
 #: publisher after a median of 1.63 s with the default and 0.38 s with 0.25 s, at no measurable CPU
 #: cost. Not adopted: with 0.25 s, in 3 of ~20 runs of a test that joins a realtime run again and
 #: again (tests/test_live.py, live sets and kicks) the run's recorder stopped receiving every topic
-#: mid-run, and never in 8 runs at the default. ``$ODDCHAIN_DDS_ANNOUNCEMENT_S`` sets it for the
-#: processes started with it (the bench, or a user who prefers fast discovery to that risk).
+#: mid-run, and never in 8 runs at the default. A recorder held up for over a second can end that way
+#: (:data:`RECORDER_HEALTH_CHECK_MS`, now 5 s); whether the shorter period held it up is not shown, as
+#: the stall did not come back in 14 runs of that test (2026-12-17, under one CPU hog, either check).
+#: ``$ODDCHAIN_DDS_ANNOUNCEMENT_S`` sets it for the processes started with it (the bench, or a user
+#: who prefers fast discovery to that risk).
 ANNOUNCEMENT_S = 0.0
 
 
