@@ -217,11 +217,12 @@ def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) 
 #: up for more than about a second (its process stopped, starved of CPU on a loaded machine, or a
 #: receive thread waiting on a lock) thus has its port reset, and a reset does not always recover.
 #: Measured (2026-12-17, realtime truss runs of 25 s with ``--record``, the recorder stopped with
-#: SIGSTOP and continued): with the default, one 3 s pause lost every message of the pause, and in
-#: 1 of 5 runs the recording ended at the pause (every topic; its stats said nothing was missing),
-#: in 2 of 7 more one vertex's topics never came back. With 5000 ms and three 2.5 s pauses per run,
-#: in 5 of 5 runs every vertex's topics were complete (2500 of 2500 ticks; the bridge's states lost
-#: ~500: its 512 KiB segment filled while the recorder slept) against 1750 with the default. The
+#: SIGSTOP and continued): with the default, a pause lost every message sent during it, and of 13
+#: runs with one 3 s pause (9 at the default announcement period, 4 at 0.25 s) the recording ended
+#: at the pause in 1 (every topic; its stats said nothing was missing) and one vertex's angles and
+#: torques never came back in 3. With 5000 ms and three 2.5 s pauses per run, in 5 of 5 runs every
+#: vertex's topics were complete (2500 of 2500 ticks, against 1750 with the default; the bridge's
+#: states lost ~500: its 512 KiB segment filled while the recorder slept). The
 #: cost: a process that opens the port of a recorder that died (SIGKILL) waits up to this long before
 #: it takes the port for dead, and an idle recorder's listener wakes every 1.7 s.
 #: ``$ODDCHAIN_RECORDER_SHM_HEALTH_MS`` sets another value (0: Fast DDS's default).
@@ -277,7 +278,7 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
                 transports: bool = True, announcement_s: float = 0.0, health_check_ms: int = 0) -> str:
     """The profiles document: a default participant with a sized SHM transport (where ``transports``
     and a size or ``health_check_ms`` is set; ``health_check_ms``: the SHM ports' health-check timeout,
-    :data:`LISTENER_HEALTH_CHECK_MS`) and its announcement period (``announcement_s`` > 0; 0: Fast
+    :data:`RECORDER_HEALTH_CHECK_MS`) and its announcement period (``announcement_s`` > 0; 0: Fast
     DDS's default) and, without ``reader_data_sharing``, default readers without data sharing."""
     if port_queue_capacity < 0 or segment_bytes < 0 or health_check_ms < 0:
         raise ValueError(f'port_queue_capacity = {port_queue_capacity}, segment_bytes = {segment_bytes}, '

@@ -20,7 +20,8 @@ its subscriptions and, for each ready one, takes every queued message in a tight
 * Transport (``dds_profile``): on one host a deep shared-memory listening port (65 536 descriptors,
   ``ODDCHAIN_RECORDER_PORT_QUEUE``), so a best-effort recorder a moment late loses nothing, with a
   5 s health check (``dds_profile.RECORDER_HEALTH_CHECK_MS``), so that a recorder held up for a few
-  seconds keeps its port and what was queued in it; readers without data sharing. ``bench recorder``: zero loss at 10x the N = 22 realtime load.
+  seconds keeps its port and what was queued in it; readers without data sharing. ``bench
+  recorder``: zero loss at 10x the N = 22 realtime load.
 * Loss: per topic and publisher, gaps in the publication sequence numbers (``lost``); messages a
   publisher sent before its first one reached us are counted apart (``before_first``).
 * Durability: transient local where every publisher keeps its last samples for late readers
