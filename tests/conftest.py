@@ -36,6 +36,29 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:     # handled, not ignored
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+#: Environment that every process a test starts inherits and that decides how its DDS works: a test
+#: that leaves one set changes every later test's processes. One did (2026-12-17: a Fast DDS profile
+#: left in FASTDDS_DEFAULT_PROFILES_FILE gave every later process 1024-descriptor SHM ports, and 5
+#: tests failed far from the cause).
+DDS_ENVIRONMENT = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTDDS_BUILTIN_TRANSPORTS', 'ROS_STATIC_PEERS',
+                   'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION')
+
+
+@pytest.fixture(autouse=True)
+def dds_environment_unchanged():
+    """Each test leaves the DDS environment of the session as it found it."""
+    before = {k: os.environ.get(k) for k in DDS_ENVIRONMENT}
+    yield
+    after = {k: os.environ.get(k) for k in DDS_ENVIRONMENT}
+    changed = {k: (before[k], after[k]) for k in DDS_ENVIRONMENT if before[k] != after[k]}
+    for k, (old, _new) in changed.items():         # put back, so that one leak fails one test only
+        if old is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = old
+    assert not changed, f'the test left the DDS environment changed (before, after): {changed}'
+
+
 @pytest.fixture(scope='session', autouse=True)
 def session_temp_dir(tmp_path_factory):
     """The temp dir of this session (pytest keeps the last 3 sessions'): runs' work dirs go there.

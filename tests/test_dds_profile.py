@@ -69,7 +69,10 @@ def test_the_recorders_profile_has_a_long_shm_health_check(monkeypatch, tmp_path
     monkeypatch.setattr('tempfile.tempdir', str(tmp_path))
     for env, want in (({}, (str(RECORDER_HEALTH_CHECK_MS), '65536')),
                       ({'ODDCHAIN_RECORDER_SHM_HEALTH_MS': '0', 'ODDCHAIN_RECORDER_PORT_QUEUE': '1024'}, (None, '1024'))):
-        for k in ('FASTDDS_DEFAULT_PROFILES_FILE', 'ODDCHAIN_RECORDER_SHM_HEALTH_MS', 'ODDCHAIN_RECORDER_PORT_QUEUE'):
+        # use_profile sets FASTDDS_DEFAULT_PROFILES_FILE itself: setenv first, so that monkeypatch puts
+        # back what was there (a profile left set changes every later test's processes).
+        monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
+        for k in ('ODDCHAIN_RECORDER_SHM_HEALTH_MS', 'ODDCHAIN_RECORDER_PORT_QUEUE'):
             monkeypatch.delenv(k, raising=False)
         for k, v in env.items():
             monkeypatch.setenv(k, v)
@@ -77,7 +80,7 @@ def test_the_recorders_profile_has_a_long_shm_health_check(monkeypatch, tmp_path
         path = use_recorder_profile()
         shm = ET.parse(path).getroot().find(f'.//{NS}transport_descriptor')
         assert (shm.findtext(f'{NS}healthy_check_timeout_ms'), shm.findtext(f'{NS}port_queue_capacity')) == want
-    monkeypatch.delenv('FASTDDS_DEFAULT_PROFILES_FILE')
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
     monkeypatch.setenv('ODDCHAIN_RECORDER_SHM_HEALTH_MS', 'long')
     with pytest.raises(SystemExit, match="ODDCHAIN_RECORDER_SHM_HEALTH_MS = 'long' is not allowed"):
         use_recorder_profile()
