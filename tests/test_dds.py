@@ -66,16 +66,18 @@ def test_lockstep_dds_reproduces_local_run_and_state_messages_carry_the_chain():
 
 
 def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_run(tmp_path):
-    # tick_resend = 1 ms: a tick takes about that long, so the readings of many ticks go out again
-    # before all torques are in (83 resends in 300 ticks in a fresh-clone CI run), every vertex answers repeated
-    # readings and gets repeated angles, and resent torques arrive after their tick (repeated). Nothing may
-    # change: the same torques, no timeouts, no neighbour taken for silent.
-    overrides = {'duration': '3.0', 'tick_resend': '0.001'}
+    # tick_resend = 1 ms (the smallest allowed): a tick takes about that long, so the readings of many
+    # ticks go out again before all torques are in, every vertex answers repeated readings and gets
+    # repeated angles, and resent torques arrive after their tick (repeated). Nothing may change: the
+    # same torques, no timeouts, no neighbour taken for silent. How many ticks go out again depends on
+    # the machine's speed: 83 of 300 in a fresh-clone CI run of 2026-12-14, 11 and 24 of 300 on the
+    # faster machine of 2026-12-17, hence 1000 ticks.
+    overrides = {'duration': '10.0', 'tick_resend': '0.001'}
     scn = load('truss', overrides)
     local = run_local(scn)
     out = run_dds(scn, overrides, clock='lockstep', log_dir=tmp_path, say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
-    assert out['ticks'] == 300 and out['tick_timeouts'] == 0 and out['tick_resends'] >= 30, \
+    assert out['ticks'] == 1000 and out['tick_timeouts'] == 0 and out['tick_resends'] >= 30, \
         {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'tick_resends', 'dropped')}
     # A vertex answers a resent reading before the next tick's, on the same writer, so its repeat reaches
     # the bridge before the tick after: counted as repeated (159-401 here), never as stale.
