@@ -132,17 +132,12 @@ def recording_against_run(recording: dict[str, Any], run_ticks: int | None, per_
     last = recording.get('bridge_ticks')
     if run_ticks is None or last is None or last >= run_ticks:
         return recording
-    out = dict(recording, run_ticks=run_ticks)
-    by_topic = dict(out.get('missing_by_topic', {}))
-    for t in per_tick:
-        got = out.get('topics', {}).get(t, {}).get('messages')
-        if got is not None and got < run_ticks:
-            by_topic[t] = run_ticks - got
-    out['missing_by_topic'] = by_topic
-    out['missing_vs_ticks'] = sum(by_topic.values())
-    out['problem'] = (f'the recording ends at tick {last} of the run\'s {run_ticks}: the recorder stopped '
-                      'receiving before the run ended')
-    return out
+    topics = recording.get('topics', {})
+    by_topic = {t: run_ticks - topics[t]['messages'] for t in per_tick
+                if t in topics and topics[t]['messages'] < run_ticks}
+    return dict(recording, run_ticks=run_ticks, missing_by_topic=by_topic, missing_vs_ticks=sum(by_topic.values()),
+                problem=f'the recording ends at tick {last} of the run\'s {run_ticks}: the recorder stopped '
+                        'receiving before the run ended')
 
 
 def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
