@@ -314,7 +314,10 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         if out.get('error'):
             out['error'] = f'{launcher.interrupted_by}: {out["error"]}'
         elif not result.is_file():
-            out['error'] = f'{launcher.interrupted_by}: interrupted before the first tick'
+            bridge_log = log_dir / 'chain_bridge.log'
+            ticked = bridge_log.is_file() and 'first tick done' in bridge_log.read_text(errors='replace')
+            out['error'] = (f'{launcher.interrupted_by}: the bridge wrote no result after its first tick (see {bridge_log})'
+                            if ticked else f'{launcher.interrupted_by}: interrupted before the first tick')
     elif rc != 0:
         last = launcher.last_log_line(launcher.failed_node)      # how the node that failed said why
         why = f'launch failed (exit {rc}); node: {launcher.failed_node}' + (f': {last}' if last else '')

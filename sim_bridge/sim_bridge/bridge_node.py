@@ -405,17 +405,27 @@ class BridgeNode(Node):
         except SimulationDiverged as exc:
             error = str(exc)
             self.get_logger().error(error)
-        except (KeyboardInterrupt, ExternalShutdownException, RCLError) as exc:
+        except (KeyboardInterrupt, Exception) as exc:
             # Stopped by the launcher or the user: keep what was recorded until now. A signal shuts
-            # the context down from its handler, so the tick loop's next publish or wait can raise
-            # RCLError ("context is invalid") instead; that one, too, is the stop, not a failure
-            # (it lost the result of one Ctrl-C test in three after a SIGKILL test, 2026-12-14).
-            if isinstance(exc, RCLError) and self.context.ok():
+            # the context down from its handler, so the tick loop's next publish, take or wait can
+            # raise instead (RCLError "context is invalid": it lost the result of one Ctrl-C test in
+            # three after a SIGKILL test, 2026-12-14); any error raised once the context is down is
+            # the stop, not a failure, and is named in the log (a Ctrl-C test in CI found no result
+            # file, 2026-12-17, its logs gone).
+            signalled = isinstance(exc, (KeyboardInterrupt, ExternalShutdownException))
+            if not signalled and self.context.ok():
                 raise
+            if not signalled:
+                self.get_logger().info(f'stopped by a signal during the tick loop ({type(exc).__name__}: '
+                                       f'{str(exc).splitlines()[0] if str(exc) else ""})')
             error = f'interrupted after {self.loop.engine.tick} of {self.loop.n_ticks} ticks'
         finally:
             if take is not None:
-                take.close()
+                try:
+                    take.close()
+                except Exception:          # handles of a context a signal shut down: the summary matters more
+                    if self.context.ok():
+                        raise
         wall = time.perf_counter() - t0
         self.get_logger().info(f'tick loop ended after {self.loop.engine.tick} ticks')
         out = self._summary(wall, error)
