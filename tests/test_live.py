@@ -88,6 +88,19 @@ def test_rate_from_receipt_times():
     assert one['rate_hz'] == 0.0 and math.isnan(one['min_s'])
 
 
+def test_an_attached_recording_whose_run_ended_long_after_its_last_message_says_it_may_end_early():
+    from oddchain_nodes.live import END_SILENCE_S, end_silence_problem
+    from oddchain_nodes.node_main import BRIDGE_GONE_S
+    from sim_bridge.bridge_node import FLUSH_TIMEOUT_S
+    # a healthy end: the bridge's flush (at most FLUSH_TIMEOUT_S) and the departure delay fit under it
+    assert FLUSH_TIMEOUT_S + BRIDGE_GONE_S < END_SILENCE_S
+    assert end_silence_problem(None, 10) == '' and end_silence_problem(0.02, 10) == ''
+    assert end_silence_problem(END_SILENCE_S, 10) == ''
+    msg = end_silence_problem(12.34, 4711)
+    assert 'nothing came for 12.3 s before the run ended' in msg and 'tick 4711' in msg
+    assert 'tick' not in end_silence_problem(12.34, None)
+
+
 # ------------------------------------------------------------------ without a run
 def test_with_no_run_each_command_says_so_in_one_line_and_exits_1(tmp_path):
     for args, says in ((['kick', '1', '--dy', '0.003', '--timeout', '0.5'], 'no bridge serves /chain/kick'),
@@ -271,6 +284,7 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
     with the live ko, at the run's frequency to within one FFT bin of the shorter window."""
     from oddchain_nodes.core.mcap_io import read_recording
     from oddchain_nodes.core.recording_analysis import analyze
+    from oddchain_nodes.live import END_SILENCE_S
     work, mcap = tmp_path / 'work', tmp_path / 'joined.mcap'
     with running(work, 'truss', '--duration', '60') as (run, log, nodes):
         r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
@@ -284,6 +298,7 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
     assert st['stopped_because'] == 'run ended' and st['attached'] is True
     assert 0 < st['first_tick'] <= st['all_topics_from_tick'] < st['last_tick'] == s['ticks'] == 6000, st
     assert st['lost'] == 0 and st['missing_vs_ticks'] == 0, st
+    assert 'problem' not in st and 0 <= st['silent_before_end_s'] < END_SILENCE_S, st   # it had it all to the end
     contents = read_recording(mcap)
     assert contents.complete
     assert contents.count('/chain/state') == st['last_tick'] - st['first_tick'] + 1

@@ -281,6 +281,28 @@ def kick(vertex: int, dx: float, dy: float, mode: str, timeout: float) -> str:
 RUN_INFO_WAIT_S = 4.0
 STOP_REASONS = ('interrupted', 'duration', 'run ended')
 
+#: [s] nothing received for longer than this while the bridge was still there, and then the run ended:
+#: the attached recorder had stopped receiving (its shared-memory port reset by Fast DDS's watchdog,
+#: README Known gaps) or the bridge hung or was killed. A bridge that has ended its run waits at most
+#: FLUSH_TIMEOUT_S (5 s) for its last samples to be acknowledged, sending nothing meanwhile, and it is
+#: counted gone ``node_main.BRIDGE_GONE_S`` (1 s) after its writer went, once its process has shut
+#: rclpy down. Measured (2026-12-21, a lockstep truss of 6000 ticks, healthy): 2.8 s from the last
+#: message to the bridge seen gone, of which 16 ms from the last tick to the bridge's result file.
+END_SILENCE_S = 8.0
+
+
+def end_silence_problem(silent_s: float | None, last_tick: int | None) -> str:
+    """What an attached recording whose run ended ``silent_s`` seconds after its last message must say
+    ('' when that is how a run ends): the file may end before the run did, which the recorder cannot
+    count (it does not know the run's last tick; ``run --record`` does, see
+    ``dds_run.recording_against_run``)."""
+    if silent_s is None or silent_s <= END_SILENCE_S:
+        return ''
+    at = f' (the last state recorded is tick {last_tick})' if last_tick is not None else ''
+    return (f'nothing came for {silent_s:.1f} s before the run ended{at}: this recorder stopped receiving, '
+            'or the bridge hung or was killed; the file may end before the run did (compare with the '
+            "run's own summary)")
+
 
 class _RunInfo:
     """The run's metadata, latched on /oddchain/run_info by its bridge. A late reader gets it once the
@@ -418,6 +440,12 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
             stop.take_run_info()
         rec.extra_stats = {'attached': True, 'stopped_because': stop.why or 'interrupted',
                            'ros_domain_id': _domain(), 'stopped_after_s': stop.after}
+        if stop.why == 'run ended' and rec.last_received is not None and stop.bridge.seen is not None:
+            silent = max(0.0, stop.bridge.seen - rec.last_received)      # the bridge there, nothing coming
+            rec.extra_stats['silent_before_end_s'] = round(silent, 3)
+            problem = end_silence_problem(silent, rec.bridge_ticks())
+            if problem:
+                rec.extra_stats['problem'] = problem
         if not stop.meta:
             rec.extra_stats['run_metadata'] = f'missing: nothing came on {RUN_INFO_TOPIC}'
         return rec.close()
@@ -693,6 +721,8 @@ def _main_record(args) -> int:
         print(f'recorded {stats["messages"]} messages on {len(stats["topics"])} topics to {out} '
               f'({stats["bytes"] / 1e6:.2f} MB of messages{ticks}); lost {lost}; stopped: {stats["stopped_because"]}')
         print(f'  ./oddchain analyze {out}   ./oddchain info {out}')
+    if stats.get('problem'):
+        print(f'  warning: {stats["problem"]}', file=sys.stderr)
     return 0
 
 

@@ -107,6 +107,7 @@ class RecorderNode(Node):
         self.subs: dict[str, object] = {}
         self._defs: dict[str, str] = {}
         self.stopping = False
+        self.last_received: float | None = None     # time.monotonic() of the last message taken
         for item in self.topics_param:
             if item:
                 topic, _, type_name = item.partition('=')
@@ -193,8 +194,10 @@ class RecorderNode(Node):
                     ws.wait(50_000_000)                        # 50 ms: signals and chunk time checks
                     ready = set(ws.get_ready_entities('subscription'))
                     got = self._take_ready(ready, by_pointer) if ready else 0
-                    if got and self.batch_s > 0:
-                        time.sleep(self.batch_s)               # let queues fill: fewer wait-set rounds
+                    if got:
+                        self.last_received = time.monotonic()
+                        if self.batch_s > 0:
+                            time.sleep(self.batch_s)           # let queues fill: fewer wait-set rounds
                     self.rec.poll()
                     if not self.ready and not self.attach:
                         self._check_ready()

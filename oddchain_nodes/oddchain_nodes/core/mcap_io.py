@@ -312,7 +312,8 @@ class RecordingContents:
         meta = self.run_metadata()
         run = {k: meta[k] for k in ('scenario', 'transport', 'clock', 'seed', 'git_revision', 'command',
                                     'started_unix_s') if k in meta}
-        joined = ({k: stats[k] for k in ('first_tick', 'last_tick', 'all_topics_from_tick', 'stopped_because')
+        joined = ({k: stats[k] for k in ('first_tick', 'last_tick', 'all_topics_from_tick', 'stopped_because',
+                                         'silent_before_end_s', 'problem')
                    if k in stats} if stats.get('attached') else {})
         return {'path': str(self.path), 'bytes': size, 'complete': self.complete, 'problem': self.problem,
                 'joined_run': joined,
