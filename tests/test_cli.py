@@ -1,5 +1,5 @@
 """The command line as a user meets it: help, usage errors, bad input."""
-from conftest import oddchain
+from conftest import ROOT, oddchain
 
 SUBCOMMANDS = ('run', 'analyze', 'replay', 'track', 'sweep', 'bench', 'report', 'stability', 'clean-shm')
 
@@ -16,6 +16,18 @@ def test_every_subcommand_has_help():
         r = oddchain(sub, '--help')
         assert r.returncode == 0, (sub, r.stderr)
         assert 'usage: oddchain ' + sub in r.stdout
+
+
+def test_output_piped_into_a_reader_that_has_gone_ends_quietly_with_sigpipes_code(tmp_path):
+    """`oddchain run ... --json | head -c 0`: the reader closed its end before the command printed. No
+    BrokenPipeError traceback; exit 141 (128 + SIGPIPE), as a shell command killed by SIGPIPE."""
+    import subprocess
+    p = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--transport', 'local', '--duration', '0.5',
+                          '--json'], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()                                  # gone before the summary is printed
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141, err
+    assert 'Traceback' not in err and 'BrokenPipeError' not in err, err
 
 
 def test_unknown_subcommand_and_option_exit_2():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from typing import Any
@@ -207,6 +208,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f'Recorder:  joined the run going on (oddchain record): ticks {j.get("first_tick", "?")} to '
               f'{j.get("last_tick", "?")}, every topic from tick {j.get("all_topics_from_tick", "?")}; '
               f'stopped: {j.get("stopped_because", "?")}')
+        if j.get('problem'):
+            print(f'           warning: {j["problem"]}')
     width = max((len(r['topic']) for r in d['topics']), default=5)
     print('Topics:')
     for r in d['topics']:
@@ -446,6 +449,9 @@ def main(argv: list[str] | None = None) -> int:
         name = signal_name(exc)
         print(f'\noddchain {args.command}: interrupted ({name})', file=sys.stderr)
         return signal_exit_code(name)
+    except BrokenPipeError:          # `oddchain info X | head`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())    # no second error at exit
+        return 128 + signal.SIGPIPE
     finally:
         signal.signal(signal.SIGTERM, old_term)
 
