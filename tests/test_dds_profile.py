@@ -3,6 +3,7 @@ period, stale SHM and profile files."""
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -49,6 +50,36 @@ def test_the_announcement_period_is_set_with_or_without_transports(monkeypatch):
     monkeypatch.setenv(ANNOUNCEMENT_ENV, 'fast')
     with pytest.raises(ValueError, match="ODDCHAIN_DDS_ANNOUNCEMENT_S = 'fast' is not allowed"):
         announcement_period()
+
+
+def test_a_recorded_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch):
+    from oddchain_nodes.core.scenario import load
+    from oddchain_nodes.dds_profile import (DEFAULT_SEGMENT_BYTES, RECORDER_HEALTH_CHECK_MS, SEGMENT_ENV,
+                                            SHM_SAMPLE_BYTES, segment_for, segment_from_env)
+    from oddchain_nodes.dds_run import bridge_spec, per_tick_topics, use_sender_segments, vertex_specs
+    hold = RECORDER_HEALTH_CHECK_MS / 1000
+    for n, period in ((2, 0.01), (6, 0.01), (24, 0.01), (6, 0.002)):
+        seg = segment_for(n, period)
+        assert seg % DEFAULT_SEGMENT_BYTES == 0
+        assert n * SHM_SAMPLE_BYTES * hold / period <= seg < n * SHM_SAMPLE_BYTES * hold / period + DEFAULT_SEGMENT_BYTES
+    assert segment_for(0, 0.01) == DEFAULT_SEGMENT_BYTES
+    with pytest.raises(ValueError, match='control_period = 0'):
+        segment_for(2, 0)
+    # the truss's bridge (state, clock, 4 encoders) and vertices (angle, torque)
+    scn = load('truss', {})
+    specs = [bridge_spec(scn, {}, 'realtime', Path('/tmp/r.json'))] + vertex_specs(scn, 'realtime')
+    monkeypatch.delenv(SEGMENT_ENV, raising=False)
+    use_sender_segments(specs, scn, 'realtime')
+    assert specs[0].env[SEGMENT_ENV] == str(segment_for(len(per_tick_topics(scn, 'realtime')), 0.01)) == str(4 << 20)
+    assert [s.env[SEGMENT_ENV] for s in specs[1:]] == [str(segment_for(2, 0.01))] * 4 == [str(3 << 19)] * 4
+    # a size the user set is every node's, the recorded run's sizes are not put over it
+    specs = [bridge_spec(scn, {}, 'realtime', Path('/tmp/r.json'))]
+    monkeypatch.setenv(SEGMENT_ENV, '0')
+    use_sender_segments(specs, scn, 'realtime')
+    assert SEGMENT_ENV not in specs[0].env and segment_from_env() == 0
+    monkeypatch.setenv(SEGMENT_ENV, 'lots')
+    with pytest.raises(ValueError, match="ODDCHAIN_SHM_SEGMENT_BYTES = 'lots' is not allowed"):
+        segment_from_env()
 
 
 def test_negative_sizes_are_refused_by_name():

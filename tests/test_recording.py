@@ -171,14 +171,15 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
 PAUSE_S = 2.5      # [s] the recorder held up: over twice Fast DDS's default 1 s port health check
 
 
-def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing_the_vertices_sent(tmp_path, monkeypatch):
+def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_path, monkeypatch):
     """A realtime run's recorder stopped (SIGSTOP) for 2.5 s and continued. With Fast DDS's default
     health check (1 s) every process that had the recorder's SHM port open took it for dead: the port
     was reset, everything queued in it lost, and in some runs the recorder never received again
-    (dds_profile.RECORDER_HEALTH_CHECK_MS). With the recorder's 5 s check its port stays: every angle
-    and torque the vertices published during the pause is in the file, and it records to the last tick.
-    On a domain with no old ports: a port that a process killed earlier in the session left behind is
-    reused with the settings of its first owner (README Known gaps, clean-shm)."""
+    (dds_profile.RECORDER_HEALTH_CHECK_MS). With the recorder's 5 s check its port stays, and with the
+    senders' segments of a recorded run (dds_profile.segment_for) what they sent during the pause is
+    still there when it wakes: every state, clock, encoder reading, angle and torque is in the file,
+    to the last tick. On a domain with no old ports: a port that a process killed earlier in the
+    session left behind is reused with the settings of its first owner (README Known gaps, clean-shm)."""
     monkeypatch.setenv('ROS_DOMAIN_ID', str(fresh_domain_id()))
     ov = {'duration': '8'}
     scn = load('truss', ov)
@@ -204,14 +205,16 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing_the_ver
     rec = out['recording']
     assert rec['bridge_ticks'] == out['ticks'] == 800 and 'problem' not in rec, \
         {k: rec.get(k) for k in ('bridge_ticks', 'problem', 'missing_by_topic')}
-    vertex_topics = {t: v for t, v in rec['topics'].items() if t.endswith(('/angle', '/torque'))}
-    assert len(vertex_topics) == 8
-    # A reset loses the whole pause (231-251 per topic seen). Kept, the port hands over all that was
-    # queued, but each vertex's sender holds those samples in its own 512 KiB SHM segment, which a
-    # 2.5 s pause just about fills: one sample per topic was reclaimed in one run of the suite.
+    assert len(rec['topics']) >= 2 + 4 + 8                    # state, clock, encoders, angles and torques
+    # A reset loses the whole pause (231-251 per topic seen). Kept, with Fast DDS's 512 KiB segments
+    # the senders reclaimed the oldest buffers: 166-185 of the bridge's 250 states, encoder readings
+    # and clock ticks, and up to 13 of a vertex's angles and torques, were gone (2026-12-21; the
+    # same with ODDCHAIN_SHM_SEGMENT_BYTES=0). With the recorded run's segments: none in 3 of 3 runs
+    # (2.5 and 4.5 s pauses), and none at N = 12 with 4.5 s.
     pause_ticks = PAUSE_S / scn.chain.control_period
-    assert all(v['lost'] <= 0.05 * pause_ticks for v in vertex_topics.values()), \
-        {t: v['lost'] for t, v in vertex_topics.items()}
+    assert all(v['lost'] <= 0.01 * pause_ticks for v in rec['topics'].values()), \
+        {t: v['lost'] for t, v in rec['topics'].items() if v['lost']}
+    assert rec['missing_vs_ticks'] <= 0.01 * pause_ticks, rec['missing_by_topic']
     assert read_recording(tmp_path / 'held.mcap').complete
     assert_no_leftovers(list(out['pids'].values()))
 

@@ -16,6 +16,12 @@ send in a run, runs out of its one default segment. Measured (2-core VM, best-ef
 8-15 % of the samples lost with the defaults, none with a 65 536-descriptor port on the recorder and
 24 default segments' worth on the generator.
 
+A receiver held up for seconds (the recorder stopped, or starved on a loaded machine) leaves the
+senders' buffers in their segments: a recorded run's bridge and vertices therefore get segments that
+hold the recorder's health-check window of what they send (:func:`segment_for`, set by
+``dds_run.use_sender_segments`` through ``$ODDCHAIN_SHM_SEGMENT_BYTES``, read by
+``node_main.run_node``).
+
 :func:`use_profile` writes such a profile to a temporary file and points
 ``FASTDDS_DEFAULT_PROFILES_FILE`` at it before ``rclpy.init``. The transports are set only on a
 single host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, and neither ``FASTDDS_BUILTIN_TRANSPORTS``
@@ -227,6 +233,45 @@ def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) 
 #: it takes the port for dead, and an idle recorder's listener wakes every 1.7 s.
 #: ``$ODDCHAIN_RECORDER_SHM_HEALTH_MS`` sets another value (0: Fast DDS's default).
 RECORDER_HEALTH_CHECK_MS = 5000
+
+
+#: What one sample takes in its sender's SHM segment [bytes], whatever its size up to a few hundred
+#: bytes (a buffer and its bookkeeping): measured (2026-12-21, realtime truss with ``--record``, the
+#: recorder stopped 2.5 s) from what the 512 KiB default held before it reclaimed buffers: the
+#: bridge's six topics kept 65-84 ticks (0.98-1.3 KiB a sample), a vertex's two 237 (1.1 KiB).
+SHM_SAMPLE_BYTES = 1280
+#: Environment variable: the SHM segment [bytes] of the node processes started with it (0 or unset:
+#: Fast DDS's default, 512 KiB). ``run --record`` sets it for the bridge and the vertices
+#: (:func:`segment_for`) unless it is set already.
+SEGMENT_ENV = 'ODDCHAIN_SHM_SEGMENT_BYTES'
+
+
+def segment_for(samples_per_tick: int, control_period: float,
+                hold_s: float = RECORDER_HEALTH_CHECK_MS / 1000) -> int:
+    """A sender's SHM segment [bytes] that holds ``hold_s`` of its samples, ``samples_per_tick`` per
+    tick of ``control_period`` s (a whole number of Fast DDS's default 512 KiB, at least one). A sender keeps each sample's
+    buffer in its own segment until every reader has taken it, and reclaims the oldest when the
+    segment is full: with the default 512 KiB a recorder held up for 2.5 s lost 166-185 of the
+    bridge's 250 states and up to 13 of each vertex's angles and torques. Sized for the recorder's
+    health-check window, a recorder held up for up to that long loses nothing (at 100 ticks a
+    second; a lockstep run that ticks faster fills it sooner)."""
+    if samples_per_tick < 0 or not control_period > 0 or not hold_s >= 0:
+        raise ValueError(f'samples_per_tick = {samples_per_tick}, control_period = {control_period}, '
+                         f'hold_s = {hold_s}: need >= 0, > 0 and >= 0')
+    need = int(samples_per_tick * SHM_SAMPLE_BYTES * hold_s / control_period)
+    return max(1, -(-need // DEFAULT_SEGMENT_BYTES)) * DEFAULT_SEGMENT_BYTES
+
+
+def segment_from_env() -> int:
+    """The segment asked for in ``$ODDCHAIN_SHM_SEGMENT_BYTES`` [bytes] (0: Fast DDS's default)."""
+    raw = os.environ.get(SEGMENT_ENV, '') or '0'
+    try:
+        value = int(raw)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise ValueError(f'{SEGMENT_ENV} = {raw!r} is not allowed: a size in bytes >= 0 (0: Fast DDS default)')
+    return value
 
 
 #: How often the participants of ours announce themselves (SPDP) [s]; 0: Fast DDS's default (3 s).

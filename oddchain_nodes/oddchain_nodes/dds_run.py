@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import shutil
 import subprocess
 import sys
@@ -91,6 +93,25 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
                               respawn=scn.run['respawn'] if respawn is None else respawn,
                               required=not scn.run['keep_going']))
     return specs
+
+
+def use_sender_segments(specs: list[NodeSpec], scn: Scenario, clock: str) -> None:
+    """A recorded run: the bridge and the vertices get SHM segments that hold the recorder's
+    health-check window of their samples (``dds_profile.segment_for``), so that a recorder held up for
+    seconds loses nothing they sent meanwhile; unless ``$ODDCHAIN_SHM_SEGMENT_BYTES`` is set (the
+    user's size for every node, 0 for Fast DDS's default). The vertices send 2 samples a tick (angle,
+    torque), the bridge its per-tick topics (state, clock, the encoders)."""
+    from .dds_profile import SEGMENT_ENV, segment_for
+    if SEGMENT_ENV in os.environ:
+        return
+    period = scn.chain.control_period
+    bridge = segment_for(len(per_tick_topics(scn, clock)), period)
+    vertex = segment_for(2, period)
+    for spec in specs:
+        if spec.name == '/chain/bridge':
+            spec.env[SEGMENT_ENV] = str(bridge)
+        elif re.fullmatch(r'/chain/v\d+', spec.name):
+            spec.env[SEGMENT_ENV] = str(vertex)
 
 
 def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
@@ -286,6 +307,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         specs += camera_specs(scn, work)
     if record is not None:
         specs.append(recorder_spec(scn, clock, Path(record).resolve(), work, meta, record_options))
+    if record is not None:
+        use_sender_segments(specs, scn, clock)
     if scn.run['rt_priority'] > 0:            # node_main.use_rt_priority: SCHED_FIFO in every node of the run
         for spec in specs:
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])
