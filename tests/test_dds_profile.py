@@ -78,7 +78,7 @@ def test_a_recorded_runs_senders_get_segments_that_hold_the_recorders_health_che
     use_sender_segments(specs, scn, 'realtime')
     assert SEGMENT_ENV not in specs[0].env and segment_from_env() == 0
     monkeypatch.setenv(SEGMENT_ENV, 'lots')
-    with pytest.raises(ValueError, match="ODDCHAIN_SHM_SEGMENT_BYTES = 'lots' is not allowed"):
+    with pytest.raises(ValueError, match="ODDCHAIN_SHM_SEGMENT_BYTES = 'lots' is not allowed: an integer >= 0"):
         segment_from_env()
 
 

@@ -262,16 +262,21 @@ def segment_for(samples_per_tick: int, control_period: float,
     return max(1, -(-need // DEFAULT_SEGMENT_BYTES)) * DEFAULT_SEGMENT_BYTES
 
 
-def segment_from_env() -> int:
-    """The segment asked for in ``$ODDCHAIN_SHM_SEGMENT_BYTES`` [bytes] (0: Fast DDS's default)."""
-    raw = os.environ.get(SEGMENT_ENV, '') or '0'
+def env_count(name: str, default: int = 0) -> int:
+    """The integer >= 0 in ``$name`` (``default`` where unset or empty); refused by name otherwise."""
+    raw = os.environ.get(name, '') or str(default)
     try:
         value = int(raw)
     except ValueError:
         value = -1
     if value < 0:
-        raise ValueError(f'{SEGMENT_ENV} = {raw!r} is not allowed: a size in bytes >= 0 (0: Fast DDS default)')
+        raise ValueError(f'{name} = {raw!r} is not allowed: an integer >= 0 (0: Fast DDS default)')
     return value
+
+
+def segment_from_env() -> int:
+    """The segment asked for in ``$ODDCHAIN_SHM_SEGMENT_BYTES`` [bytes] (0: Fast DDS's default)."""
+    return env_count(SEGMENT_ENV)
 
 
 #: How often the participants of ours announce themselves (SPDP) [s]; 0: Fast DDS's default (3 s).

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import os
 import signal
 import time
 from contextlib import ExitStack
@@ -54,7 +53,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Empty
 
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
-from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS, use_profile
+from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS, env_count, use_profile
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import EVENTS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
@@ -274,24 +273,17 @@ class RecorderNode(Node):
 PORT_QUEUE_DEFAULT = 65536
 
 
-def _env_count(name: str, default: int) -> int:
-    raw = os.environ.get(name, '') or str(default)
-    try:
-        value = int(raw)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise SystemExit(f'{name} = {raw!r} is not allowed: an integer >= 0 (0: Fast DDS default)')
-    return value
-
-
 def use_recorder_profile(segment_bytes: int = 0) -> str:
     """The recorder's DDS profile (before ``rclpy.init``): readers without data sharing, a deep SHM
     port (``$ODDCHAIN_RECORDER_PORT_QUEUE``) with a long health check (``$ODDCHAIN_RECORDER_SHM_HEALTH_MS``,
     ``dds_profile.RECORDER_HEALTH_CHECK_MS``: a recorder held up for a few seconds keeps its port)."""
-    return use_profile(port_queue_capacity=_env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT),
-                       reader_data_sharing=False, segment_bytes=segment_bytes,
-                       health_check_ms=_env_count('ODDCHAIN_RECORDER_SHM_HEALTH_MS', RECORDER_HEALTH_CHECK_MS))
+    try:
+        queue = env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT)
+        health = env_count('ODDCHAIN_RECORDER_SHM_HEALTH_MS', RECORDER_HEALTH_CHECK_MS)
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
+    return use_profile(port_queue_capacity=queue, reader_data_sharing=False, segment_bytes=segment_bytes,
+                       health_check_ms=health)
 
 
 def main(args=None) -> None:
