@@ -171,17 +171,21 @@ def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
 PAUSE_S = 2.5      # [s] the recorder held up: over twice Fast DDS's default 1 s port health check
 
 
-def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_path, monkeypatch):
+@pytest.mark.parametrize('clock', ['realtime', 'lockstep'])
+def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_path, monkeypatch, clock):
     """A realtime run's recorder stopped (SIGSTOP) for 2.5 s and continued. With Fast DDS's default
     health check (1 s) every process that had the recorder's SHM port open took it for dead: the port
     was reset, everything queued in it lost, and in some runs the recorder never received again
     (dds_profile.RECORDER_HEALTH_CHECK_MS). With the recorder's 5 s check its port stays, and with the
     senders' segments of a recorded run (dds_profile.segment_for) what they sent during the pause is
     still there when it wakes: every state, clock, encoder reading, angle and torque is in the file,
-    to the last tick. On a domain with no old ports: a port that a process killed earlier in the
-    session left behind is reused with the settings of its first owner (README Known gaps, clean-shm)."""
+    to the last tick. A lockstep run, which ticks faster than its senders' segments were sized for,
+    waits for its recorder instead (bridge_node.RECORDER_LAG_TICKS): without that, 500-670 of every
+    vertex's angles and torques were lost. On a domain with no old ports: a port that a process
+    killed earlier in the session left behind is reused with the settings of its first owner (README
+    Known gaps, clean-shm)."""
     monkeypatch.setenv('ROS_DOMAIN_ID', str(fresh_domain_id()))
-    ov = {'duration': '8'}
+    ov = {'duration': '8' if clock == 'realtime' else '60'}      # lockstep: ~400 ticks/s, the pause mid-run
     scn = load('truss', ov)
     held: dict = {}
 
@@ -199,11 +203,12 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
                 os.kill(pid, signal.SIGCONT)
                 held['done'] = True
         threading.Thread(target=go, daemon=True).start()
-    out = run_dds(scn, ov, clock='realtime', log_dir=tmp_path, record=tmp_path / 'held.mcap', on_start=on_start,
+    out = run_dds(scn, ov, clock=clock, log_dir=tmp_path, record=tmp_path / 'held.mcap', on_start=on_start,
                   say=lambda s: None)
     assert not out.get('error') and held.get('done'), (out.get('error'), held)
     rec = out['recording']
-    assert rec['bridge_ticks'] == out['ticks'] == 800 and 'problem' not in rec, \
+    ticks = round(float(ov['duration']) / scn.chain.control_period)
+    assert rec['bridge_ticks'] == out['ticks'] == ticks and 'problem' not in rec, \
         {k: rec.get(k) for k in ('bridge_ticks', 'problem', 'missing_by_topic')}
     assert len(rec['topics']) >= 2 + 4 + 8                    # state, clock, encoders, angles and torques
     # A reset loses the whole pause (231-251 per topic seen). Kept, with Fast DDS's 512 KiB segments
@@ -215,6 +220,9 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
     assert all(v['lost'] <= 0.01 * pause_ticks for v in rec['topics'].values()), \
         {t: v['lost'] for t, v in rec['topics'].items() if v['lost']}
     assert rec['missing_vs_ticks'] <= 0.01 * pause_ticks, rec['missing_by_topic']
+    if clock == 'lockstep':          # it waited for the stopped recorder, and did not give up
+        w = out['recorder_waits']
+        assert w['ticks'] >= 1 and 0.5 * PAUSE_S <= w['seconds'] and not w['gave_up'], w
     assert read_recording(tmp_path / 'held.mcap').complete
     assert_no_leftovers(list(out['pids'].values()))
 

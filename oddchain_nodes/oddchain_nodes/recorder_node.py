@@ -50,19 +50,22 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
-from std_msgs.msg import Empty
+from std_msgs.msg import Empty, Int64
 
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS, env_count, use_profile
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.ros_params import declare_number
-from sim_bridge.topics import EVENTS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC, latched_qos
+from sim_bridge.topics import (EVENTS_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC,
+                               latched_qos, progress_qos)
 
 DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
 #: The per-tick messages, which carry the bridge's tick.
 TICKED_TYPES = ('oddchain_msgs/msg/ChainState', 'oddchain_msgs/msg/EncoderReading', 'oddchain_msgs/msg/VertexAngle',
                 'oddchain_msgs/msg/TorqueCommand')
 IMAGE_PREFIX = '/camera/image'
+#: [s] how often the run's recorder says how far it has got (RECORDER_PROGRESS_TOPIC).
+PROGRESS_S = 0.02
 
 
 def find_msg(pkg: str, name: str) -> Path:
@@ -120,6 +123,10 @@ class RecorderNode(Node):
         self._ready_pub = self.create_publisher(Empty, RECORDER_READY_TOPIC, latched_qos())
         self._given = list(self.subs)
         self.ready = False
+        # The run's own recorder tells a lockstep bridge how far it has got (an attached one does not:
+        # the run does not wait for a recorder it did not start with).
+        self._progress_pub = None if attach else self.create_publisher(Int64, RECORDER_PROGRESS_TOPIC, progress_qos())
+        self._progress_at = 0.0
 
     def add_topic(self, topic: str, type_name: str, reliable: bool, latched: bool = False) -> None:
         """Record ``topic``; ``latched``: transient local (every publisher must offer it)."""
@@ -200,6 +207,7 @@ class RecorderNode(Node):
                     self.rec.poll()
                     if not self.ready and not self.attach:
                         self._check_ready()
+                    self._say_progress()
                     if should_stop is not None and not self.stopping and should_stop():
                         self.stopping = True
                     now = time.monotonic()
@@ -212,6 +220,17 @@ class RecorderNode(Node):
                     if self.discover and now - self._last_discover > 0.5:
                         self._last_discover = now
                         rebuild = self.discover_topics()
+
+    def _say_progress(self) -> None:
+        """Publish the tick of the last state taken (RECORDER_PROGRESS_TOPIC), at most every
+        PROGRESS_S."""
+        now = time.monotonic()
+        if self._progress_pub is None or now - self._progress_at < PROGRESS_S:
+            return
+        tick = self.state_tick('last')
+        if tick is not None:
+            self._progress_at = now
+            self._progress_pub.publish(Int64(data=tick))
 
     def _check_ready(self) -> None:
         if all(self.subs[t].get_publisher_count() >= 1 for t in self._given):

@@ -71,14 +71,22 @@ from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import ParameterError, SimulationDiverged
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
-from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_READY_TOPIC, RUN_INFO_TOPIC,
-                               STATE_TOPIC, angle_topic,
-                               control_qos, encoder_topic, events_qos, latched_qos, state_qos, torque_topic,
-                               vertex_name)
+from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
+                               RUN_INFO_TOPIC, STATE_TOPIC, angle_topic, control_qos, encoder_topic, events_qos,
+                               latched_qos, progress_qos, state_qos, torque_topic, vertex_name)
 
 
 #: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
 FLUSH_TIMEOUT_S = 5.0
+#: [ticks] how far a recorded lockstep run may get ahead of its recorder (RECORDER_PROGRESS_TOPIC).
+#: A lockstep run ticks as fast as DDS allows (~500 ticks/s for the truss here), so a recorder held
+#: up for a second (a loaded machine) fell ~500 ticks behind: its senders reclaimed the oldest
+#: buffers of their SHM segments (``dds_profile.segment_for``: a vertex's holds ~600 ticks), and a
+#: 2.5 s pause lost 500-670 of every vertex's angles and torques (2026-12-21). The bridge now waits.
+RECORDER_LAG_TICKS = 200
+#: [s] the longest one tick waits for the recorder to catch up; after that the run stops waiting for
+#: it (a recorder that hangs must not hang the run) and says so once.
+RECORDER_WAIT_S = 5.0
 #: [s] tick 0 still waiting after this long: the bridge logs for what (once), e.g. an external vertex.
 WAIT_SAY_S = 2.0
 #: The bridge's parameters that can be set while the run goes on (the keys of a schedule's ``set``).
@@ -126,10 +134,17 @@ class BridgeNode(Node):
         self._clock_pub = self.create_publisher(Clock, '/clock', state_qos())
         self._recorder_ready = not self.wait_for_recorder
         self.waiting_for: list[str] = []         # what tick 0 still waits for (wait_for_graph)
+        self._recorder_tick = -1                 # the last state the run's recorder has taken
+        self.recorder_waits = {'ticks': 0, 'seconds': 0.0, 'gave_up': False}
+        self._hot = list(self._torque_sub.values())
         if self.wait_for_recorder:
-            from std_msgs.msg import Empty
+            from std_msgs.msg import Empty, Int64
             self._ready_sub = self.create_subscription(Empty, RECORDER_READY_TOPIC, self._on_recorder_ready,
                                                        latched_qos())
+            self._progress_sub = self.create_subscription(
+                Int64, RECORDER_PROGRESS_TOPIC, lambda m: setattr(self, '_recorder_tick', max(self._recorder_tick, m.data)),
+                progress_qos())
+            self._hot.append(self._progress_sub)
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
         # Changes made from outside while the run goes on (kicks; ko, tau_max, digital_stiffness, strain
         # set on this node's parameters): applied as a scheduled event would be, published on
@@ -388,7 +403,7 @@ class BridgeNode(Node):
                                f'{", ".join(self.waiting_for[:6])}{" ..." if len(self.waiting_for) > 6 else ""}')
         if self.spin_mode == 'waitset':
             from oddchain_nodes.take_loop import TakeLoop
-            take = TakeLoop(self, executor, list(self._torque_sub.values()))
+            take = TakeLoop(self, executor, self._hot)
             self._spin = take.spin_once
         else:
             take = None
@@ -439,6 +454,8 @@ class BridgeNode(Node):
         timeout = float(self.scn.run['tick_timeout'])
         resend = float(self.scn.run['tick_resend'])
         for n in range(self.loop.n_ticks):
+            if self.wait_for_recorder:
+                self._keep_behind_the_recorder(n)
             self.loop.apply_schedule(on_set=lambda a: self._scheduled_set(executor, a))
             self._apply_live(executor)
             self.current_tick = n
@@ -477,6 +494,23 @@ class BridgeNode(Node):
             self._publish_state(time_msg(self.loop.engine.t))
             if n == 0:
                 self._first_tick_done()
+
+    def _keep_behind_the_recorder(self, n: int) -> None:
+        """Lockstep with a recorder: before tick ``n``, wait (at most RECORDER_WAIT_S) until the
+        recorder has taken the state of tick ``n - RECORDER_LAG_TICKS``."""
+        w = self.recorder_waits
+        if w['gave_up'] or n - self._recorder_tick <= RECORDER_LAG_TICKS:
+            return
+        t0 = time.monotonic()
+        while n - self._recorder_tick > RECORDER_LAG_TICKS:
+            if time.monotonic() - t0 > RECORDER_WAIT_S:
+                w['gave_up'] = True
+                self.get_logger().warning(f'tick {n}: the recorder is still at tick {self._recorder_tick} after '
+                                          f'{RECORDER_WAIT_S:g} s; the run no longer waits for it')
+                break
+            self._spin(0.02)
+        w['ticks'] += 1
+        w['seconds'] += time.monotonic() - t0
 
     def _run_realtime(self, executor) -> None:
         p = self.scn.chain
@@ -544,6 +578,8 @@ class BridgeNode(Node):
             out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
         if self.clock_mode == 'realtime':
             out['overruns'] = self.counts['overruns']
+        elif self.wait_for_recorder:
+            out['recorder_waits'] = dict(self.recorder_waits, seconds=round(self.recorder_waits['seconds'], 3))
         if self.live_events:             # the analysis knows of the kicks and sets made from outside
             self.loop.scn = with_events(self.scn, self.live_events)
             out['live_events'] = [{'t': e.t, e.kind: e.args} for e in self.live_events]

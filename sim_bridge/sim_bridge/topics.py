@@ -7,6 +7,7 @@ Control loop QoS (why):
   retransmitted stale one: a late angle is worth less than none (the vertex then uses the last one).
 * state and clock: RELIABLE, KEEP_LAST 10, for recorders and analysis tools.
 * events (kicks and live parameter changes from outside): RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1000.
+* the recorder's progress (how far a recorded lockstep run may run ahead): BEST_EFFORT, KEEP_LAST 1.
 """
 from __future__ import annotations
 
@@ -35,6 +36,10 @@ STATE_TOPIC = f'{NAMESPACE}/state'
 #: The recorder says here (std_msgs/Empty, latched) that every topic it was given has matched a
 #: publisher; a bridge with wait_for_recorder holds tick 0 until then. Outside the recorded prefixes.
 RECORDER_READY_TOPIC = '/oddchain/recorder_ready'
+#: The run's own recorder (``run --record``) says here (std_msgs/Int64, best effort, keep last 1)
+#: the tick of the last state it has taken, about 50 times a second; a lockstep bridge that records
+#: keeps within ``bridge_node.RECORDER_LAG_TICKS`` of it. Outside the recorded prefixes.
+RECORDER_PROGRESS_TOPIC = '/oddchain/recorder_progress'
 KICK_SERVICE = f'{NAMESPACE}/kick'
 #: The changes made to a run from outside (kicks, the bridge's parameters set live), as the bridge
 #: applied them (oddchain_msgs/RunEvent): recorded, so that a recording's analysis knows of them.
@@ -63,6 +68,12 @@ def events_qos() -> QoSProfile:
     subscriber with transient local durability gets every change made so far."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def progress_qos() -> QoSProfile:
+    """Best effort, keep last 1: only the newest counts, and a lost one is replaced 20 ms later."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 
 
 def latched_qos() -> QoSProfile:
