@@ -249,12 +249,14 @@ SEGMENT_ENV = 'ODDCHAIN_SHM_SEGMENT_BYTES'
 def segment_for(samples_per_tick: int, control_period: float,
                 hold_s: float = RECORDER_HEALTH_CHECK_MS / 1000) -> int:
     """A sender's SHM segment [bytes] that holds ``hold_s`` of its samples, ``samples_per_tick`` per
-    tick of ``control_period`` s (a whole number of Fast DDS's default 512 KiB, at least one). A sender keeps each sample's
-    buffer in its own segment until every reader has taken it, and reclaims the oldest when the
-    segment is full: with the default 512 KiB a recorder held up for 2.5 s lost 166-185 of the
-    bridge's 250 states and up to 13 of each vertex's angles and torques. Sized for the recorder's
-    health-check window, a recorder held up for up to that long loses nothing (at 100 ticks a
-    second; a lockstep run that ticks faster fills it sooner)."""
+    tick of ``control_period`` s (a whole number of Fast DDS's default 512 KiB, at least one).
+
+    A sender keeps each sample's buffer in its own segment until every reader has taken it, and
+    reclaims the oldest when the segment is full: with the default 512 KiB a recorder held up for
+    2.5 s lost 166-185 of the bridge's 250 states and up to 13 of each vertex's angles and torques.
+    Sized for the recorder's health-check window, a recorder held up for up to that long loses
+    nothing at 100 ticks a second (a lockstep run, which ticks faster, waits for its recorder
+    instead: ``bridge_node.RECORDER_LAG_TICKS``)."""
     if samples_per_tick < 0 or not control_period > 0 or not hold_s >= 0:
         raise ValueError(f'samples_per_tick = {samples_per_tick}, control_period = {control_period}, '
                          f'hold_s = {hold_s}: need >= 0, > 0 and >= 0')

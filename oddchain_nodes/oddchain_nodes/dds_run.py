@@ -307,7 +307,6 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         specs += camera_specs(scn, work)
     if record is not None:
         specs.append(recorder_spec(scn, clock, Path(record).resolve(), work, meta, record_options))
-    if record is not None:
         use_sender_segments(specs, scn, clock)
     if scn.run['rt_priority'] > 0:            # node_main.use_rt_priority: SCHED_FIFO in every node of the run
         for spec in specs:
