@@ -55,7 +55,7 @@ def test_the_announcement_period_is_set_with_or_without_transports(monkeypatch):
 def test_a_recorded_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch):
     from oddchain_nodes.core.scenario import load
     from oddchain_nodes.dds_profile import (DEFAULT_SEGMENT_BYTES, RECORDER_HEALTH_CHECK_MS, SEGMENT_ENV,
-                                            SHM_SAMPLE_BYTES, segment_for, segment_from_env)
+                                            SHM_SAMPLE_BYTES, env_count, segment_for)
     from oddchain_nodes.dds_run import bridge_spec, per_tick_topics, use_sender_segments, vertex_specs
     hold = RECORDER_HEALTH_CHECK_MS / 1000
     for n, period in ((2, 0.01), (6, 0.01), (24, 0.01), (6, 0.002)):
@@ -69,17 +69,17 @@ def test_a_recorded_runs_senders_get_segments_that_hold_the_recorders_health_che
     scn = load('truss', {})
     specs = [bridge_spec(scn, {}, 'realtime', Path('/tmp/r.json'))] + vertex_specs(scn, 'realtime')
     monkeypatch.delenv(SEGMENT_ENV, raising=False)
-    use_sender_segments(specs, scn, 'realtime')
+    use_sender_segments(specs[0], specs[1:], scn, 'realtime')
     assert specs[0].env[SEGMENT_ENV] == str(segment_for(len(per_tick_topics(scn, 'realtime')), 0.01)) == str(4 << 20)
     assert [s.env[SEGMENT_ENV] for s in specs[1:]] == [str(segment_for(2, 0.01))] * 4 == [str(3 << 19)] * 4
     # a size the user set is every node's, the recorded run's sizes are not put over it
     specs = [bridge_spec(scn, {}, 'realtime', Path('/tmp/r.json'))]
     monkeypatch.setenv(SEGMENT_ENV, '0')
-    use_sender_segments(specs, scn, 'realtime')
-    assert SEGMENT_ENV not in specs[0].env and segment_from_env() == 0
+    use_sender_segments(specs[0], [], scn, 'realtime')
+    assert SEGMENT_ENV not in specs[0].env and env_count(SEGMENT_ENV) == 0
     monkeypatch.setenv(SEGMENT_ENV, 'lots')
     with pytest.raises(ValueError, match="ODDCHAIN_SHM_SEGMENT_BYTES = 'lots' is not allowed: an integer >= 0"):
-        segment_from_env()
+        env_count(SEGMENT_ENV)
 
 
 def test_negative_sizes_are_refused_by_name():

@@ -173,7 +173,7 @@ PAUSE_S = 2.5      # [s] the recorder held up: over twice Fast DDS's default 1 s
 
 @pytest.mark.parametrize('clock', ['realtime', 'lockstep'])
 def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_path, monkeypatch, clock):
-    """A realtime run's recorder stopped (SIGSTOP) for 2.5 s and continued. With Fast DDS's default
+    """A run's recorder stopped (SIGSTOP) for 2.5 s and continued. With Fast DDS's default
     health check (1 s) every process that had the recorder's SHM port open took it for dead: the port
     was reset, everything queued in it lost, and in some runs the recorder never received again
     (dds_profile.RECORDER_HEALTH_CHECK_MS). With the recorder's 5 s check its port stays, and with the

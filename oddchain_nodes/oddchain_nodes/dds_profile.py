@@ -276,11 +276,6 @@ def env_count(name: str, default: int = 0) -> int:
     return value
 
 
-def segment_from_env() -> int:
-    """The segment asked for in ``$ODDCHAIN_SHM_SEGMENT_BYTES`` [bytes] (0: Fast DDS's default)."""
-    return env_count(SEGMENT_ENV)
-
-
 #: How often the participants of ours announce themselves (SPDP) [s]; 0: Fast DDS's default (3 s).
 #: A process that joins a running run (``record``, ``topic list``, ``viz``, a user's RViz2) learns of
 #: most of the run's participants only from their periodic announcement, whatever its own profile

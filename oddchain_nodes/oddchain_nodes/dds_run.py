@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -95,8 +94,8 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
     return specs
 
 
-def use_sender_segments(specs: list[NodeSpec], scn: Scenario, clock: str) -> None:
-    """A recorded run: the bridge and the vertices get SHM segments that hold the recorder's
+def use_sender_segments(bridge: NodeSpec, vertices: list[NodeSpec], scn: Scenario, clock: str) -> None:
+    """A recorded run: the ``bridge`` and the ``vertices`` get SHM segments that hold the recorder's
     health-check window of their samples (``dds_profile.segment_for``), so that a recorder held up for
     seconds loses nothing they sent meanwhile; unless ``$ODDCHAIN_SHM_SEGMENT_BYTES`` is set (the
     user's size for every node, 0 for Fast DDS's default). The vertices send 2 samples a tick (angle,
@@ -105,13 +104,9 @@ def use_sender_segments(specs: list[NodeSpec], scn: Scenario, clock: str) -> Non
     if SEGMENT_ENV in os.environ:
         return
     period = scn.chain.control_period
-    bridge = segment_for(len(per_tick_topics(scn, clock)), period)
-    vertex = segment_for(2, period)
-    for spec in specs:
-        if spec.name == '/chain/bridge':
-            spec.env[SEGMENT_ENV] = str(bridge)
-        elif re.fullmatch(r'/chain/v\d+', spec.name):
-            spec.env[SEGMENT_ENV] = str(vertex)
+    bridge.env[SEGMENT_ENV] = str(segment_for(len(per_tick_topics(scn, clock)), period))
+    for spec in vertices:
+        spec.env[SEGMENT_ENV] = str(segment_for(2, period))
 
 
 def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
@@ -297,17 +292,17 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     meta.write_text(json.dumps({**run_metadata(scn, overrides, clock, external), 'recorders': int(record is not None)},
                                default=str))
     wait = float(external_wait) if external else None
-    specs = [bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
+    bridge = bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
                          wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin,
-                         run_info=meta, start_timeout=wait)]
-    specs += [v for i, v in enumerate(vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None),
-                                                   work=work, join_timeout=wait)) if i not in external]
-    specs += list(extra_specs or [])
+                         run_info=meta, start_timeout=wait)
+    vertices = [v for i, v in enumerate(vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None),
+                                                     work=work, join_timeout=wait)) if i not in external]
+    specs = [bridge] + vertices + list(extra_specs or [])
     if scn.run['camera']:
         specs += camera_specs(scn, work)
     if record is not None:
         specs.append(recorder_spec(scn, clock, Path(record).resolve(), work, meta, record_options))
-        use_sender_segments(specs, scn, clock)
+        use_sender_segments(bridge, vertices, scn, clock)
     if scn.run['rt_priority'] > 0:            # node_main.use_rt_priority: SCHED_FIFO in every node of the run
         for spec in specs:
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])

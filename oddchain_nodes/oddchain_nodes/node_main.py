@@ -100,10 +100,10 @@ def use_rt_priority() -> int:
 
 def run_node(factory: Callable[[], object], body: Optional[Callable[[object], None]] = None,
              on_exit: Optional[Callable[[object], None]] = None, args=None) -> None:
-    from .dds_profile import segment_from_env, use_profile
+    from .dds_profile import SEGMENT_ENV, env_count, use_profile
     use_rt_priority()
     try:                       # a segment (a recorded run's bridge and vertices), an announcement period
-        use_profile(segment_bytes=segment_from_env())     # asked for; a node that set its own sizes keeps them
+        use_profile(segment_bytes=env_count(SEGMENT_ENV))     # asked for; a node that set its own sizes keeps them
     except ValueError as exc:
         print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)
         sys.exit(2)
