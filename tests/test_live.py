@@ -162,6 +162,10 @@ def test_a_running_emulation_is_listed_echoed_measured_reset_and_kicked_from_out
         assert hz['count'] >= 2 and hz['rate_hz'] > 0 and hz['type'] == 'oddchain_msgs/msg/ChainState'
         assert json.loads(got['ko'][0]) == pytest.approx(0.006)          # the truss scenario's ko
 
+        r = oddchain('param', 'set', '/chain/v01', 'ko', '0.0071bit', '--timeout', '20', timeout=120)
+        assert r.returncode == 0 and 'set /chain/v01 ko = 0.0060066' in r.stdout, r.stderr    # 846 mN m/rad per bit
+        r = oddchain('param', 'set', '/chain/v01', 'ko', '5deg', '--timeout', '20', timeout=120)
+        assert r.returncode == 1 and "ko = '5deg' is not allowed: deg (an angle) is for tilt" in r.stderr, r.stderr
         r = oddchain('param', 'set', '/chain/v01', 'ko', '0', '--timeout', '20', timeout=120)
         assert r.returncode == 0 and 'set /chain/v01 ko = 0' in r.stdout, r.stderr
         r = oddchain('param', 'set', '/chain/v01', 'ko', 'fast', '--timeout', '20', timeout=120)

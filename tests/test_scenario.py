@@ -1,5 +1,6 @@
 """Scenario validation: every bad input refused before the run, with field, value and range."""
 import math
+import re
 
 import pytest
 
@@ -35,6 +36,28 @@ def test_set_strings_are_typed():
     assert s.chain.ko == 5e-3 and s.chain.n_vertices == 4 and s.chain.clamp_anchor is True
     with pytest.raises(ParameterError, match='expected int'):
         load('truss', {'n_vertices': '4.5'})
+
+
+def test_named_units_are_read_as_si_for_the_fields_that_take_them():
+    """core/units.py: the motors' gains in bits (paper Methods: 846 mN m/rad per bit), angles in degrees;
+    a --set value, a scenario file's and a schedule's set alike. The run keeps SI values."""
+    s = load('walker', {'ko': '0.01bit', 'digital_stiffness': '0.005 bit', 'tilt': '5.73deg'})
+    assert s.chain.ko == pytest.approx(8.46e-3, rel=1e-12)           # the paper's walker: 0.01 bit
+    assert s.chain.digital_stiffness == pytest.approx(4.23e-3, rel=1e-12)
+    assert s.chain.tilt == pytest.approx(math.radians(5.73), rel=1e-12)
+    assert s.all_parameters()['ko'] == pytest.approx(8.46e-3)
+    s = build('x', '', {'n_vertices': 4, 'duration': 1.0, 'theta0': '180deg', 'ko': '-3.5e-3bit'},
+              [{'t': 0.5, 'set': {'ko': '0.0002bit'}}])
+    assert s.chain.theta0 == pytest.approx(math.pi) and s.chain.ko == pytest.approx(-2.961e-3)
+    assert s.schedule[0].args['ko'] == pytest.approx(1.692e-4)       # the truss sweep's step
+    for key, value, expect in (('ko', '5deg', "ko = '5deg' is not allowed: deg (an angle) is for tilt, theta0 only"),
+                               ('strain', '0.1bit', "strain = '0.1bit' is not allowed: bit (a motor gain"),
+                               ('ko', '1mNm', "ko = '1mNm' is not allowed: unknown unit 'mNm'"),
+                               ('tilt', '100deg', 'tilt = 1.745')):            # converted, then range-checked
+        with pytest.raises(ParameterError, match=re.escape(expect)):
+            load('walker', {key: value})
+    with pytest.raises(ParameterError, match=re.escape("schedule[0].set.ko = '1deg' is not allowed")):
+        build('x', '', {'n_vertices': 4, 'duration': 1.0}, [{'t': 0.5, 'set': {'ko': '1deg'}}])
 
 
 def test_schedule_validated():

@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
 import time
 
+import numpy as np
 import pytest
 
 from conftest import ROOT, children, cpu_ticks, oddchain, wait_for
@@ -60,11 +62,24 @@ def test_sweep_bad_input_is_one_line(tmp_path):
                          (['--param', 'ko', '--range', '1', '0', '0.1'], '--range'),
                          (['--param', 'ko'], '--values LIST or --range'),
                          (['--param', 'ko', '--values', '1,x'], '--values'),
+                         (['--param', 'strain', '--values', '0.1bit'], "strain = '0.1bit': bit (a motor gain"),
+                         (['--param', 'ko', '--values', '0.01bit', '--unit', 'bit'], 'plain numbers (in bit)'),
                          (['--param', 'ko', '--values', '1', '--jobs', '2', '--transport', 'dds'], '--jobs')):
         r = oddchain('sweep', 'truss', *args, '--out', str(tmp_path / 'x'))
         assert r.returncode == 1, (args, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and expect in lines[0], (args, r.stderr)
+
+
+def test_sweep_values_in_bits_or_degrees_are_swept_in_si():
+    """The paper gives its truss sweep in the motors' digital units: -0.0035 to 0.0035 bit by 0.0002 bit."""
+    from oddchain_nodes.sweep import parse_values
+    si = parse_values(None, [-0.0035, 0.0035, 0.0002], 'ko', 'bit')
+    assert len(si) == 36 and si[0] == pytest.approx(-2.961e-3) and si[-1] == pytest.approx(2.961e-3)
+    assert np.diff(si) == pytest.approx(np.full(35, 1.692e-4))
+    assert parse_values('0.01bit, 0.0084', None, 'ko') == pytest.approx([8.46e-3, 8.4e-3])
+    assert parse_values('0,5.73', None, 'tilt', 'deg') == pytest.approx([0.0, math.radians(5.73)])
+    assert parse_values('0.1,0.2', None, 'strain') == [0.1, 0.2]
 
 
 def test_protocol_steps_ko_within_one_run_per_branch_and_resumes(tmp_path):

@@ -263,7 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep',
                      help='lockstep: deterministic, as fast as DDS allows; realtime: wall clock (DDS only)')
     run.add_argument('--set', action='append', metavar='KEY=VALUE',
-                     help='override a scenario parameter, SI units (repeatable), e.g. --set ko=6e-3; '
+                     help='override a scenario parameter, SI units (repeatable), e.g. --set ko=6e-3; a motor gain '
+                          'may be given in bits (--set ko=0.01bit, 846 mN m/rad per bit) and an angle in degrees '
+                          '(--set tilt=5deg); '
                           '--set controller=FILE.py:NAME runs your own control law in every vertex '
                           '(README, Controllers), --set controller_args.NAME=VALUE one of its arguments')
     run.add_argument('--duration', type=float, help='simulated time [s] (same as --set duration=...)')
@@ -347,8 +349,12 @@ def build_parser() -> argparse.ArgumentParser:
                         'in OUT/points.jsonl, so an interrupted sweep resumes where it stopped.')
     sw.add_argument('scenario', help='scenario name or YAML path')
     sw.add_argument('--param', required=True, help='the parameter to sweep (any --set key), e.g. ko')
-    sw.add_argument('--values', metavar='LIST', help='comma-separated values (SI units)')
+    sw.add_argument('--values', metavar='LIST', help='comma-separated values (SI units; or each with a unit, '
+                    '0.01bit)')
     sw.add_argument('--range', nargs=3, type=float, metavar=('A', 'B', 'STEP'), help='A to B (included) by STEP')
+    sw.add_argument('--unit', choices=('bit', 'deg'), help='the --values / --range numbers are in this unit: bit '
+                    '(a motor gain, ko or digital_stiffness: 846 mN m/rad per bit, as the paper gives its truss '
+                    'sweep) or deg (an angle: tilt, theta0); the table is in SI units')
     sw.add_argument('--jobs', type=int, default=1, help='points run in parallel (local transport only)')
     sw.add_argument('--transport', choices=('local', 'dds'), default='local', help='how each point runs (default local)')
     sw.add_argument('--set', action='append', metavar='KEY=VALUE', help='fixed overrides for every point')

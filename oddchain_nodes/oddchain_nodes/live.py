@@ -243,9 +243,17 @@ def param_get(target: str, name: str, timeout: float):
 
 
 def param_set(target: str, name: str, text: str, timeout: float):
-    """Set ``name`` on ``target`` to ``text`` read as YAML; returns the value set."""
+    """Set ``name`` on ``target`` to ``text`` read as YAML (or as a number with a unit the parameter
+    takes, ``0.01bit``: core/units.py); returns the value set."""
     from rclpy.parameter import Parameter
-    value = parse_value(text)
+    from sim_bridge.physics.params import ParameterError
+    from .core.units import suffixed
+    try:
+        value = suffixed(name, text)
+    except ParameterError as exc:
+        raise LiveError(str(exc)) from None
+    if value is None:
+        value = parse_value(text)
     with _node() as node:
         client = _param_client(node, target, timeout)
         res = _wait(node, client.set_parameters([Parameter(name, value=value)]), timeout,
@@ -623,7 +631,8 @@ def add_parsers(sub) -> None:
     pg.add_argument('node')
     pg.add_argument('name')
     timeout_arg(pg)
-    ps = psub.add_parser('set', help='set one parameter of NODE (VALUE read as YAML: 0.01, 3, true, [1, 2], text)')
+    ps = psub.add_parser('set', help='set one parameter of NODE (VALUE read as YAML: 0.01, 3, true, [1, 2], text; '
+                          'ko and digital_stiffness also in bits: 0.01bit, sent as 0.00846 N m/rad)')
     ps.add_argument('node')
     ps.add_argument('name')
     ps.add_argument('value')

@@ -32,25 +32,47 @@ from sim_bridge.physics import ParameterError
 from .launcher import Interrupted, signal_exit_code, signal_name, worker_signals
 
 
-def parse_values(values: Optional[str], rng: Optional[list[float]]) -> list[float]:
+def parse_values(values: Optional[str], rng: Optional[list[float]], param: str = '', unit: str = '') -> list[float]:
+    """The sweep's values in SI units: ``--values`` (each may carry a unit, ``0.01bit``) or
+    ``--range A B STEP``; with ``unit`` (``--unit``), the numbers given are in that unit
+    (core/units.py: bit for the motor gains, deg for angles)."""
+    from .core.units import number
     if values and rng:
         raise ParameterError('--values and --range are not allowed together: give one of them')
     if values:
+        items = [v.strip() for v in values.split(',') if v.strip()]
+        if unit:
+            bad = [v for v in items if not _is_number(v)]
+            if bad:
+                raise ParameterError(f'--values = {values!r} is not allowed with --unit {unit}: plain numbers '
+                                     f'(in {unit}), not {bad[0]!r}')
+            items = [f'{v}{unit}' for v in items]
         try:
-            out = [float(v) for v in values.split(',') if v.strip()]
-        except ValueError:
-            raise ParameterError(f'--values = {values!r} is not allowed: comma-separated numbers') from None
+            out = [number(param or '--values', v) for v in items]
+        except ParameterError as exc:             # name the option, and the item in the reason
+            item, reason = str(exc).split(' is not allowed: ', 1)
+            raise ParameterError(f'--values = {values!r} is not allowed: {item}: {reason}') from None
     elif rng:
         a, b, step = rng
         if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(step)) or step == 0 or (b - a) * step < 0:
             raise ParameterError(f'--range = {a} {b} {step} is not allowed: STEP must be non-zero and go from A to B')
         n = int(math.floor((b - a) / step + 1e-9)) + 1
         out = [round(a + k * step, 12) for k in range(n)]
+        if unit:
+            out = [number(param, f'{v}{unit}') for v in out]
     else:
         raise ParameterError('sweep needs --values LIST or --range A B STEP')
     if not out:
         raise ParameterError('--values is empty')
     return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _run_point(scenario: str, overrides: dict[str, str], transport: str) -> dict:
@@ -241,7 +263,7 @@ def main_args(args) -> int:
         sys.stderr.flush()
     out = Path(args.out or f'sweeps/{Path(args.scenario).stem}-{args.param}')
     try:
-        values = parse_values(args.values, args.range)
+        values = parse_values(args.values, args.range, args.param, args.unit or '')
         base = parse_set(args.set or [])
         if args.duration is not None:
             base['duration'] = str(args.duration)

@@ -15,7 +15,8 @@ A scenario file looks like::
       - {t: 10.0, set: {ko: 8.0e-3}}
     analysis: truss        # which observables the run reports
 
-``--set key=value`` overrides any parameter (SI units), ``--set controller_args.NAME=VALUE`` one
+``--set key=value`` overrides any parameter (SI units; ``ko=0.01bit`` or ``tilt=5deg`` name another
+unit, core/units.py), ``--set controller_args.NAME=VALUE`` one
 argument of the scenario's controller (which a sweep can sweep). An unknown key, a value of the wrong type
 or one out of range is refused with the field, the value and the reason.
 """
@@ -32,6 +33,8 @@ import yaml
 
 from sim_bridge.controller import ControllerError, check_spec, resolve
 from sim_bridge.physics.params import ChainParams, ParameterError, material
+
+from .units import suffixed
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / 'scenarios'
 
@@ -119,7 +122,12 @@ class Scenario:
 
 
 def _coerce(key: str, value: Any, kind: type) -> Any:
-    """Convert a YAML or --set value to the field's type, or say why not."""
+    """Convert a YAML or --set value to the field's type, or say why not. A float may carry a named
+    unit (``0.01bit``, ``5deg``: core/units.py), for the fields that take one."""
+    if isinstance(value, str) and kind is float:
+        si = suffixed(key, value)
+        if si is not None:
+            return si
     if isinstance(value, str) and kind is not str:
         try:
             value = read_yaml(value)
