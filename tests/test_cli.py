@@ -30,6 +30,25 @@ def test_output_piped_into_a_reader_that_has_gone_ends_quietly_with_sigpipes_cod
     assert 'Traceback' not in err and 'BrokenPipeError' not in err, err
 
 
+def test_run_plots_draws_analyzes_figures_from_a_recording_it_removes_after(tmp_path):
+    """`run --plots DIR` without --record: the figures of `analyze --plots`, from a temporary recording
+    that is gone afterwards (TMPDIR is the test's own, so what is left there is the run's)."""
+    import json
+    tmp = tmp_path / 'tmp'
+    tmp.mkdir()
+    r = oddchain('run', 'buckled-chain', '--transport', 'local', '--duration', '3', '--json', '--plots',
+                 str(tmp_path / 'figs'), env={'TMPDIR': str(tmp)})
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert 'recording' not in out and [p.split('/')[-1] for p in out['plots']] == [
+        'com_spectrum.png', 'modes.png', 'phase_portrait.png', 'kymograph_angles.png', 'kymograph_torques.png',
+        'locomotion.png']
+    assert all((tmp_path / 'figs' / p.split('/')[-1]).stat().st_size > 5000 for p in out['plots'])
+    assert not list(tmp.iterdir())
+    r = oddchain('run', 'truss', '--transport', 'local', '--plots', str(ROOT / 'README.md'))
+    assert r.returncode == 1 and "--plots = " in r.stderr and 'is a file, not a folder' in r.stderr, r.stderr
+
+
 def test_unknown_subcommand_and_option_exit_2():
     r = oddchain('frobnicate')
     assert r.returncode == 2 and 'invalid choice' in r.stderr

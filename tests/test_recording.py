@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -127,10 +128,15 @@ def test_sigkill_loses_at_most_the_last_chunk(tmp_path):
 def test_dds_run_records_every_tick_and_replay_reproduces_it(tmp_path):
     """A real truss run over DDS with --record, then the recording replayed into a second recorder."""
     first = tmp_path / 'truss.mcap'
-    r = oddchain('run', 'truss', '--duration', '2', '--json', '--record', str(first), '--work-dir', str(tmp_path / 'run'))
+    r = oddchain('run', 'truss', '--duration', '2', '--json', '--record', str(first), '--work-dir', str(tmp_path / 'run'),
+                 '--plots', str(tmp_path / 'plots'))
     assert r.returncode == 0, r.stderr
     run = json.loads(r.stdout)
     rec = run['recording']
+    # --plots: analyze's figures, from this recording (kept: it was asked for)
+    assert sorted(Path(p).name for p in run['plots']) == sorted(p.name for p in (tmp_path / 'plots').iterdir()) == [
+        'com_spectrum.png', 'kymograph_angles.png', 'kymograph_torques.png', 'locomotion.png', 'modes.png',
+        'phase_portrait.png']
     assert rec['lost'] == 0 and rec['missing_vs_ticks'] == 0 and rec['bridge_ticks'] == run['ticks'] == 200, \
         {k: rec.get(k) for k in ('lost', 'missing_vs_ticks', 'missing_by_topic', 'bridge_ticks')}
     got = read_recording(first)

@@ -53,13 +53,29 @@ def _progress(done: int, total: int) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .core.local_run import run_local
     from .core.scenario import load, parse_set
     overrides = parse_set(args.set or [])
     if args.duration is not None:
         overrides['duration'] = str(args.duration)
     scn = load(args.scenario, overrides)
     record = record_path(args.record) if args.record else None
+    plots = plots_dir(args.plots) if args.plots else None
+    scratch = None
+    if plots and not record:              # the figures come from a recording, as analyze's: a temporary one
+        import tempfile
+        from pathlib import Path
+        scratch = Path(tempfile.mkdtemp(prefix='oddchain-plots-'))
+        record = scratch / 'run.mcap'
+    try:
+        return _run_and_report(args, scn, overrides, record, plots, asked_record=scratch is None)
+    finally:
+        if scratch is not None:
+            import shutil
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plots, asked_record: bool) -> int:
+    from .core.local_run import run_local
     external = _int_list(args.external_vertices, '--external-vertices') if args.external_vertices else []
     if args.transport == 'local':
         if external:
@@ -103,7 +119,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                           keep_files=False, work_dir=args.work_dir, return_interrupted=True,
                           external=external, external_wait=args.external_wait)
         summary.pop('pids', None)
-    if record and not args.json:
+    if plots:
+        summary['plots'] = _plots_of(record, plots)
+        if not asked_record:
+            summary.pop('recording', None)
+    if record and asked_record and not args.json:
         r = summary.get('recording', {})
         lost = r.get('lost', 0) + r.get('missing_vs_ticks', 0)
         print(f'recorded {r.get("messages", 0)} messages on {len(r.get("topics", {}))} topics to {record} '
@@ -118,13 +138,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=1, default=float))
     else:
         print(f'{scn.name}: {scn.description.strip().splitlines()[0] if scn.description else ""}')
-        _print_human(summary)
+        _print_human({k: v for k, v in summary.items() if k != 'plots'})
         if odd_truss and 'snapping' in summary:        # not for a run stopped before its first tick
             state = 'self-snapping' if summary['snapping'] else 'static (polarised)'
             part = (f' in the {summary.get("sim_time_s", 0):.2f} s run before the interruption'
                     if summary.get('interrupted') else '')
             print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}{part}; paper: snapping above '
                   f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}')
+        for p in summary.get('plots') or []:
+            print(f'  plot: {p}')
     if summary.get('interrupted'):
         return signal_exit_code(summary['interrupted'])
     return 1 if summary.get('error') else 0
@@ -146,6 +168,27 @@ def record_path(value: str, field_name: str = '--record'):
     if p.is_dir():
         raise ParameterError(f'{field_name} = {value!r} is not allowed: it is a directory')
     return p.resolve()
+
+
+def plots_dir(value: str):
+    """The folder for ``run --plots`` (made when the figures are written), or a ParameterError."""
+    from pathlib import Path
+    p = Path(value)
+    if p.exists() and not p.is_dir():
+        raise ParameterError(f'--plots = {value!r} is not allowed: it is a file, not a folder')
+    return p
+
+
+def _plots_of(record, out_dir) -> list[str]:
+    """``run --plots``: the figures ``analyze --plots`` draws, from the run's recording; a recording
+    that cannot be analysed (a run stopped before its first state) gives none, and says why."""
+    from .core.mcap_io import RecordingError, read_recording
+    from .core.recording_analysis import AnalysisError, analyze, write_plots
+    try:
+        return [str(p) for p in write_plots(analyze(read_recording(record)), out_dir)]
+    except (RecordingError, AnalysisError, OSError) as exc:
+        print(f'oddchain run: no plots: {exc}', file=sys.stderr)
+        return []
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -272,6 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--json', action='store_true', help='print one JSON object with the results')
     run.add_argument('--record', metavar='PATH.mcap',
                      help='record every topic to this MCAP file (ros2msg schemas, CDR messages)')
+    run.add_argument('--plots', metavar='DIR',
+                     help='write the figures analyze --plots draws (centre of mass and its spectrum, modes, phase '
+                     'portrait, angle and torque kymographs, locomotion) into DIR, from the run\'s recording: '
+                     'the --record file, or a temporary one removed after')
     run.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default='zstd',
                      help='chunk compression of the recording (default zstd)')
     run.add_argument('--chunk-seconds', type=float, default=1.0,
