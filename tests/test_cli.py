@@ -1,7 +1,7 @@
 """The command line as a user meets it: help, usage errors, bad input."""
 from conftest import ROOT, oddchain
 
-SUBCOMMANDS = ('run', 'analyze', 'replay', 'track', 'sweep', 'bench', 'report', 'stability', 'clean-shm')
+SUBCOMMANDS = ('run', 'analyze', 'replay', 'track', 'sweep', 'bench', 'report', 'stability', 'scenario', 'clean-shm')
 
 
 def test_help_lists_every_subcommand():

@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-from oddchain_nodes.core.scenario import build, load
+from oddchain_nodes.core.scenario import build, list_scenarios, load
 from sim_bridge.physics import ParameterError
 
 
@@ -65,3 +65,34 @@ def test_schedule_validated():
         build('x', '', {'n_vertices': 4, 'duration': 1.0}, [{'t': 0.5, 'kick': {'vertex': 9}}])
     with pytest.raises(ParameterError, match=r'schedule\[0\].t'):
         build('x', '', {'n_vertices': 4, 'duration': 1.0}, [{'t': 5.0, 'set': {'ko': 1e-3}}])
+
+
+@pytest.mark.parametrize('name', list_scenarios())
+def test_a_scenario_written_out_by_scenario_yaml_loads_back_to_the_same_run(name, tmp_path, capsys):
+    """`oddchain scenario NAME --yaml`: every parameter (defaults too) with its meaning as a comment; the
+    file it prints, run as a user's own scenario, is the same run: parameters, schedule, name, paper."""
+    from oddchain_nodes.cli import main
+    assert main(['scenario', name, '--yaml', '--set', 'ko=0.01bit']) == 0
+    text = capsys.readouterr().out
+    assert '  ko: 0.00846  # k^o [N m/rad], non-reciprocity of every motor' in text
+    path = tmp_path / 'mine.yaml'
+    path.write_text(text)
+    mine, shipped = load(str(path)), load(name, {'ko': '0.01bit'})
+    assert mine.all_parameters() == shipped.all_parameters()
+    assert [(e.t, e.kind, e.args) for e in mine.schedule] == [(e.t, e.kind, e.args) for e in shipped.schedule]
+    assert (mine.name, mine.paper, mine.description) == (shipped.name, shipped.paper, shipped.description)
+
+
+def test_scenario_lists_the_shipped_ones_and_shows_one_with_what_is_not_default(capsys):
+    from oddchain_nodes.cli import main
+    assert main(['scenario']) == 0
+    listing = capsys.readouterr().out
+    assert all(f'  {n} ' in listing for n in list_scenarios()) and 'Fig. 4g-h' in listing
+    assert main(['scenario', 'truss', '--set', 'strain=0.05']) == 0
+    shown = capsys.readouterr().out.splitlines()
+    assert shown[2] == '  parameters (SI units; * not the default):'
+    row = {line[5:].split()[0]: line for line in shown[3:] if not line.startswith('  schedule')}
+    assert row['strain'].startswith('   * strain ') and '0.05' in row['strain'] and 'compression dl / span' in row['strain']
+    assert row['tau_max'].startswith('     tau_max ') and 'motor saturation [N m]' in row['tau_max']
+    assert main(['scenario', 'truss', '--set', 'nope=1']) == 1
+    assert 'nope = ' in capsys.readouterr().err

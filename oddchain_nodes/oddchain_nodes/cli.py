@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import sys
 from typing import Any
@@ -459,6 +460,18 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument('--json', action='store_true', help='print one JSON object with the results')
     st.set_defaults(func=lambda a: __import__('oddchain_nodes.stability', fromlist=['main_args']).main_args(a))
 
+    sc = sub.add_parser('scenario', help='list the scenarios, or show every parameter of one (or write it as a file '
+                        'to edit)',
+                        description='Without SCENARIO: the shipped scenarios, each with the figure of the paper it '
+                        'reproduces. With one: every parameter of the run it makes (defaults included, --set '
+                        'applied; * marks a value that is not the default) with its meaning and unit, and its '
+                        'schedule; --yaml prints it as a complete scenario file that run, sweep and report take.')
+    sc.add_argument('scenario', nargs='?', help='scenario name or YAML path')
+    sc.add_argument('--set', action='append', metavar='KEY=VALUE', help='override a scenario parameter, SI units')
+    sc.add_argument('--yaml', action='store_true', help='print a complete scenario file (YAML), for a copy to edit')
+    sc.add_argument('--json', action='store_true', help='print one JSON object')
+    sc.set_defaults(func=cmd_scenario)
+
     cl = sub.add_parser('clean-shm', help='remove the Fast DDS shared-memory files that no process uses',
                         description='Remove the Fast DDS ports and segments in /dev/shm that processes killed with '
                         'SIGKILL left behind: those that no running process has mapped and whose locks no '
@@ -473,6 +486,66 @@ def build_parser() -> argparse.ArgumentParser:
     from .live import add_parsers
     add_parsers(sub)
     return ap
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import yaml
+
+    from sim_bridge.physics.params import ChainParams
+
+    from .core.scenario import RUN_FIELDS, field_docs, list_scenarios, load, parse_set, to_file
+    if not args.scenario:
+        if args.set or args.yaml:
+            raise ParameterError('--set and --yaml are not allowed without a SCENARIO: name one (oddchain scenario)')
+        rows = [(name, load(name)) for name in list_scenarios()]
+        if args.json:
+            print(json.dumps([{'name': n, 'paper': s.paper, 'file': s.source} for n, s in rows], indent=1))
+        else:
+            for n, s in rows:
+                print(f'  {n:16s} {s.paper}')
+            print('oddchain scenario NAME: every parameter of one; --yaml: as a file to copy and edit')
+        return 0
+    scn = load(args.scenario, parse_set(args.set or []))
+    doc = to_file(scn)
+    if args.yaml:
+        class _Dumper(yaml.SafeDumper):
+            pass
+
+        def _text(dumper, value):                # a long description as a folded block, as the files have it
+            style = '>' if len(value) > 80 else None
+            return dumper.represent_scalar('tag:yaml.org,2002:str', value, style=style)
+        _Dumper.add_representer(str, _text)
+        _Dumper.add_representer(tuple, lambda d, v: d.represent_sequence('tag:yaml.org,2002:seq', list(v),
+                                                                         flow_style=True))
+        docs, section = field_docs(), ''
+        print(f'# {scn.name}: every parameter in SI units (oddchain scenario {args.scenario} --yaml)')
+        for line in yaml.dump(doc, Dumper=_Dumper, sort_keys=False, width=100, default_flow_style=None).splitlines():
+            top = re.match(r'^(\w+):', line)
+            section = top.group(1) if top else section
+            key = re.match(r'^  (\w+): ', line)
+            if section == 'parameters' and key and docs.get(key.group(1)):     # each with its meaning and unit
+                line = f'{line}  # {docs[key.group(1)]}'
+            print(line)
+        return 0
+    if args.json:
+        print(json.dumps(dict(doc, file=scn.source), indent=1))
+        return 0
+    defaults = {f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
+                for f in dataclasses.fields(ChainParams)}
+    defaults.update({k: d for k, (_, d, _) in RUN_FIELDS.items()})
+    docs = field_docs()
+    print(f'{scn.name}: {scn.paper}' if scn.paper else scn.name)
+    print(f'  file: {scn.source}')
+    print('  parameters (SI units; * not the default):')
+    for k, v in doc['parameters'].items():
+        d = defaults.get(k)
+        changed = '*' if (list(v) if isinstance(v, tuple) else v) != (list(d) if isinstance(d, tuple) else d) else ' '
+        print(f'   {changed} {k:24s} {_fmt(v):14s} {docs.get(k, "")}')
+    for e in doc.get('schedule', []):
+        print(f'  schedule: {json.dumps(e)}')
+    return 0
 
 
 def cmd_clean_shm(args: argparse.Namespace) -> int:

@@ -105,6 +105,7 @@ class Scenario:
     run: dict[str, Any]
     schedule: list[ScheduleEvent] = field(default_factory=list)
     source: str = ''
+    paper: str = ''            # which figure or section of the paper the scenario reproduces
 
     @property
     def duration(self) -> float:
@@ -187,7 +188,7 @@ def allowed_keys() -> list[str]:
 
 
 def build(name: str, description: str, parameters: dict[str, Any], schedule: list | None = None,
-          source: str = '') -> Scenario:
+          source: str = '', paper: str = '') -> Scenario:
     params = dict(parameters or {})
     unknown = [k for k in params if k not in _CHAIN_FIELDS and k not in RUN_FIELDS]
     if unknown:
@@ -233,7 +234,7 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
     _check_controller(run)
     events = [_event(i, e, chain, d) for i, e in enumerate(schedule or [])]
     events.sort(key=lambda e: e.t)
-    return Scenario(name, description, chain, run, events, source)
+    return Scenario(name, description, chain, run, events, source, paper)
 
 
 def _check_controller(run: dict[str, Any]) -> None:
@@ -334,7 +335,42 @@ def load(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario
         args[key[len(ARG_PREFIX):]] = read_yaml(value) if isinstance(value, str) else value
         params['controller_args'] = args
     return build(str(raw.get('name', path.stem)), str(raw.get('description', '')), params,
-                 raw.get('schedule') or [], str(path))
+                 raw.get('schedule') or [], str(path), str(raw.get('paper', '')))
+
+
+def field_docs() -> dict[str, str]:
+    """What each parameter is, with its unit: a run field's description (:data:`RUN_FIELDS`), a
+    physics field's comment on its line of ``ChainParams`` (the code is the one place it is written)."""
+    import inspect
+    docs, above = {}, []
+    for line in inspect.getsource(ChainParams).splitlines():
+        comment = re.match(r'^    #\s*(.*)$', line)
+        if comment:                                   # a comment block above a field documents it
+            above.append(comment.group(1).strip())
+            continue
+        m = re.match(r'^    (\w+):[^#]*(?:#\s*(.+))?$', line)
+        if m and m.group(1) in _CHAIN_FIELDS:
+            docs[m.group(1)] = (m.group(2) or ' '.join(above)).strip()
+        above = []
+    docs.update({k: d for k, (_, _, d) in RUN_FIELDS.items()})
+    return docs
+
+
+def to_file(scn: Scenario) -> dict[str, Any]:
+    """``scn`` as a complete scenario file (every parameter, defaults included, in SI units): what
+    ``oddchain scenario NAME --yaml`` prints, for a user to copy and edit. Loading it gives ``scn``
+    again (tested)."""
+    params = scn.all_parameters()
+    if not params['controller_args']:
+        params.pop('controller_args')
+    out: dict[str, Any] = {'name': scn.name}
+    if scn.paper:
+        out['paper'] = scn.paper
+    out['description'] = scn.description
+    out['parameters'] = params
+    if scn.schedule:
+        out['schedule'] = [{'t': e.t, e.kind: dict(e.args)} for e in scn.schedule]
+    return out
 
 
 def _resolve_controller(spec: str, base: Path) -> str:

@@ -83,12 +83,12 @@ class ChainParams:
     obstacles: list[tuple[float, float, float]] = field(default_factory=list)  # circles (x, y, r) [m]
     # Boundary conditions (see physics/boundary.py).
     left_end: str = 'free'                    # free | pinned | clamped
-    right_end: str = 'free'
+    right_end: str = 'free'                   # free | pinned | clamped
     clamp_anchor: bool = False                # clamped end vertex keeps a hinge measured against the clamp
     strain: float = 0.0                       # compression dl / span, span = bonds between the inner fixed vertices
     brace: bool = False                       # fixed vertices move together as one rigid brace (crawler)
     slide_end: str = ''                       # '' | left | right: that end's clamp slides along slide_direction
-    slide_direction: tuple[float, float] = (1.0, 0.0)
+    slide_direction: tuple[float, float] = (1.0, 0.0)   # unit vector along the sliding clamp's rail
     # Coulomb friction of the sliding clamp on its rail [N]: -slide_friction tanh(v / stick_velocity)
     # along the rail (inertial runs). 0 = a frictionless rail.
     slide_friction: float = 0.0
@@ -105,7 +105,7 @@ class ChainParams:
     # A standing chain (one free end) whose fixed end is driven toward the foot by lower_by [m] at a
     # constant speed over lower_time [s] from the start (the digger is pushed into its bed).
     lower_by: float = 0.0
-    lower_time: float = 0.0
+    lower_time: float = 0.0                   # [s], the time over which the fixed end is lowered by lower_by
     # Follower forces (SI Sec. 5): a force of this magnitude [N] on every node but the first, along its
     # bond toward the previous node (> 0 pushes the chain tangentially from its far end).
     follower_force: float = 0.0
