@@ -139,6 +139,9 @@ def test_local_run_recording_analyses_like_the_run(tmp_path):
     assert {'com_spectrum.png', 'modes.png', 'phase_portrait.png', 'kymograph_angles.png',
             'kymograph_torques.png', 'locomotion.png'} <= names
     assert np.isfinite(res['velocity_body_lengths_per_s'])
+    from oddchain_nodes.core.mcap_io import read_recording
+    from oddchain_nodes.core.recording_analysis import analyze
+    assert analyze(read_recording(path))['_locomotion_axis'][0] == 'the chain'
 
 
 @pytest.mark.parametrize('scenario, overrides, keys', [
@@ -163,6 +166,12 @@ def test_a_recording_gets_its_scenarios_observables(tmp_path, scenario, override
     assert res[direction] == run[direction] != 0
     if scenario == 'walker':
         assert run['velocity_m_s'] < 0 and abs(res['velocity_m_s']) > 1e-4     # walks toward the lean
+        # The locomotion figure is along the rail it walks on (along the chain it would show the lowering).
+        from oddchain_nodes.core.mcap_io import read_recording
+        from oddchain_nodes.core.recording_analysis import analyze, write_plots
+        full = analyze(read_recording(path))
+        write_plots(full, tmp_path / 'plots')
+        assert full['_locomotion_axis'][0] == 'the rail' and full['_locomotion_plotted_bl_s'] < 0
 
 
 SCHEDULED_SATURATION = """

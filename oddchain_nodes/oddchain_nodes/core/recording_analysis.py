@@ -276,6 +276,11 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
             out.pop(k, None)
         out['torques'] = 'unknown: the markers carry none'
     out['_trajectory'] = tr
+    # The locomotion figure's axis is the run's: along the rail for a chain whose clamp slides on one
+    # (the walker walks along it), else along the chain's rest direction (local_run.scenario_observables).
+    out['_locomotion_axis'] = (('the rail', np.asarray(params['slide_direction'], float))
+                               if params.get('slide_end') and params.get('slide_direction') is not None
+                               else ('the chain', np.asarray(tr.chain_direction, float)))
     out['_modes'] = modes
     out['_hinged'] = hinged
     return out
@@ -358,10 +363,15 @@ def write_plots(result: dict[str, Any], out_dir: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
     body = result.get('body_length_m') or 1.0
-    ax.plot(tr.t, ((com - com[0]) @ tr.chain_direction) / body)
+    name, axis = result.get('_locomotion_axis', ('the chain', tr.chain_direction))
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    along = ((com - com[0]) @ axis) / body
+    ax.plot(tr.t, along)
     ax.set_xlabel('time t [s]')
-    ax.set_ylabel('centre of mass along chain [body lengths]')
-    ax.set_title(f'locomotion: {result["velocity_body_lengths_per_s"]:.3g} BL/s', fontsize=9)
+    ax.set_ylabel(f'centre of mass along {name} [body lengths]')
+    slope = float(np.polyfit(tr.t[w], along[w], 1)[0]) if len(tr.t[w]) > 2 else 0.0
+    ax.set_title(f'locomotion along {name}: {slope:.3g} BL/s (linear fit over the analysis window)', fontsize=9)
+    result['_locomotion_plotted_bl_s'] = slope
     save(fig, 'locomotion.png')
     return written
 
