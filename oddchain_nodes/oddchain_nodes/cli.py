@@ -1,7 +1,7 @@
 """``oddchain``: the command line of the emulation (one console entry point).
 
-Subcommands: run, analyze, info, replay, track, render, sweep, bench, report, stability, clean-shm, and topic, node,
-param, kick, record, viz, vertex (to talk to a running emulation: ``live``). Each has ``--help``. Errors in the
+Subcommands: run, analyze, info, replay, track, render, sweep, bench, report, stability, scenario, clean-shm, and topic,
+node, param, kick, record, viz, vertex (to talk to a running emulation: ``live``). Each has ``--help``. Errors in the
 input (a scenario field, a value out of range) give one line naming the field, the value and the
 allowed range, and exit code 1; a command-line usage error exits 2 (argparse).
 """
