@@ -75,8 +75,12 @@ def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_ru
     overrides = {'duration': '10.0', 'tick_resend': '0.001'}
     scn = load('truss', overrides)
     local = run_local(scn)
-    out = run_dds(scn, overrides, clock='lockstep', log_dir=tmp_path, say=lambda s: None)
+    shown = []
+    out = run_dds(scn, overrides, clock='lockstep', log_dir=tmp_path, say=lambda s: None,
+                  progress=lambda done, total: shown.append((done, total)))
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    # The bar of `oddchain run` over DDS: the bridge's tick as it went, up to the last (sim_bridge/progress.py).
+    assert len(shown) >= 2 and shown[-1] == (1000, 1000) and shown == sorted(set(shown)), shown
     assert out['ticks'] == 1000 and out['tick_timeouts'] == 0 and out['tick_resends'] >= 30, \
         {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'tick_resends', 'dropped')}
     # A vertex answers a resent reading before the next tick's, on the same writer, so its repeat reaches

@@ -43,14 +43,32 @@ def _print_human(summary: dict) -> None:
         print(f'  {k:28s} {_fmt(v)}')
 
 
+_bar_open = [False]          # a progress bar is on the terminal's last line, without its newline
+
+
 def _progress(done: int, total: int) -> None:
     if sys.stderr.isatty():
         width = 30
         filled = int(width * done / max(total, 1))
         sys.stderr.write(f'\r  [{"#" * filled}{"." * (width - filled)}] {done}/{total} ticks')
+        _bar_open[0] = done != total
         if done == total:
             sys.stderr.write('\n')
         sys.stderr.flush()
+
+
+def _say(line: str) -> None:
+    """The launcher's lines (a signal, a failed node), each on its own line below the bar."""
+    _end_progress_line()
+    print(line, file=sys.stderr, flush=True)
+
+
+def _end_progress_line() -> None:
+    """After a run stopped before its last tick: end the bar's line, so that what follows starts on its own."""
+    if _bar_open[0]:
+        sys.stderr.write('\n')
+        sys.stderr.flush()
+        _bar_open[0] = False
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -89,6 +107,7 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
             raise ParameterError("--clock = 'realtime' is not allowed with --transport local: "
                                  'the local transport has no wall clock (use lockstep)')
         res = run_local(scn, progress=None if args.json else _progress)
+        _end_progress_line()
         summary = res.summary
         summary['processes'] = 1
         if record:
@@ -115,10 +134,12 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
                   f'({", ".join(str(i) for i in external)}), or run your own node on its topics (README, External vertices)',
                   file=sys.stderr, flush=True)
         summary = run_dds(scn, overrides, clock=args.clock,
-                          say=(lambda s: None) if args.json else None, record=record,
+                          say=(lambda s: None) if args.json else _say, record=record,
                           record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds},
                           keep_files=False, work_dir=args.work_dir, return_interrupted=True,
-                          external=external, external_wait=args.external_wait)
+                          external=external, external_wait=args.external_wait,
+                          progress=None if args.json else _progress)
+        _end_progress_line()
         summary.pop('pids', None)
     if plots:
         summary['plots'] = _plots_of(record, plots)
@@ -569,6 +590,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (ParameterError, ControllerError, SingularDynamics) as exc:
+        _end_progress_line()
         print(f'oddchain {args.command}: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:

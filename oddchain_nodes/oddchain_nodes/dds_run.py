@@ -19,6 +19,7 @@ from typing import Any, Callable, Optional, Sequence
 
 from sim_bridge.controller import check as check_controller, source_text
 from sim_bridge.physics import ChainEngine
+from sim_bridge.progress import read_progress
 
 from .core.scenario import Scenario
 from .launcher import Interrupted, Launcher, NodeSpec
@@ -112,7 +113,7 @@ def use_sender_segments(bridge: NodeSpec, vertices: list[NodeSpec], scn: Scenari
 def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_path: Path,
                 wait_for_recorder: bool = False, wait_for_camera: bool = False, state_listeners: int = 0,
                 spin: str = 'waitset', run_info: Optional[Path] = None,
-                start_timeout: Optional[float] = None) -> NodeSpec:
+                start_timeout: Optional[float] = None, progress_file: Optional[Path] = None) -> NodeSpec:
     # --set values travel in a file: a JSON string is not a valid --ros-args parameter value.
     ov = result_path.with_name('overrides.json')
     ov.write_text(json.dumps(overrides))
@@ -125,6 +126,8 @@ def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_pat
         cmd += ['-p', f'run_info_file:={run_info}']
     if start_timeout is not None:
         cmd += ['-p', f'start_timeout:={float(start_timeout)!r}']
+    if progress_file is not None:
+        cmd += ['-p', f'progress_file:={progress_file}']
     return NodeSpec('/chain/bridge', cmd, main=True)
 
 
@@ -246,7 +249,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             record: Optional[Path] = None, record_options: dict[str, Any] | None = None,
             netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset',
             keep_files: bool = True, work_dir: Optional[Path] = None, return_interrupted: bool = False,
-            external: Sequence[int] = (), external_wait: float = DEFAULT_EXTERNAL_WAIT) -> dict:
+            external: Sequence[int] = (), external_wait: float = DEFAULT_EXTERNAL_WAIT,
+            progress: Callable[[int, int], None] | None = None) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -254,6 +258,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     ``netns`` maps vertex indices to network namespaces (``ip netns``) to start them in: the chain
     split over several "hosts" of this machine; the caller sets up the namespaces and the DDS
     discovery between them (see tests/test_multihost.py).
+    ``progress(tick, total)`` is called as the bridge's tick advances (a few times a second: the
+    bridge writes it to ``progress`` in the work dir, ``sim_bridge/progress.py``) and once at the end.
     ``spin``: how the bridge and the vertices wait for messages: ``waitset`` (their own wait set,
     :mod:`oddchain_nodes.take_loop`) or ``executor`` (a SingleThreadedExecutor: the naive design).
     The run's files (the bridge's result and trajectory ``trajectory_npz``, the nodes' logs unless
@@ -292,9 +298,10 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     meta.write_text(json.dumps({**run_metadata(scn, overrides, clock, external), 'recorders': int(record is not None)},
                                default=str))
     wait = float(external_wait) if external else None
+    progress_file = work / 'progress' if progress else None
     bridge = bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
                          wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin,
-                         run_info=meta, start_timeout=wait)
+                         run_info=meta, start_timeout=wait, progress_file=progress_file)
     vertices = [v for i, v in enumerate(vertex_specs(scn, clock, netns=netns, spin=spin, recorders=int(record is not None),
                                                      work=work, join_timeout=wait)) if i not in external]
     specs = [bridge] + vertices + list(extra_specs or [])
@@ -307,7 +314,17 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         for spec in specs:
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])
     launcher = Launcher(specs, log_dir, say=say)
-    rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start)
+    shown = [None]
+
+    def show_progress(_launcher) -> None:             # the bridge's tick, as the run goes (sim_bridge/progress.py)
+        got = read_progress(progress_file)
+        if got is not None and got != shown[0]:
+            shown[0] = got
+            progress(*got)
+    rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start,
+                      on_poll=show_progress if progress else None)
+    if progress:
+        show_progress(launcher)
     out: dict[str, Any] = {}
     if result.is_file():
         out = json.loads(result.read_text())

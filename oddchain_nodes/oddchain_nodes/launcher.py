@@ -237,10 +237,12 @@ class Launcher:
         return signal.Signals(self._signal).name if self._signal is not None else ''
 
     def run(self, on_ready: Callable[['Launcher'], None] | None = None,
-            timeout: Optional[float] = None, on_start: Callable[['Launcher'], None] | None = None) -> int:
+            timeout: Optional[float] = None, on_start: Callable[['Launcher'], None] | None = None,
+            on_poll: Callable[['Launcher'], None] | None = None) -> int:
         """Start, wait for the graph, supervise. Returns 0 when the main node finished cleanly.
 
-        ``on_start`` is called once every process is started, ``on_ready`` once all are on the graph.
+        ``on_start`` is called once every process is started, ``on_ready`` once all are on the graph,
+        ``on_poll`` at every look at the children while the run goes on (every ``poll`` s).
         """
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
@@ -263,6 +265,8 @@ class Launcher:
                     return 128 + self._signal
                 if self._check_children() is not None:
                     return 0
+                if on_poll:
+                    on_poll(self)
                 if t_end is not None and time.monotonic() > t_end:
                     raise LaunchError(f'launch timed out after {timeout:.0f} s', code=4)
                 time.sleep(self.poll)

@@ -69,6 +69,7 @@ from oddchain_msgs.msg import ChainState, EncoderReading, RunEvent, TorqueComman
 from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import ParameterError, SimulationDiverged
+from sim_bridge.progress import ProgressFile
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
 from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
@@ -120,6 +121,8 @@ class BridgeNode(Node):
             raise ValueError(f"clock = {self.clock_mode!r} is not allowed: 'lockstep' or 'realtime'")
         self.scn = load(scenario, overrides)
         self.loop = TickLoop(self.scn)
+        progress = self.declare_parameter('progress_file', '').value     # sim_bridge/progress.py
+        self._progress = ProgressFile(progress, self.loop.n_ticks) if progress else None
         self._publish_run_info(self.declare_parameter('run_info_file', '').value, overrides)
         p = self.scn.chain
         self.n = p.n_vertices
@@ -343,6 +346,8 @@ class BridgeNode(Node):
         m.torques = self.loop.rec.torques[-1].tolist() if self.loop.rec.torques else [0.0] * self.n
         self._state_pub.publish(m)
         self._clock_pub.publish(Clock(clock=time_msg(eng.t)))
+        if self._progress is not None:
+            self._progress.update(eng.tick)
 
     # ------------------------------------------------------------ run
     def _on_recorder_ready(self, _msg) -> None:
