@@ -247,22 +247,25 @@ def test_a_live_set_and_kick_in_lockstep_give_the_run_scheduled_ones_at_the_same
     from oddchain_nodes.core.scenario import load
     work = tmp_path / 'work'
     mcap = tmp_path / 'lockstep.mcap'
-    with running(work, 'truss', '--duration', '30', '--record', str(mcap)) as (run, _log, nodes):
+    # A run far longer than the test, stopped with Ctrl-C 3 s of wall-clock time after the kick: a
+    # lockstep truss ticks at ~500 ticks/s here, so a 30 s run could end (6 s) before the kick's
+    # command had found the bridge (seen 2026-12-22: 2 of 8 runs).
+    with running(work, 'truss', '--duration', '600', '--record', str(mcap)) as (run, _log, nodes):
         r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
         k = oddchain('kick', '2', '--dx', '0.001', '--dy', '-0.004', '--timeout', '20', timeout=120)
-        out, err = run.communicate(timeout=300)
+        time.sleep(3.0)
+        s = interrupt(run)
     assert r.returncode == 0 and k.returncode == 0, (r.stderr, k.stderr)
-    assert run.returncode == 0, err
-    s = json.loads(out)
     ev = s['live_events']
     assert [list(e)[1] for e in ev] == ['set', 'kick'] and ev[0]['set'] == {'ko': 0.009}, ev
-    assert 0 < ev[0]['t'] < ev[1]['t'] < 30, (ev, 'the run ended first?')
-    scn = load('truss', {'duration': '30'})
+    assert 0 < ev[0]['t'] < ev[1]['t'] < s['sim_time_s'] - 1.0, (ev, s['sim_time_s'])
+    dth = np.load(work / 'result.json.npz')['dtheta']
+    assert len(dth) >= s['ticks'] >= 1000, (len(dth), s['ticks'])
+    up_to = {'duration': f'{(len(dth) + 5) * 0.01:.2f}'}        # the local runs: as far as the DDS run got
+    scn = load('truss', up_to)
     scn.schedule = [*scn.schedule, *_as_events(ev, scn)]
     local = run_local(scn)
-    dth = np.load(work / 'result.json.npz')['dtheta']
-    assert dth.shape == np.array(local.recording.dtheta).shape
-    assert np.max(np.abs(dth - np.array(local.recording.dtheta))) < 1e-9
+    assert np.max(np.abs(dth - np.array(local.recording.dtheta)[:len(dth)])) < 1e-9
     # the truss figures are labelled with the ko in force at the end, by the run and from its recording
     from oddchain_nodes.core.mcap_io import read_recording
     from oddchain_nodes.core.recording_analysis import analyze
@@ -270,6 +273,16 @@ def test_a_live_set_and_kick_in_lockstep_give_the_run_scheduled_ones_at_the_same
     a = analyze(read_recording(mcap))
     assert s['ko_over_b'] == pytest.approx(0.009 / b) and a['ko_over_b'] == pytest.approx(0.009 / b)
     assert a['live_events'] == ev and a['snapping'] and s['snapping']
+    # `oddchain scenario RECORDING.mcap --yaml`: the run the file holds, the live changes in its
+    # schedule, written out as a scenario file; run again (locally) it is the recorded run.
+    from oddchain_nodes.core.recording_analysis import scenario_of_recording
+    again = scenario_of_recording(read_recording(mcap))
+    assert [(e.t, e.kind) for e in again.schedule] == [(e.t, e.kind) for e in scn.schedule]
+    r = oddchain('scenario', str(mcap), '--yaml')
+    assert r.returncode == 0, r.stderr
+    (tmp_path / 'again.yaml').write_text(r.stdout)
+    rerun = run_local(load(str(tmp_path / 'again.yaml'), up_to))
+    assert np.max(np.abs(np.array(rerun.recording.dtheta)[:len(dth)] - dth)) < 1e-9
     assert_no_leftovers(nodes)
 
 
@@ -290,7 +303,9 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
     from oddchain_nodes.core.recording_analysis import analyze
     from oddchain_nodes.live import END_SILENCE_S
     work, mcap = tmp_path / 'work', tmp_path / 'joined.mcap'
-    with running(work, 'truss', '--duration', '60') as (run, log, nodes):
+    # 90 s: ~13 s of wall-clock time here (a 60 s run took 9 s on 2026-12-22), against the ~5-8 s the
+    # set and the recorder's joining take, which do not get shorter on a faster machine (discovery).
+    with running(work, 'truss', '--duration', '90') as (run, log, nodes):
         r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
         assert r.returncode == 0, r.stderr
         wait_for(lambda: 'live set at t =' in log.read_text(), 30, what='the bridge to apply the live set')
@@ -300,7 +315,7 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
     assert rec.returncode == 0, rec.stderr
     s, st = json.loads(out), json.loads(rec.stdout)
     assert st['stopped_because'] == 'run ended' and st['attached'] is True
-    assert 0 < st['first_tick'] <= st['all_topics_from_tick'] < st['last_tick'] == s['ticks'] == 6000, st
+    assert 0 < st['first_tick'] <= st['all_topics_from_tick'] < st['last_tick'] == s['ticks'] == 9000, st
     assert st['lost'] == 0 and st['missing_vs_ticks'] == 0, st
     assert 'problem' not in st and 0 <= st['silent_before_end_s'] < END_SILENCE_S, st   # it had it all to the end
     contents = read_recording(mcap)

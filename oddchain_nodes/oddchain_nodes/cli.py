@@ -486,8 +486,10 @@ def build_parser() -> argparse.ArgumentParser:
                         description='Without SCENARIO: the shipped scenarios, each with the figure of the paper it '
                         'reproduces. With one: every parameter of the run it makes (defaults included, --set '
                         'applied; * marks a value that is not the default) with its meaning and unit, and its '
-                        'schedule; --yaml prints it as a complete scenario file that run, sweep and report take.')
-    sc.add_argument('scenario', nargs='?', help='scenario name or YAML path')
+                        'schedule; --yaml prints it as a complete scenario file that run, sweep and report take. '
+                        'Given a recording (.mcap), the run it holds: its parameters and schedule with the changes '
+                        'made live, to run it again.')
+    sc.add_argument('scenario', nargs='?', help='scenario name, YAML path, or a recording (PATH.mcap)')
     sc.add_argument('--set', action='append', metavar='KEY=VALUE', help='override a scenario parameter, SI units')
     sc.add_argument('--yaml', action='store_true', help='print a complete scenario file (YAML), for a copy to edit')
     sc.add_argument('--json', action='store_true', help='print one JSON object')
@@ -528,7 +530,18 @@ def cmd_scenario(args: argparse.Namespace) -> int:
                 print(f'  {n:16s} {s.paper}')
             print('oddchain scenario NAME: every parameter of one; --yaml: as a file to copy and edit')
         return 0
-    scn = load(args.scenario, parse_set(args.set or []))
+    if args.scenario.endswith('.mcap'):             # the run a recording holds, to run it again
+        from .core.mcap_io import RecordingError, read_recording
+        from .core.recording_analysis import AnalysisError, scenario_of_recording
+        if args.set:
+            raise ParameterError('--set is not allowed with a recording: write it out with --yaml and edit that')
+        try:
+            scn = scenario_of_recording(read_recording(args.scenario))
+        except (RecordingError, AnalysisError) as exc:
+            print(f'oddchain scenario: {exc}', file=sys.stderr)
+            return 1
+    else:
+        scn = load(args.scenario, parse_set(args.set or []))
     doc = to_file(scn)
     if args.yaml:
         class _Dumper(yaml.SafeDumper):

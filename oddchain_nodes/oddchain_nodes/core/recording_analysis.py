@@ -184,6 +184,29 @@ def recorded_events(contents: RecordingContents) -> list[dict[str, Any]]:
     return [{'t': float(m.t), m.kind: json.loads(m.args_json)} for _raw, m in contents.decoded(EVENTS_TOPIC)]
 
 
+def scenario_of_recording(contents: RecordingContents):
+    """The scenario a recording's run ran, to run it again: the recorded parameters (every one, the
+    digger's bed included), the schedule with the changes made live (``/chain/events``) in the order
+    the bridge applied them, the run's name and description, and where it came from. A lockstep or
+    local run of it repeats the recorded run (README: a live set and kick in lockstep equal the local
+    run with both scheduled). AnalysisError when the file holds no run metadata (a tracked video
+    without ``--scenario``) or its parameters do not make a scenario."""
+    from .scenario import ParameterError, build
+    meta = contents.run_metadata()
+    if not meta.get('parameters'):
+        raise AnalysisError(f'{contents.path} holds no run metadata (parameters): there is no run to write out')
+    schedule = sorted(list(meta.get('schedule') or []) + recorded_events(contents), key=lambda e: float(e['t']))
+    rev = str(meta.get('git_revision', ''))[:12]
+    origin = (f'Rebuilt from the recording {contents.path.name} ({meta.get("transport", "?")}, '
+              f'{meta.get("clock", "?")}{", revision " + rev if rev else ""}); the changes made live are '
+              'in its schedule. ')
+    try:
+        return build(str(meta.get('scenario') or 'recording'), origin + str(meta.get('description', '')).strip(),
+                     dict(meta['parameters']), schedule, str(contents.path))
+    except (ParameterError, TypeError, ValueError) as exc:
+        raise AnalysisError(f'the recording\'s parameters do not make a scenario ({exc})') from None
+
+
 def engine_of(meta: dict[str, Any], events: Sequence[dict[str, Any]] = ()):
     """(scenario, engine) of a recorded run: the scenario rebuilt from the recorded parameters and
     schedule (with ``events``, the changes made live, in time order), and a fresh engine of it for
@@ -381,5 +404,5 @@ def public(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if not k.startswith('_')}
 
 
-__all__ = ['AnalysisError', 'SOURCES', 'TRANSIENT_FRACTION', 'analyze', 'public', 'shape_modes', 'trajectory',
-           'write_plots']
+__all__ = ['AnalysisError', 'SOURCES', 'TRANSIENT_FRACTION', 'analyze', 'public', 'scenario_of_recording',
+           'shape_modes', 'trajectory', 'write_plots']
