@@ -166,9 +166,11 @@ class Launcher:
                 pass
 
     # ------------------------------------------------------------ graph
-    def wait_for_graph(self) -> bool:
+    def wait_for_graph(self, on_poll: Callable[['Launcher'], None] | None = None) -> bool:
         """Block until every node is on the DDS graph (or a node dies, the timeout passes or a signal
         comes: a launch stopped during start-up stops at once, not when the graph is complete).
+        ``on_poll`` is called at every look (a run may be ticking already: its nodes found each other
+        before this process found them all).
 
         Returns False when the main node already finished cleanly (a very short run) or a signal came.
         """
@@ -192,6 +194,8 @@ class Launcher:
                 if time.monotonic() > deadline:
                     raise LaunchError(f'not on the DDS graph after {self.graph_timeout:.0f} s: '
                                       f'{", ".join(sorted(missing))}', node=sorted(missing)[0])
+                if on_poll:
+                    on_poll(self)
                 time.sleep(0.05)
             node.destroy_node()
             return True
@@ -242,7 +246,7 @@ class Launcher:
         """Start, wait for the graph, supervise. Returns 0 when the main node finished cleanly.
 
         ``on_start`` is called once every process is started, ``on_ready`` once all are on the graph,
-        ``on_poll`` at every look at the children while the run goes on (every ``poll`` s).
+        ``on_poll`` at every look at the graph and then at the children (every ``poll`` s).
         """
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
@@ -250,7 +254,7 @@ class Launcher:
                 self._start(spec)
             if on_start:
                 on_start(self)
-            if not self.wait_for_graph() and self._signal is None:
+            if not self.wait_for_graph(on_poll) and self._signal is None:
                 return 0
             if self._signal is None:
                 self.ready_time = time.monotonic()
