@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import signal
 import sys
 from typing import Any
@@ -514,11 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_scenario(args: argparse.Namespace) -> int:
     import dataclasses
 
-    import yaml
-
     from sim_bridge.physics.params import ChainParams
 
-    from .core.scenario import RUN_FIELDS, field_docs, list_scenarios, load, parse_set, to_file
+    from .core.scenario import RUN_FIELDS, field_docs, list_scenarios, load, parse_set, to_file, to_yaml
     if not args.scenario:
         if args.set or args.yaml:
             raise ParameterError('--set and --yaml are not allowed without a SCENARIO: name one (oddchain scenario)')
@@ -544,24 +541,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         scn = load(args.scenario, parse_set(args.set or []))
     doc = to_file(scn)
     if args.yaml:
-        class _Dumper(yaml.SafeDumper):
-            pass
-
-        def _text(dumper, value):                # a long description as a folded block, as the files have it
-            style = '>' if len(value) > 80 else None
-            return dumper.represent_scalar('tag:yaml.org,2002:str', value, style=style)
-        _Dumper.add_representer(str, _text)
-        _Dumper.add_representer(tuple, lambda d, v: d.represent_sequence('tag:yaml.org,2002:seq', list(v),
-                                                                         flow_style=True))
-        docs, section = field_docs(), ''
-        print(f'# {scn.name}: every parameter in SI units (oddchain scenario {args.scenario} --yaml)')
-        for line in yaml.dump(doc, Dumper=_Dumper, sort_keys=False, width=100, default_flow_style=None).splitlines():
-            top = re.match(r'^(\w+):', line)
-            section = top.group(1) if top else section
-            key = re.match(r'^  (\w+): ', line)
-            if section == 'parameters' and key and docs.get(key.group(1)):     # each with its meaning and unit
-                line = f'{line}  # {docs[key.group(1)]}'
-            print(line)
+        print(to_yaml(scn, f'{scn.name}: every parameter in SI units (oddchain scenario {args.scenario} --yaml)'),
+              end='')
         return 0
     if args.json:
         print(json.dumps(dict(doc, file=scn.source), indent=1))

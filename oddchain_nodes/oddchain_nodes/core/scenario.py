@@ -373,6 +373,32 @@ def to_file(scn: Scenario) -> dict[str, Any]:
     return out
 
 
+class _FileDumper(yaml.SafeDumper):
+    """A scenario file as the shipped ones are written: a long text as a folded block, a pair or list
+    of numbers on one line."""
+
+
+_FileDumper.add_representer(str, lambda d, v: d.represent_scalar('tag:yaml.org,2002:str', v,
+                                                                 style='>' if len(v) > 80 else None))
+_FileDumper.add_representer(tuple, lambda d, v: d.represent_sequence('tag:yaml.org,2002:seq', list(v),
+                                                                     flow_style=True))
+
+
+def to_yaml(scn: Scenario, title: str = '') -> str:
+    """:func:`to_file` as YAML text, each parameter followed by a comment with its meaning and unit
+    (:func:`field_docs`), and ``title`` as a first comment line."""
+    docs, section, lines = field_docs(), '', [f'# {title}'] if title else []
+    text = yaml.dump(to_file(scn), Dumper=_FileDumper, sort_keys=False, width=100, default_flow_style=None)
+    for line in text.splitlines():
+        top = re.match(r'^(\w+):', line)
+        section = top.group(1) if top else section
+        key = re.match(r'^  (\w+): ', line)
+        if section == 'parameters' and key and docs.get(key.group(1)):
+            line = f'{line}  # {docs[key.group(1)]}'
+        lines.append(line)
+    return '\n'.join(lines) + '\n'
+
+
 def _resolve_controller(spec: str, base: Path) -> str:
     """A controller file named in a scenario file is found beside that file, one given with --set in
     the current directory: either way every process gets its absolute path."""
