@@ -333,6 +333,7 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
     assert abs(a['snap_frequency_hz'] - s['snap_frequency_hz']) <= 1.0 / (t1 - t0), (a['snap_frequency_hz'], s)
     r = oddchain('info', str(mcap), timeout=120)
     assert r.returncode == 0 and 'joined the run going on (oddchain record)' in r.stdout, r.stdout
+    assert f'Run again: ./oddchain scenario {mcap} --yaml > again.yaml' in r.stdout, r.stdout
     assert_no_leftovers(nodes)
 
 

@@ -286,6 +286,8 @@ def cmd_info(args: argparse.Namespace) -> int:
             for e in rows:
                 kind = next(k for k in e if k != 't')
                 print(f'  t = {float(e["t"]):8.2f} s  {kind} {json.dumps(e[kind])}')
+    if contents.run_metadata().get('parameters'):
+        print(f'Run again: ./oddchain scenario {args.recording} --yaml > again.yaml; ./oddchain run again.yaml')
     return 0
 
 
