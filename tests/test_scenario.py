@@ -90,8 +90,9 @@ def test_scenario_lists_the_shipped_ones_and_shows_one_with_what_is_not_default(
     assert all(f'  {n} ' in listing for n in list_scenarios()) and 'Fig. 4g-h' in listing
     assert main(['scenario', 'truss', '--set', 'strain=0.05']) == 0
     shown = capsys.readouterr().out.splitlines()
-    assert shown[2] == '  parameters (SI units; * not the default):'
-    row = {line[5:].split()[0]: line for line in shown[3:] if not line.startswith('  schedule')}
+    assert shown[0] == 'truss: Fig. 3 (odd von Mises truss)' and shown[2].startswith('  Four motorised vertices')
+    start = shown.index('  parameters (SI units; * not the default):') + 1
+    row = {line[5:].split()[0]: line for line in shown[start:] if not line.startswith('  schedule')}
     assert row['strain'].startswith('   * strain ') and '0.05' in row['strain'] and 'compression dl / span' in row['strain']
     assert row['tau_max'].startswith('     tau_max ') and 'motor saturation [N m]' in row['tau_max']
     assert main(['scenario', 'truss', '--set', 'nope=1']) == 1

@@ -553,8 +553,12 @@ def cmd_scenario(args: argparse.Namespace) -> int:
                 for f in dataclasses.fields(ChainParams)}
     defaults.update({k: d for k, (_, d, _) in RUN_FIELDS.items()})
     docs = field_docs()
+    import textwrap
     print(f'{scn.name}: {scn.paper}' if scn.paper else scn.name)
     print(f'  file: {scn.source}')
+    if scn.description.strip():
+        print(textwrap.fill(' '.join(scn.description.split()), width=100, initial_indent='  ',
+                            subsequent_indent='  '))
     print('  parameters (SI units; * not the default):')
     for k, v in doc['parameters'].items():
         d = defaults.get(k)
