@@ -97,3 +97,19 @@ def test_scenario_lists_the_shipped_ones_and_shows_one_with_what_is_not_default(
     assert row['tau_max'].startswith('     tau_max ') and 'motor saturation [N m]' in row['tau_max']
     assert main(['scenario', 'truss', '--set', 'nope=1']) == 1
     assert 'nope = ' in capsys.readouterr().err
+
+
+def test_stability_takes_its_ko_in_bits_and_refuses_another_unit_as_a_usage_error(capsys):
+    import argparse
+
+    from oddchain_nodes.cli import build_parser
+    from oddchain_nodes.core.units import arg_type
+    assert arg_type('ko')('0.01bit') == pytest.approx(8.46e-3) and arg_type('ko')('3e-3') == 3e-3
+    with pytest.raises(argparse.ArgumentTypeError, match="ko = '5deg' is not allowed"):
+        arg_type('ko')('5deg')
+    args = build_parser().parse_args(['stability', 'walker', '--from-ko', '0.01bit', '--ko-range', '0.001', '0.03bit',
+                                      '0.0005'])
+    assert args.from_ko == pytest.approx(8.46e-3) and args.ko_range == pytest.approx([0.001, 0.02538, 0.0005])
+    with pytest.raises(SystemExit) as stop:
+        build_parser().parse_args(['stability', 'walker', '--from-ko', '5deg'])
+    assert stop.value.code == 2 and "argument --from-ko: ko = '5deg' is not allowed" in capsys.readouterr().err

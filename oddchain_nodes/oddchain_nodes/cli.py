@@ -473,11 +473,12 @@ def build_parser() -> argparse.ArgumentParser:
                         'along x and a free foot on the ground (the walker).')
     st.add_argument('scenario', help='scenario name or YAML path (e.g. walker)')
     st.add_argument('--set', action='append', metavar='KEY=VALUE', help='override a scenario parameter, SI units')
-    st.add_argument('--from-ko', type=float, metavar='KO',
-                    help='ko [N m/rad] of the settling run (default: the scenario\'s)')
+    from .core.units import arg_type
+    st.add_argument('--from-ko', type=arg_type('ko'), metavar='KO',
+                    help='ko [N m/rad, or in bits: 0.01bit] of the settling run (default: the scenario\'s)')
     st.add_argument('--settle', type=float, metavar='S', help='simulated time of the settling run [s] (default 60)')
-    st.add_argument('--ko-range', nargs=3, type=float, metavar=('A', 'B', 'STEP'),
-                    help='follow the equilibrium over ko = A to B by STEP [N m/rad]')
+    st.add_argument('--ko-range', nargs=3, type=arg_type('ko'), metavar=('A', 'B', 'STEP'),
+                    help='follow the equilibrium over ko = A to B by STEP [N m/rad, or each in bits]')
     st.add_argument('--plot', metavar='PNG', help='with --ko-range: draw the leading eigenvalue vs ko here')
     st.add_argument('--json', action='store_true', help='print one JSON object with the results')
     st.set_defaults(func=lambda a: __import__('oddchain_nodes.stability', fromlist=['main_args']).main_args(a))

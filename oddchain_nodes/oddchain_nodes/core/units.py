@@ -9,7 +9,7 @@ paper or drives the robot thinks of two kinds of value in other units:
 * angles in **degrees** (a tilt of 5 deg).
 
 So wherever a value is read from text (``--set``, a scenario file, a schedule's ``set``, ``sweep
---values`` / ``--range``, ``param set``), ``0.01bit`` and ``5deg`` (a space before the unit is
+--values`` / ``--range``, ``param set``, ``stability --from-ko`` / ``--ko-range``), ``0.01bit`` and ``5deg`` (a space before the unit is
 allowed) are read as the SI value, and only for the fields in :data:`UNITS`. A unit on another
 field is refused with the field, the value and the fields that unit fits. Nothing else changes: a
 run records and reports the SI value.
@@ -65,3 +65,17 @@ def number(key: str, text: str) -> float:
         raise ParameterError(f'{key} = {text!r} is not allowed: expected a number (SI units'
                              + ''.join(f', or {u} for {"/".join(f)}' for u, (_, f, _) in UNITS.items()
                                        if key.rsplit('.', 1)[-1] in f) + ')') from None
+
+
+def arg_type(key: str):
+    """An argparse ``type=`` that reads a number for the field ``key`` with :func:`number` (``--from-ko
+    0.01bit``); a bad one is argparse's usage error (exit 2) with :func:`number`'s reason."""
+    import argparse
+
+    def parse(text: str) -> float:
+        try:
+            return number(key, text)
+        except ParameterError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = key
+    return parse
