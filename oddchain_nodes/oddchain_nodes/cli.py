@@ -322,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser('run', help='run a scenario (local in-process, or distributed over DDS)',
                          description='Run a scenario. Shipped scenarios: ' + ', '.join(list_scenarios())
-                         + '; or give the path of your own YAML file.')
+                         + '; or give the path of your own YAML file (oddchain scenario NAME shows every '
+                         'parameter of one, --yaml writes it as a file to start from).')
     run.add_argument('scenario', help='scenario name or YAML path')
     run.add_argument('--transport', choices=('dds', 'local'), default='dds',
                      help='dds: bridge + one process per vertex (default); local: in-process, no DDS')
