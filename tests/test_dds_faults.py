@@ -3,6 +3,7 @@ a killed vertex (watchdog), a respawned vertex (rejoin)."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import textwrap
@@ -169,11 +170,22 @@ def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_pat
     out = run_dds(load('truss', ov), ov, clock='lockstep', log_dir=tmp_path, timeout=150,
                   on_start=_kill_later(tmp_path, 0.5, '/chain/v01', killed), say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
-    assert out['ticks'] == 800 and out['tick_timeouts'] == 1 and out['absent_vertices'] == [1], \
+    assert out['ticks'] == 800 and out['absent_vertices'] == [1], \
         {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'absent_vertices')}
+    # Vertex 1 costs exactly one tick timeout. Over UDP a sample lost on the loopback under load is
+    # repaired by Fast DDS only after ~1-1.5 s, and the samples behind it on that reliable writer wait
+    # with it: once in a make test (2026-12-22) vertex 3's angle to vertex 2 came 1.5 s late at the
+    # tick vertex 1 died, and vertex 2 then cost a timeout of its own and rejoined at the next tick.
+    # Such a vertex is not dead: every other timeout must be followed by its rejoining.
+    bridge = (tmp_path / 'chain_bridge.log').read_text()
+    late = re.findall(r'no torque from vertex (\d+) within', bridge)
+    assert late.count('1') == 1 and out['tick_timeouts'] == len(late), (late, out['tick_timeouts'])
+    for v in set(late) - {'1'}:
+        assert f'vertex {v} answers again: rejoined' in bridge, bridge[-2000:]
     for nb in ('v00', 'v02'):
         text = (tmp_path / f'chain_{nb}.log').read_text()
-        assert text.count('no angle from neighbour 1 within 0.5 s') == 1 and 'answers again' not in text, text[-2000:]
+        assert text.count('no angle from neighbour 1 within 0.5 s') == 1 and 'neighbour 1 answers again' not in text, \
+            text[-2000:]
     tq = np.load(out['trajectory_npz'])['torques']
     off = int(np.flatnonzero(tq[:, 1])[-1]) + 1
     # Vertices 2 and 3 go on commanding; vertex 0, whose only neighbour is vertex 1, commands
