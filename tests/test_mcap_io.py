@@ -171,7 +171,7 @@ def test_a_recording_gets_its_scenarios_observables(tmp_path, scenario, override
         from oddchain_nodes.core.recording_analysis import analyze, write_plots
         full = analyze(read_recording(path))
         write_plots(full, tmp_path / 'plots')
-        assert full['_locomotion_axis'][0] == 'the rail' and full['_locomotion_plotted_bl_s'] < 0
+        assert full['_locomotion_axis'][0] == 'the rail' and full['_locomotion_bl_s'] < 0
 
 
 SCHEDULED_SATURATION = """

@@ -204,6 +204,14 @@ def _cycle_averaged(t: np.ndarray, x: np.ndarray, swing: np.ndarray, dt: float) 
     return t[n - 1:] - 0.5 * (n - 1) * dt, avg
 
 
+def locomotion_axis(slide_end: str, slide_direction, chain_direction) -> tuple[str, np.ndarray]:
+    """(name, unit vector) of what a chain's locomotion is measured along: the rail for a chain whose
+    clamp slides on one (the walker walks along it), else the chain's rest direction (the crawler)."""
+    name, axis = ('the rail', slide_direction) if slide_end else ('the chain', chain_direction)
+    axis = np.asarray(axis, float)
+    return name, axis / np.linalg.norm(axis)
+
+
 def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices: list[int]) -> dict:
     """Locomotion over the analysed window (crawler, walker; paper Fig. 4).
 

@@ -20,7 +20,8 @@ from sim_bridge.physics import ParameterError
 from sim_bridge.torque_law import chain_torques
 
 from .analysis import (Trajectory, changed_in_window, digger_observables, generic_observables, kick_recovery,
-                       locomotion_observables, response_time, truss_observables, value_in_force, wave_observables)
+                       locomotion_axis, locomotion_observables, response_time, truss_observables, value_in_force,
+                       wave_observables)
 from .scenario import Scenario
 
 
@@ -180,7 +181,7 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
-        axis = scn.chain.slide_direction if scn.chain.slide_end else scn.chain.direction()
+        _, axis = locomotion_axis(scn.chain.slide_end, scn.chain.slide_direction, scn.chain.direction())
         out.update(locomotion_observables(tr, axis, eng.ground_y, free))
         out['ground_y_m'] = eng.ground_y
     if scn.analysis == 'digger':

@@ -33,8 +33,8 @@ import numpy as np
 
 from sim_bridge.physics.params import rest_direction
 
-from .analysis import (TRANSIENT_FRACTION, Trajectory, changed_in_window, dominant_frequency, truss_observables,
-                       turning_angles, value_in_force)
+from .analysis import (TRANSIENT_FRACTION, Trajectory, changed_in_window, dominant_frequency, locomotion_axis,
+                       truss_observables, turning_angles, value_in_force)
 from .mcap_io import RecordingContents
 
 STATE_TOPIC = '/chain/state'
@@ -184,6 +184,12 @@ def recorded_events(contents: RecordingContents) -> list[dict[str, Any]]:
     return [{'t': float(m.t), m.kind: json.loads(m.args_json)} for _raw, m in contents.decoded(EVENTS_TOPIC)]
 
 
+def _schedule_with(meta: dict[str, Any], events: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The recorded run's schedule with the changes made live (``events``), in time order (a scheduled
+    event at the same time first, as the bridge applied them)."""
+    return sorted(list(meta.get('schedule') or []) + list(events), key=lambda e: float(e['t']))
+
+
 def scenario_of_recording(contents: RecordingContents):
     """The scenario a recording's run ran, to run it again: the recorded parameters (every one, the
     digger's bed included), the schedule with the changes made live (``/chain/events``) in the order
@@ -195,7 +201,7 @@ def scenario_of_recording(contents: RecordingContents):
     meta = contents.run_metadata()
     if not meta.get('parameters'):
         raise AnalysisError(f'{contents.path} holds no run metadata (parameters): there is no run to write out')
-    schedule = sorted(list(meta.get('schedule') or []) + recorded_events(contents), key=lambda e: float(e['t']))
+    schedule = _schedule_with(meta, recorded_events(contents))
     rev = str(meta.get('git_revision', ''))[:12]
     origin = (f'Rebuilt from the recording {contents.path.name} ({meta.get("transport", "?")}, '
               f'{meta.get("clock", "?")}{", revision " + rev if rev else ""}); the changes made live are '
@@ -218,7 +224,7 @@ def engine_of(meta: dict[str, Any], events: Sequence[dict[str, Any]] = ()):
     params = dict(meta.get('parameters', {}))
     params['bed_beads'] = 0                       # the set-up only: no bed to settle
     try:
-        schedule = sorted(list(meta.get('schedule') or []) + list(events), key=lambda e: float(e['t']))
+        schedule = _schedule_with(meta, events)
         scn = build(meta.get('scenario') or 'recording', '', params, schedule)
     except (ParameterError, TypeError, ValueError) as exc:
         raise AnalysisError(f'the recording\'s parameters do not make a scenario ({exc}); '
@@ -299,11 +305,14 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
             out.pop(k, None)
         out['torques'] = 'unknown: the markers carry none'
     out['_trajectory'] = tr
-    # The locomotion figure's axis is the run's: along the rail for a chain whose clamp slides on one
-    # (the walker walks along it), else along the chain's rest direction (local_run.scenario_observables).
-    out['_locomotion_axis'] = (('the rail', np.asarray(params['slide_direction'], float))
-                               if params.get('slide_end') and params.get('slide_direction') is not None
-                               else ('the chain', np.asarray(tr.chain_direction, float)))
+    # The locomotion figure: the centre of mass along the axis the run's own locomotion is measured on
+    # (the rail, for the walker), in body lengths, and its linear fit over the analysis window.
+    name, axis = locomotion_axis(params.get('slide_end', ''), params.get('slide_direction', (1.0, 0.0)),
+                                 tr.chain_direction)
+    along = ((com - com[0]) @ axis) / (body or 1.0)
+    out['_locomotion_axis'] = (name, axis)
+    out['_locomotion_along_bl'] = along
+    out['_locomotion_bl_s'] = float(np.polyfit(tw, along[w], 1)[0]) if len(tw) > 2 else 0.0
     out['_modes'] = modes
     out['_hinged'] = hinged
     return out
@@ -385,16 +394,12 @@ def write_plots(result: dict[str, Any], out_dir: Path) -> list[Path]:
         save(fig, name)
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    body = result.get('body_length_m') or 1.0
-    name, axis = result.get('_locomotion_axis', ('the chain', tr.chain_direction))
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    along = ((com - com[0]) @ axis) / body
-    ax.plot(tr.t, along)
+    name = result['_locomotion_axis'][0]
+    ax.plot(tr.t, result['_locomotion_along_bl'])
     ax.set_xlabel('time t [s]')
     ax.set_ylabel(f'centre of mass along {name} [body lengths]')
-    slope = float(np.polyfit(tr.t[w], along[w], 1)[0]) if len(tr.t[w]) > 2 else 0.0
-    ax.set_title(f'locomotion along {name}: {slope:.3g} BL/s (linear fit over the analysis window)', fontsize=9)
-    result['_locomotion_plotted_bl_s'] = slope
+    ax.set_title(f'locomotion along {name}: {result["_locomotion_bl_s"]:.3g} BL/s (linear fit over the '
+                 'analysis window)', fontsize=9)
     save(fig, 'locomotion.png')
     return written
 
