@@ -150,3 +150,20 @@ def test_truss_figures_are_labelled_with_the_ko_in_force_and_a_change_in_the_win
         out = scenario_observables(scn, tr, eng, kick_vertex(scn, eng))
         assert out['ko_over_b'] == pytest.approx(6e-3 / scn.chain.mean_b)
         assert out.get('changed_in_analysis_window') == (['ko'] if changed else None)
+
+
+def test_a_tick_a_signal_cut_short_is_dropped_from_the_record():
+    """A signal can stop ``Recording.add`` between its appends: the ticks recorded whole are kept and the
+    trajectory is built from them (the ragged lists made the bridge's summary raise)."""
+    from oddchain_nodes.core.local_run import Recording
+    rec = Recording()
+    for k in range(3):
+        rec.add(0.01 * k, np.zeros((2, 2)) + k, np.zeros(2) + k, np.ones(2) * k)
+    rec.t.append(0.03)                         # tick 3: its time recorded, then the signal
+    rec.positions.append(np.zeros((2, 2)))
+    with pytest.raises(ValueError):
+        rec.trajectory([1.0, 0.0])
+    rec.drop_partial_tick()
+    tr = rec.trajectory([1.0, 0.0])
+    assert len(rec.t) == len(rec.positions) == len(rec.dtheta) == len(rec.torques) == 3
+    assert tr.t.tolist() == [0.0, 0.01, 0.02] and tr.torques[-1].tolist() == [2.0, 2.0]

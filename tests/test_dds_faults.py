@@ -348,8 +348,8 @@ def test_a_run_stopped_during_start_up_leaves_no_traceback_in_the_node_logs(tmp_
 
 def test_a_node_whose_context_a_signal_shut_down_ends_quietly():
     """A signal can shut rclpy's context down while a node is still being built: creating its next
-    publisher raises RCLError ("context is invalid"). That is the signal's consequence: one line, exit 0,
-    no traceback. The same error with the context up is a fault and keeps its traceback."""
+    publisher raises (here rclpy's InvalidHandle; publishing raises RCLError "context is invalid"). That is
+    the signal's consequence: one line that names the error, exit 0, no traceback. The same error with the context up is a fault and keeps its traceback."""
     import subprocess
     code = textwrap.dedent("""
         import sys
@@ -367,6 +367,6 @@ def test_a_node_whose_context_a_signal_shut_down_ends_quietly():
     """)
     quiet = subprocess.run([sys.executable, '-c', code, 'signal'], capture_output=True, text=True, timeout=60)
     assert quiet.returncode == 0 and 'Traceback' not in quiet.stderr, quiet.stderr
-    assert 'stopped (context shut down by a signal)' in quiet.stderr
+    assert re.search(r'stopped \(context shut down by a signal\): InvalidHandle: \S', quiet.stderr), quiet.stderr
     fault = subprocess.run([sys.executable, '-c', code, 'fault'], capture_output=True, text=True, timeout=60)
     assert fault.returncode == 1 and 'RuntimeError: a real fault' in fault.stderr, fault.stderr

@@ -122,12 +122,15 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
     except ControllerError as exc:                   # a user's control law failed: say so, no traceback
         print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)
         sys.exit(3)
-    except Exception:
+    except Exception as exc:
         if rclpy.ok():
             raise
         # A signal shut the context down while the node was being built or was publishing (the
-        # launcher stopped a start-up): "context is invalid" is its consequence, not a fault.
-        print(f'{Path(sys.argv[0]).stem}: stopped (context shut down by a signal)', file=sys.stderr, flush=True)
+        # launcher stopped a start-up): "context is invalid" is its consequence, not a fault. The
+        # error is named in one line all the same: an error of ours raised after the signal looks the same.
+        first = str(exc).splitlines()[0] if str(exc) else ''
+        print(f'{Path(sys.argv[0]).stem}: stopped (context shut down by a signal): {type(exc).__name__}: {first}',
+              file=sys.stderr, flush=True)
     finally:
         if node is not None:
             if on_exit is not None:

@@ -39,6 +39,14 @@ class Recording:
         self.dtheta.append(dth.copy())
         self.torques.append(np.array(tq, float))
 
+    def drop_partial_tick(self) -> None:
+        """Keep only the ticks recorded whole. A signal (Python raises KeyboardInterrupt wherever the
+        interpreter is) can stop :meth:`add` between two appends; the ragged lists then made the bridge's
+        summary raise and its result was lost (a Ctrl-C test, 2026-12-22)."""
+        n = min(len(self.t), len(self.positions), len(self.dtheta), len(self.torques))
+        for series in (self.t, self.positions, self.dtheta, self.torques):
+            del series[n:]
+
     def trajectory(self, direction) -> Trajectory:
         n = len(self.t)
         return Trajectory(np.array(self.t), np.array(self.positions).reshape(n, -1, 2),
