@@ -1,13 +1,14 @@
 """The Fast DDS profiles: SHM sizes of the recorder and the load generator, every node's announcement
-period, stale SHM and profile files."""
+period, a run's processes' first announcements, stale SHM and profile files."""
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
-from oddchain_nodes.dds_profile import fresh_domain_id, profile_xml, single_host
+from oddchain_nodes.dds_profile import fresh_domain_id, profile_xml, single_host, use_profile
 
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 
@@ -51,6 +52,45 @@ def test_the_announcement_period_is_set_with_or_without_transports(monkeypatch):
     with pytest.raises(ValueError, match="ODDCHAIN_DDS_ANNOUNCEMENT_S = 'fast' is not allowed"):
         announcement_period()
 
+
+
+def test_a_runs_processes_announce_themselves_often_at_first_and_fast_dds_reads_it(monkeypatch, tmp_path):
+    """A process started with a run announces itself INITIAL_ANNOUNCEMENTS (30 at 0.2 s) before the
+    period runs keep; a process that joins a run (``with_run`` unset) gets no file for it. The
+    environment's 'COUNT,PERIOD' or '0' replaces it, a bad value is refused by name, and Fast DDS reads
+    the document without an XML error (an element it does not know is an error, and the node starts
+    without the profile)."""
+    import subprocess
+    import sys
+    from oddchain_nodes.dds_profile import INITIAL_ANNOUNCEMENTS, INITIAL_ANNOUNCEMENTS_ENV, initial_announcements
+    first = ET.fromstring(profile_xml(initial_announcements=(30, 0.2), announcement_s=2.5)).find(
+        f'{NS}participant/{NS}rtps/{NS}builtin/{NS}discovery_config')
+    ia = first.find(f'{NS}initialAnnouncements')
+    assert ia.findtext(f'{NS}count') == '30'
+    assert (ia.findtext(f'{NS}period/{NS}sec'), ia.findtext(f'{NS}period/{NS}nanosec')) == ('0', '200000000')
+    assert first.find(f'{NS}leaseAnnouncement/{NS}sec').text == '2'          # beside the period, in one element
+    with pytest.raises(ValueError, match='initial_announcements'):
+        profile_xml(initial_announcements=(5, 0.0))
+    monkeypatch.delenv(INITIAL_ANNOUNCEMENTS_ENV, raising=False)
+    assert initial_announcements() == INITIAL_ANNOUNCEMENTS == (30, 0.2)
+    for text, want in (('0', (0, 0.0)), ('12,0.5', (12, 0.5))):
+        monkeypatch.setenv(INITIAL_ANNOUNCEMENTS_ENV, text)
+        assert initial_announcements() == want
+    for bad in ('often', '0,1', '5,-1', '5'):
+        monkeypatch.setenv(INITIAL_ANNOUNCEMENTS_ENV, bad)
+        with pytest.raises(ValueError, match=f"ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS = '{bad}' is not allowed"):
+            initial_announcements()
+    monkeypatch.delenv(INITIAL_ANNOUNCEMENTS_ENV)
+    monkeypatch.setattr('tempfile.tempdir', str(tmp_path))
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')          # use_profile sets it: monkeypatch puts it back
+    monkeypatch.delenv('ODDCHAIN_DDS_ANNOUNCEMENT_S', raising=False)
+    assert use_profile() == ''                                       # a joiner: nothing to set
+    path = use_profile(with_run=True)
+    assert ET.parse(path).getroot().find(f'.//{NS}initialAnnouncements/{NS}count').text == '30'
+    env = dict(os.environ, FASTDDS_DEFAULT_PROFILES_FILE=path)
+    out = subprocess.run([sys.executable, '-c', 'import rclpy; rclpy.init(); rclpy.create_node("reads_profile")'],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and 'XMLPARSER' not in out.stderr and 'Error' not in out.stderr, out.stderr
 
 def test_a_recorded_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch):
     from oddchain_nodes.core.scenario import load

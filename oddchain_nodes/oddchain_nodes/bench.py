@@ -27,7 +27,9 @@ response -- the paper's 2-unit impulse test (scenario ``response-time``) over DD
 discovery -- how long a process that joins a running realtime truss (a recorder, ``topic list``, RViz2)
             takes to see every publisher of the run, with the run's processes announcing themselves at
             Fast DDS's default period (3 s, what runs use) and at 0.25 s (``ODDCHAIN_DDS_ANNOUNCEMENT_S``),
-            side by side.
+            side by side; and how long a lockstep walker's 7 processes take from their launch to tick 0
+            with the first announcements runs use (``dds_profile.INITIAL_ANNOUNCEMENTS``) and with Fast
+            DDS's, runs alternating.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
@@ -664,7 +666,60 @@ def bench_discovery(quick: bool) -> dict:
     base, trial = rows
     ratio = (base['median_s'] / trial['median_s']) if base['median_s'] and trial['median_s'] else None
     return {'bench': 'discovery', 'scenario': 'truss', 'clock': 'realtime', 'topics': len(topics),
-            'probes_per_setting': n_probes, 'rows': rows, 'median_ratio_default_over_trial': ratio}
+            'probes_per_setting': n_probes, 'rows': rows, 'median_ratio_default_over_trial': ratio,
+            'startup': bench_startup(3 if quick else 8)}
+
+
+def _log_time(log, text: str) -> float | None:
+    """The wall-clock time [s since the epoch] of the first line of a node's log that has ``text``."""
+    for line in log.read_text(errors='replace').splitlines() if log.is_file() else ():
+        if text in line:
+            return float(line.split('[')[2].split(']')[0])
+    return None
+
+
+def bench_startup(runs: int) -> dict:
+    """``runs`` lockstep walkers over DDS (7 processes, 1 s simulated) with the first announcements
+    runs use (dds_profile.INITIAL_ANNOUNCEMENTS) and as many with Fast DDS's (5 at 0.1 s), alternating,
+    each on a fresh domain: the time from the launch until the bridge's tick 0 [s]."""
+    import shutil
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from .dds_profile import INITIAL_ANNOUNCEMENTS, INITIAL_ANNOUNCEMENTS_ENV, fresh_domain_id
+    count, period = INITIAL_ANNOUNCEMENTS
+    settings = ((f'{count} at {period:g} s', ''), ('Fast DDS default', '0'))
+    times: dict[str, list] = {label: [] for label, _ in settings}
+    tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-startup-'))
+    try:
+        for k in range(runs):
+            for label, value in settings:
+                env = dict(os.environ, **{INITIAL_ANNOUNCEMENTS_ENV: value, 'ROS_DOMAIN_ID': str(fresh_domain_id())})
+                env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+                work = tmp / f'{k}-{value or "ours"}'
+                t0 = time.time()
+                out = subprocess.run([sys.executable, '-m', 'oddchain_nodes.cli', 'run', 'walker', '--clock', 'lockstep',
+                                      '--duration', '1', '--json', '--work-dir', str(work)], env=env,
+                                     capture_output=True, text=True, timeout=300)
+                t_tick = _log_time(work / 'logs' / 'chain_bridge.log', 'tick loop started')
+                times[label].append(t_tick - t0 if out.returncode == 0 and t_tick is not None else None)
+                got = times[label][-1]
+                _progress(f'start-up {k + 1}/{runs}, {label}: tick 0 '
+                          + (f'{got:.2f} s after the launch' if got is not None else f'not reached (exit {out.returncode})'),
+                          'discovery')
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    rows = []
+    for label, value in settings:
+        got = [t for t in times[label] if t is not None]
+        rows.append({'setting': label, 'initial_announcements': list(INITIAL_ANNOUNCEMENTS) if not value else [5, 0.1],
+                     'launch_to_tick0_s': times[label], 'median_s': float(np.median(got)) if got else None,
+                     'max_s': max(got) if got else None, 'failed': len(times[label]) - len(got)})
+    ours, default = rows
+    ratio = default['median_s'] / ours['median_s'] if ours['median_s'] and default['median_s'] else None
+    return {'scenario': 'walker', 'clock': 'lockstep', 'processes': 7, 'runs_per_setting': runs, 'rows': rows,
+            'median_ratio_default_over_ours': ratio}
 
 
 def _print(res: dict) -> None:
@@ -677,6 +732,15 @@ def _print(res: dict) -> None:
                   f'max {f(r["max_s"])} s' + (f', {r["missed"]} saw not all within 20 s' if r['missed'] else ''))
         if res['median_ratio_default_over_trial']:
             print(f'  median, default / {res["rows"][1]["setting"]}: {res["median_ratio_default_over_trial"]:.1f}x')
+        st = res['startup']
+        print(f'a lockstep walker over DDS ({st["processes"]} processes): seconds from the launch to tick 0 '
+              f'({st["runs_per_setting"]} runs per setting, alternating), by the processes\' first announcements')
+        for r in st['rows']:
+            f = lambda v: f'{v:.2f}' if v is not None else ' - '        # noqa: E731
+            print(f'  {r["setting"]:17s}: median {f(r["median_s"])} s, max {f(r["max_s"])} s; runs: '
+                  + ' '.join(f(t) for t in r['launch_to_tick0_s']) + (f' ({r["failed"]} failed)' if r['failed'] else ''))
+        if st['median_ratio_default_over_ours']:
+            print(f'  median, default / {st["rows"][0]["setting"]}: {st["median_ratio_default_over_ours"]:.2f}x')
         return
     if res['bench'] == 'response':
         b, per = res['paper_bound_s'], res['control_period_s']

@@ -111,7 +111,7 @@ class CameraNode(Node):
 
 
 def main(args=None) -> None:
-    use_profile(segment_bytes=IMAGE_SEGMENT_BYTES)
+    use_profile(segment_bytes=IMAGE_SEGMENT_BYTES, with_run=True)
     run_node(CameraNode, args=args)
 
 

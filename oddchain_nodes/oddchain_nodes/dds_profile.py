@@ -321,23 +321,72 @@ def discovery_period() -> float:
     return announcement_period() or FASTDDS_ANNOUNCEMENT_S
 
 
+def _duration(seconds: float) -> str:
+    sec = int(seconds)
+    return f'<sec>{sec}</sec><nanosec>{int(round((seconds - sec) * 1e9))}</nanosec>'
+
+
+#: The first announcements (SPDP) of each process that starts with a run: count and period [s]
+#: (Fast DDS: 5 at 0.1 s, then one every 3 s, FASTDDS_ANNOUNCEMENT_S).
+#:
+#: A run's processes start one after another over 1-3 s (their imports share 2 cores), and a process
+#: that announces itself first does so before the later ones listen. Those later ones learned of it
+#: only from its next periodic announcement, up to 3 s on: a lockstep walker's tick 0 (7 processes)
+#: came 2.3-2.6 s after its processes were all started in 4 runs and 4.9-5.4 s in 6, nothing in
+#: between (2026-12-22, scratch). With 30 announcements 0.2 s apart (the first 6 s of each process)
+#: it came after 2.5-3.0 s in 5 of 5 runs. ``oddchain bench discovery`` times it, with and without. After those 6 s a process announces itself at the period runs keep (ANNOUNCEMENT_S),
+#: so a running run's traffic is what it was. ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS`` ('COUNT,PERIOD',
+#: or '0' for Fast DDS's own) sets it for the processes started with it.
+INITIAL_ANNOUNCEMENTS = (30, 0.2)
+
+#: Environment variable that sets :data:`INITIAL_ANNOUNCEMENTS` ('0': Fast DDS's default).
+INITIAL_ANNOUNCEMENTS_ENV = 'ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS'
+
+
+def initial_announcements() -> tuple[int, float]:
+    """INITIAL_ANNOUNCEMENTS, or those of ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS`` ((0, 0.0): Fast DDS's)."""
+    text = os.environ.get(INITIAL_ANNOUNCEMENTS_ENV, '').strip()
+    if not text:
+        return INITIAL_ANNOUNCEMENTS
+    if text == '0':
+        return (0, 0.0)
+    try:
+        count_text, period_text = text.split(',')
+        count, period = int(count_text), float(period_text)
+    except ValueError:
+        count, period = -1, 0.0
+    if not (1 <= count <= 1000 and 0 < period <= 10):
+        raise ValueError(f'{INITIAL_ANNOUNCEMENTS_ENV} = {text!r} is not allowed: COUNT,PERIOD with a count in '
+                         "[1, 1000] and a period in (0, 10] s, or '0' (Fast DDS default)")
+    return count, period
+
+
 def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
-                transports: bool = True, announcement_s: float = 0.0, health_check_ms: int = 0) -> str:
+                transports: bool = True, announcement_s: float = 0.0, health_check_ms: int = 0,
+                initial_announcements: tuple[int, float] = (0, 0.0)) -> str:
     """The profiles document: a default participant with a sized SHM transport (where ``transports``
     and a size or ``health_check_ms`` is set; ``health_check_ms``: the SHM ports' health-check timeout,
-    :data:`RECORDER_HEALTH_CHECK_MS`) and its announcement period (``announcement_s`` > 0; 0: Fast
-    DDS's default) and, without ``reader_data_sharing``, default readers without data sharing."""
+    :data:`RECORDER_HEALTH_CHECK_MS`), its announcement period (``announcement_s`` > 0; 0: Fast
+    DDS's default) and its first announcements (``initial_announcements``: count and period [s],
+    :data:`INITIAL_ANNOUNCEMENTS`; count 0: Fast DDS's default) and, without ``reader_data_sharing``,
+    default readers without data sharing."""
     if port_queue_capacity < 0 or segment_bytes < 0 or health_check_ms < 0:
         raise ValueError(f'port_queue_capacity = {port_queue_capacity}, segment_bytes = {segment_bytes}, '
                          f'health_check_ms = {health_check_ms}: must be >= 0 (0: Fast DDS default)')
     if not announcement_s >= 0:
         raise ValueError(f'announcement_s = {announcement_s}: must be >= 0 [s] (0: Fast DDS default)')
-    body, rtps = '', ''
+    count, period = initial_announcements
+    if count < 0 or (count and not period > 0):
+        raise ValueError(f'initial_announcements = {initial_announcements}: a count >= 0 (0: Fast DDS default) '
+                         'and a period > 0 [s]')
+    body, rtps, discovery = '', '', ''
     if announcement_s:
-        sec = int(announcement_s)
-        nsec = int(round((announcement_s - sec) * 1e9))
-        rtps += ('    <builtin><discovery_config><leaseAnnouncement>'
-                 f'<sec>{sec}</sec><nanosec>{nsec}</nanosec></leaseAnnouncement></discovery_config></builtin>\n')
+        discovery += f'<leaseAnnouncement>{_duration(announcement_s)}</leaseAnnouncement>'
+    if count:
+        discovery += (f'<initialAnnouncements><count>{int(count)}</count><period>{_duration(period)}</period>'
+                      '</initialAnnouncements>')
+    if discovery:
+        rtps += f'    <builtin><discovery_config>{discovery}</discovery_config></builtin>\n'
     if transports and (port_queue_capacity or segment_bytes or health_check_ms):
         shm = ''.join([f'<segment_size>{segment_bytes}</segment_size>' if segment_bytes else '',
                        f'<port_queue_capacity>{port_queue_capacity}</port_queue_capacity>'
@@ -365,17 +414,20 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
 
 
 def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
-                health_check_ms: int = 0) -> str:
+                health_check_ms: int = 0, with_run: bool = False) -> str:
     """Write the profile (with the announcement period of :func:`announcement_period`) and set
     ``FASTDDS_DEFAULT_PROFILES_FILE`` (call before ``rclpy.init``). Every node process of ours calls
-    it (``node_main.run_node`` for those that need nothing else).
+    it (``node_main.run_node`` for those that need nothing else). ``with_run``: a process the launcher
+    starts with a run (its nodes, recorder, camera), which announces itself as
+    :func:`initial_announcements` says; a process that joins a running run gains nothing by it.
 
     Returns the file's path, or '' where a profiles file is already set (by the user, or by this
     process for a node with its own sizes) or where there is nothing to set."""
     if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
         return ''
     xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host(),
-                      announcement_s=announcement_period(), health_check_ms=health_check_ms)
+                      announcement_s=announcement_period(), health_check_ms=health_check_ms,
+                      initial_announcements=initial_announcements() if with_run else (0, 0.0))
     if xml == profile_xml():                  # nothing to set: Fast DDS's defaults, no file
         return ''
     fd, path = tempfile.mkstemp(prefix=f'{PROFILE_PREFIX}{os.getpid()}-', suffix='.xml')

@@ -103,7 +103,7 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
     from .dds_profile import SEGMENT_ENV, env_count, use_profile
     use_rt_priority()
     try:                       # a segment (a recorded run's bridge and vertices), an announcement period
-        use_profile(segment_bytes=env_count(SEGMENT_ENV))     # asked for; a node that set its own sizes keeps them
+        use_profile(segment_bytes=env_count(SEGMENT_ENV), with_run=True)   # asked for; a node that set its own sizes keeps them
     except ValueError as exc:
         print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)
         sys.exit(2)

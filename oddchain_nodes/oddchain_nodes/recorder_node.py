@@ -302,7 +302,7 @@ def use_recorder_profile(segment_bytes: int = 0) -> str:
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
     return use_profile(port_queue_capacity=queue, reader_data_sharing=False, segment_bytes=segment_bytes,
-                       health_check_ms=health)
+                       health_check_ms=health, with_run=True)
 
 
 def main(args=None) -> None:
