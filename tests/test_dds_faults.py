@@ -164,17 +164,20 @@ def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp
 def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_path, udp_only):
     # keep_going, no respawn: after its death the bridge stops waiting for vertex 1 (tick_timeout) and
     # its neighbours for its angle (neighbor_timeout), once each. Waiting 0.5 s per tick, as the
-    # neighbours once did, would make these 800 ticks last 400 s: past the launch's 150 s timeout.
-    ov = {'duration': '8.0', 'keep_going': 'true', 'tick_timeout': '1.0'}
+    # neighbours once did, would make these 2000 ticks last 1000 s: past the launch's 150 s timeout.
+    # 20 s simulated, ~4-9 s of ticking after the kill: a sample lost over UDP waits for the writer's
+    # heartbeat (Fast DDS: every 3 s) to be repaired, and an 8 s run once ended 2.3 s after vertex 0's
+    # reading of the kill's tick was lost, vertex 0 still waiting for it (2026-12-22, make test).
+    ov = {'duration': '20.0', 'keep_going': 'true', 'tick_timeout': '1.0'}
     killed: dict = {}
     out = run_dds(load('truss', ov), ov, clock='lockstep', log_dir=tmp_path, timeout=150,
                   on_start=_kill_later(tmp_path, 0.5, '/chain/v01', killed), say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
-    assert out['ticks'] == 800 and out['absent_vertices'] == [1], \
+    assert out['ticks'] == 2000 and out['absent_vertices'] == [1], \
         {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'absent_vertices')}
     # Vertex 1 costs exactly one tick timeout. Over UDP a sample lost on the loopback under load is
-    # repaired by Fast DDS only after ~1-1.5 s, and the samples behind it on that reliable writer wait
-    # with it: once in a make test (2026-12-22) vertex 3's angle to vertex 2 came 1.5 s late at the
+    # repaired by Fast DDS only at the writer's next heartbeat (up to 3 s), and the samples behind it on
+    # that reliable writer wait with it: once in a make test (2026-12-21) vertex 3's angle to vertex 2 came 1.5 s late at the
     # tick vertex 1 died, and vertex 2 then cost a timeout of its own and rejoined at the next tick.
     # Such a vertex is not dead: every other timeout must be followed by its rejoining.
     bridge = (tmp_path / 'chain_bridge.log').read_text()

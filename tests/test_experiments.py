@@ -10,6 +10,8 @@ neighbour of a deflected unit reacts after the kick (its time against the 50 ms 
 """
 from __future__ import annotations
 
+import multiprocessing
+
 import pytest
 
 from conftest import assert_no_leftovers
@@ -109,21 +111,26 @@ def test_walker_window_has_the_papers_gait_locally():
     kick, walking toward the lean at phi > 0, faster at the larger tilt. Local transport (the DDS
     lockstep run is the same run, tested above); pins the window so that a physics change that loses
     it is seen."""
-    from oddchain_nodes.core.local_run import run_local
-    from oddchain_nodes.core.scenario import load
-    from oddchain_nodes.report import WALKER_WINDOW, WALKER_WINDOW_RUN
+    from oddchain_nodes.report import WALKER_WINDOW
 
     assert (0.019, 0.15) in WALKER_WINDOW
-
-    def v(tilt, kick):
-        s = run_local(load('walker', dict(WALKER_WINDOW_RUN, ko='0.019', friction_coefficient='0.15',
-                                          tilt=str(tilt), initial_kick=kick))).summary
-        assert not s.get('error'), s
-        return s['velocity_m_s']
+    runs = [(tilt, kick) for kick in ('1e-3', '-1e-3') for tilt in (0.0, 0.1, 0.2)]
+    with multiprocessing.get_context('fork').Pool(2) as pool:      # six local runs, two at a time
+        v = dict(zip(runs, pool.map(_window_velocity, runs)))
     for kick in ('1e-3', '-1e-3'):
-        assert abs(v(0.0, kick)) < 5e-5                    # < 0.05 mm/s: a step forward, an equal step back
-        v1, v2 = v(0.1, kick), v(0.2, kick)
+        assert abs(v[0.0, kick]) < 5e-5                    # < 0.05 mm/s: a step forward, an equal step back
+        v1, v2 = v[0.1, kick], v[0.2, kick]
         assert v1 < -1e-4 and v2 < v1 - 1e-4, (v1, v2)     # toward the lean (-x), faster with phi
+
+
+def _window_velocity(run: tuple) -> float:
+    """The walker's velocity [m/s] in the window (ko = 19 mN m/rad, foot mu = 0.15) at (tilt, kick)."""
+    from oddchain_nodes.report import WALKER_WINDOW_RUN
+    tilt, kick = run
+    s = run_local(load('walker', dict(WALKER_WINDOW_RUN, ko='0.019', friction_coefficient='0.15',
+                                      tilt=str(tilt), initial_kick=kick))).summary
+    assert not s.get('error'), s
+    return s['velocity_m_s']
 
 
 def test_in_the_walker_window_only_waves_led_from_the_foot_walk_locally():

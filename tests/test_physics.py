@@ -4,6 +4,7 @@ Paper references: Methods Sec. 2 (odd von Mises truss: Jacobian J, CEP at ko_c/B
 main text eq. (3) / SI eq. DispersionSI (one-way waves), SI Sec. 4 (discrete model).
 """
 import math
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -190,6 +191,10 @@ def _truss_state(ko_over_b: float, periods_time: float = 150.0):
     return snapping, omega
 
 
+def _truss_omega(ko_over_b: float) -> float:
+    return _truss_state(ko_over_b, periods_time=400.0)[1]
+
+
 @pytest.mark.slow
 def test_truss_static_below_and_snapping_above_threshold_near_cep_value():
     lo, hi = 0.15, 0.35
@@ -203,7 +208,8 @@ def test_truss_static_below_and_snapping_above_threshold_near_cep_value():
     assert abs(ko_c - theory) / theory < TOL_KO_C, ko_c
     # snapping frequency ~ (ko - ko_c)^(1/2)
     deltas = np.array([0.01, 0.02, 0.04, 0.08])
-    omegas = np.array([_truss_state(ko_c + d, periods_time=400.0)[1] for d in deltas])
+    with multiprocessing.get_context('fork').Pool(2) as pool:     # 4 runs of ~6 s each: on both cores
+        omegas = np.array(pool.map(_truss_omega, [ko_c + d for d in deltas]))
     assert np.all(omegas > 0)
     exponent = np.polyfit(np.log(deltas), np.log(omegas), 1)[0]
     assert abs(exponent - EXPONENT) < EXPONENT_TOL, (ko_c, exponent, omegas)

@@ -198,11 +198,18 @@ def test_an_interrupted_report_goes_on_with_the_next_experiment(tmp_path, monkey
     assert calls == ['a', 'b', 'c']
 
 
+def _onset_alone(material) -> float:
+    from oddchain_nodes import report
+    return report.truss_onsets([material], lambda: None)[0]
+
+
 def test_the_truss_onsets_step_together_and_equal_one_bisection_per_material():
     """The three materials' bisections run side by side (one run each per step, over the workers):
     the same onsets as a bisection of each material alone, with the same number of runs."""
+    import multiprocessing
     from oddchain_nodes import report
-    alone = [report.truss_onsets([mb], lambda: None)[0] for mb in report.TRUSS_MATERIALS]
+    with multiprocessing.get_context('fork').Pool(2) as pool:     # each material alone, two at a time
+        alone = pool.map(_onset_alone, report.TRUSS_MATERIALS)
     ticks = []
     with report.worker_pool(2):
         together = report.truss_onsets(report.TRUSS_MATERIALS, lambda: ticks.append(1))
