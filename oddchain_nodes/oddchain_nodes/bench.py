@@ -617,7 +617,7 @@ def bench_discovery(quick: bool) -> dict:
 
     from sim_bridge.topics import STATE_TOPIC, angle_topic, torque_topic
 
-    from .dds_profile import ANNOUNCEMENT_ENV, fresh_domain_id
+    from .dds_profile import ANNOUNCEMENT_ENV, fresh_domain_id, initial_announcements
     n_probes = 4 if quick else 10
     n = load('truss').chain.n_vertices
     topics = [STATE_TOPIC] + [f(i) for i in range(n) for f in (angle_topic, torque_topic)]
@@ -641,7 +641,10 @@ def bench_discovery(quick: bool) -> dict:
                     if run.poll() is not None or time.monotonic() > deadline:
                         raise RuntimeError(f'bench discovery: the truss run ({label}) did not start (exit {run.poll()})')
                     time.sleep(0.05)
-                time.sleep(1.0)                      # every participant has announced itself at least once
+                # Every participant has announced itself at least once, and the run's first announcements
+                # (INITIAL_ANNOUNCEMENTS, from each process's start) are over: the joiners see the period.
+                count, period_first = initial_announcements()
+                time.sleep(max(1.0, count * period_first))
                 for k in range(n_probes):
                     out = subprocess.run([sys.executable, '-c', code, json.dumps(topics)], env=env,
                                          capture_output=True, text=True, timeout=120)

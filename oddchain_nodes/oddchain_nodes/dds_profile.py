@@ -1,6 +1,8 @@
 """Fast DDS XML profiles: the SHM sizes of the processes that carry a run's whole message load
-(recorder, load generator, camera, replay), and, where asked for, every process's announcement
-period (ANNOUNCEMENT_S: how fast a process that joins a running run finds its participants).
+(recorder, load generator, camera, replay), the first announcements of a run's processes
+(INITIAL_ANNOUNCEMENTS: how fast they find each other at start-up), and, where asked for, every
+process's announcement period (ANNOUNCEMENT_S: how fast a process that joins a running run finds
+its participants).
 
 Fast DDS moves samples between processes on one host through its shared-memory (SHM) transport:
 
