@@ -446,6 +446,9 @@ class BridgeNode(Node):
                 except Exception:          # handles of a context a signal shut down: the summary matters more
                     if self.context.ok():
                         raise
+            if self._progress is not None:          # its last tick is written: the launcher reads the file
+                self._progress.close()
+                self._progress = None
             self.loop.rec.drop_partial_tick()        # a signal may have stopped a tick's bookkeeping midway
             n_lat = min(len(self.latencies), len(self.latency_ticks))
             del self.latencies[n_lat:], self.latency_ticks[n_lat:]
