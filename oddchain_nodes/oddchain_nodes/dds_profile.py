@@ -336,9 +336,11 @@ def _duration(seconds: float) -> str:
 #: only from its next periodic announcement, up to 3 s on: a lockstep walker's tick 0 (7 processes)
 #: came 2.3-2.6 s after its processes were all started in 4 runs and 4.9-5.4 s in 6, nothing in
 #: between (2026-12-22, scratch). With 30 announcements 0.2 s apart (the first 6 s of each process)
-#: it came after 2.5-3.0 s in 5 of 5 runs. ``oddchain bench discovery`` times it, with and without. After those 6 s a process announces itself at the period runs keep (ANNOUNCEMENT_S),
-#: so a running run's traffic is what it was. ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS`` ('COUNT,PERIOD',
-#: or '0' for Fast DDS's own) sets it for the processes started with it.
+#: it came after 2.5-3.0 s in 5 of 5 runs. ``oddchain bench discovery`` times it from the launch,
+#: runs alternating (2026-12-22: median 3.39 s with these, 5.98 s with Fast DDS's). After those 6 s
+#: a process announces itself at the period runs keep (ANNOUNCEMENT_S), so a running run's traffic
+#: is what it was. ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS`` ('COUNT,PERIOD', or '0' for Fast DDS's
+#: own) sets it for the processes started with it.
 INITIAL_ANNOUNCEMENTS = (30, 0.2)
 
 #: Environment variable that sets :data:`INITIAL_ANNOUNCEMENTS` ('0': Fast DDS's default).
