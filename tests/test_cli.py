@@ -1,4 +1,6 @@
 """The command line as a user meets it: help, usage errors, bad input."""
+import pytest
+
 from conftest import ROOT, oddchain
 
 SUBCOMMANDS = ('run', 'analyze', 'replay', 'track', 'sweep', 'bench', 'report', 'stability', 'scenario', 'clean-shm')
@@ -98,3 +100,27 @@ def test_ctrl_c_on_a_local_run_exits_130_without_a_traceback(tmp_path):
                 p.wait()
         assert p.returncode == 130 and 'Traceback' not in err, (cpu, err[-2000:])
         assert err.strip().splitlines()[-1] == 'oddchain run: interrupted (SIGINT)', err[-500:]
+
+
+def test_bootstrap_asks_the_python_it_runs_in_for_its_version_without_starting_it_again(monkeypatch):
+    """Every command runs tools/bootstrap.py first: where PYTHON is the interpreter running it, its
+    version comes from sys.version_info (no subprocess); another PYTHON is asked in one, and refused
+    by name where it cannot run."""
+    import importlib.util
+    import subprocess
+    import sys
+    from conftest import ROOT
+    spec = importlib.util.spec_from_file_location('oddchain_bootstrap', ROOT / 'tools' / 'bootstrap.py')
+    bootstrap = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, 'oddchain_bootstrap', bootstrap)      # its dataclasses look it up
+    spec.loader.exec_module(bootstrap)
+    monkeypatch.setenv('PYTHON', sys.executable)
+    started = []
+    real_run = subprocess.run
+    monkeypatch.setattr(bootstrap.subprocess, 'run', lambda *a, **k: started.append(a) or real_run(*a, **k))
+    assert bootstrap._python() == (sys.executable, f'{sys.version_info[0]}.{sys.version_info[1]}')
+    assert started == []
+    monkeypatch.setenv('PYTHON', 'no-such-python-here')
+    with pytest.raises(bootstrap.BootstrapError, match='PYTHON=no-such-python-here cannot be run'):
+        bootstrap._python()
+    assert len(started) == 1

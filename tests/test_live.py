@@ -112,13 +112,17 @@ def test_with_no_run_each_command_says_so_in_one_line_and_exits_1(tmp_path):
         r = oddchain(*args, timeout=60)
         assert r.returncode == 1, (args, r.stderr)
         assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
-    for args in (['kick', '-1'], ['topic', 'hz', '/x', '--window', '0'], ['topic', 'echo', '/x', '--count', '-2'],
-                 ['node', 'list', '--timeout', '0'], ['kick', '1', '--mode', 'push'], ['record', 'out.txt'],
-                 ['record', str(tmp_path), '--duration', '1'], ['record', 'x.mcap', '--duration', '-1'],
-                 ['record', 'x.mcap', '--chunk-seconds', '0'], ['viz', '--rate', '0'], ['viz', '--duration', '-1']):
-        r = oddchain(*args, timeout=60)
-        assert r.returncode == 2, (args, r.stderr)
-        assert 'is not allowed' in r.stderr or 'invalid choice' in r.stderr, (args, r.stderr)
+    # the usage errors side by side: each is refused before it starts DDS
+    bad = (['kick', '-1'], ['topic', 'hz', '/x', '--window', '0'], ['topic', 'echo', '/x', '--count', '-2'],
+           ['node', 'list', '--timeout', '0'], ['kick', '1', '--mode', 'push'], ['record', 'out.txt'],
+           ['record', str(tmp_path), '--duration', '1'], ['record', 'x.mcap', '--duration', '-1'],
+           ['record', 'x.mcap', '--chunk-seconds', '0'], ['viz', '--rate', '0'], ['viz', '--duration', '-1'])
+    procs = [subprocess.Popen([str(ROOT / 'oddchain'), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for args in bad]
+    for args, proc in zip(bad, procs):
+        _out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 2, (args, err)
+        assert 'is not allowed' in err or 'invalid choice' in err, (args, err)
     assert not (tmp_path / 'none.mcap').exists() and not list(tmp_path.glob('*.mcap'))
 
 

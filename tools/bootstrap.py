@@ -78,19 +78,25 @@ def check_system_tools() -> None:
             + ' -- install them, e.g. `apt-get install cmake make gcc g++`')
 
 
-def _python() -> str:
+def _python() -> tuple[str, str]:
+    """PYTHON (default python3) and its version 'major.minor'. Asked of PYTHON itself in a subprocess,
+    unless it is the interpreter running this (every command runs bootstrap, so this saves one start
+    of it: ~0.1 s, more through a pyenv shim)."""
     exe = os.environ.get('PYTHON', 'python3')
     path = shutil.which(exe) or exe
-    try:
-        out = subprocess.run([path, '-c', 'import sys; print(sys.version_info[0], sys.version_info[1],'
-                              ' sys.implementation.name)'], capture_output=True, text=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        raise BootstrapError(f'PYTHON={exe} cannot be run; set PYTHON to a CPython 3.11, 3.12 or 3.13')
-    major, minor, impl = out.stdout.split()
+    if os.path.realpath(path) == os.path.realpath(sys.executable):
+        major, minor, impl = sys.version_info[0], sys.version_info[1], sys.implementation.name
+    else:
+        try:
+            out = subprocess.run([path, '-c', 'import sys; print(sys.version_info[0], sys.version_info[1],'
+                                  ' sys.implementation.name)'], capture_output=True, text=True, check=True)
+        except (OSError, subprocess.CalledProcessError):
+            raise BootstrapError(f'PYTHON={exe} cannot be run; set PYTHON to a CPython 3.11, 3.12 or 3.13')
+        major, minor, impl = out.stdout.split()
     if impl != 'cpython' or (int(major), int(minor)) not in SUPPORTED:
         raise BootstrapError(f'PYTHON={exe} is {impl} {major}.{minor}; oddchain needs CPython 3.11, 3.12 or 3.13'
                              ' (set PYTHON=python3.12, for example)')
-    return path
+    return path, f'{int(major)}.{int(minor)}'
 
 
 def _venv_python() -> Path:
@@ -107,9 +113,8 @@ def _venv_version() -> str | None:
     return None
 
 
-def ensure_venv(python: str) -> None:
-    want = subprocess.run([python, '-c', 'import sys; print("%d.%d" % sys.version_info[:2])'],
-                          capture_output=True, text=True, check=True).stdout.strip()
+def ensure_venv(python: str, want: str) -> None:
+    """A .venv of ``python``, whose version is ``want`` ('major.minor'): kept if it has that version."""
     have = _venv_version()
     if have == want:
         return
@@ -286,7 +291,7 @@ def main() -> int:
     t0 = time.monotonic()
     try:
         check_system_tools()
-        ensure_venv(_python())
+        ensure_venv(*_python())
         ensure_requirements()
         kernels = start_kernels()
         try:
