@@ -15,7 +15,7 @@ import sys
 from typing import Any
 
 from sim_bridge.controller import ControllerError
-from sim_bridge.physics import ParameterError, SingularDynamics
+from sim_bridge.physics import ParameterError
 
 from .launcher import Interrupted, signal_exit_code, signal_name
 
@@ -586,16 +586,19 @@ def cmd_clean_shm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _engine_errors() -> tuple:
+    """The engine's errors said in one line (SingularDynamics), where the engine was imported at all (a
+    command that never ran the physics cannot have raised them; importing it costs ~0.3 s)."""
+    engine = sys.modules.get('sim_bridge.physics.engine')
+    return (engine.SingularDynamics,) if engine is not None else ()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     old_term = signal.signal(signal.SIGTERM, _on_sigterm)    # SIGTERM stops a command as Ctrl-C does
     try:
         return int(args.func(args) or 0)
-    except (ParameterError, ControllerError, SingularDynamics) as exc:
-        _end_progress_line()
-        print(f'oddchain {args.command}: {exc}', file=sys.stderr)
-        return 1
     except KeyboardInterrupt as exc:
         name = signal_name(exc)
         print(f'\noddchain {args.command}: interrupted ({name})', file=sys.stderr)
@@ -603,6 +606,12 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:          # `oddchain info X | head`: the reader has what it wanted
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())    # no second error at exit
         return 128 + signal.SIGPIPE
+    except Exception as exc:         # last: a re-raise here skips the clauses above
+        if not isinstance(exc, (ParameterError, ControllerError) + _engine_errors()):
+            raise
+        _end_progress_line()
+        print(f'oddchain {args.command}: {exc}', file=sys.stderr)
+        return 1
     finally:
         signal.signal(signal.SIGTERM, old_term)
 

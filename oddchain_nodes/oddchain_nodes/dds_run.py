@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
 from sim_bridge.controller import check as check_controller, source_text
-from sim_bridge.physics import ChainEngine
 from sim_bridge.progress import read_progress
 
 from .core.scenario import Scenario
@@ -229,6 +228,7 @@ def git_revision() -> str:
 
 def _vertex_roles(scn: Scenario) -> tuple[list[int], list[int]]:
     """(vertices with a hinge, vertices whose motor is enabled)."""
+    from sim_bridge.physics import ChainEngine
     from .core.local_run import running_motors
     has = ChainEngine(scn.chain).has_hinge
     return [i for i in range(scn.chain.n_vertices) if has[i]], running_motors(scn, has)
@@ -281,6 +281,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     if scn.run['controller']:          # dynamics the bridge's engine could not solve at its first step
         check_controller(scn.run['controller'], scn.run['controller_args'], p.n_vertices, p.control_period)
     if not p.mass > 0:                 # only overdamped dynamics can be singular (no engine, no bed built else)
+        from sim_bridge.physics import ChainEngine
         ChainEngine(p, backend='numpy').check_dynamics()    # the reference: no compiled kernels to load here
     if work_dir is not None:
         work = Path(work_dir).resolve()
