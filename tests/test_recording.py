@@ -227,8 +227,14 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
         {t: v['lost'] for t, v in rec['topics'].items() if v['lost']}
     assert rec['missing_vs_ticks'] <= 0.01 * pause_ticks, rec['missing_by_topic']
     if clock == 'lockstep':          # it waited for the stopped recorder, and did not give up
+        # It never went on more than RECORDER_LAG_TICKS ahead (without the wait: ~1000 ticks in the
+        # pause). How long it waited is not checked: in a fresh-clone CI (2026-12-22) the bridge stood
+        # still for 2 s of the pause, every vertex's torque late at one tick (a stall of the machine: no
+        # vertex logged a neighbour timeout), and then waited only the last 0.33 s.
+        from sim_bridge.bridge_node import RECORDER_LAG_TICKS
         w = out['recorder_waits']
-        assert w['ticks'] >= 1 and 0.5 * PAUSE_S <= w['seconds'] and not w['gave_up'], w
+        assert w['ticks'] >= 1 and w['max_ahead_ticks'] <= RECORDER_LAG_TICKS and not w['gave_up'], w
+        assert w['seconds'] > 0, w
     assert read_recording(tmp_path / 'held.mcap').complete
     assert_no_leftovers(list(out['pids'].values()))
 

@@ -138,7 +138,7 @@ class BridgeNode(Node):
         self._recorder_ready = not self.wait_for_recorder
         self.waiting_for: list[str] = []         # what tick 0 still waits for (wait_for_graph)
         self._recorder_tick = -1                 # the last state the run's recorder has taken
-        self.recorder_waits = {'ticks': 0, 'seconds': 0.0, 'gave_up': False}
+        self.recorder_waits = {'ticks': 0, 'seconds': 0.0, 'gave_up': False, 'max_ahead_ticks': 0}
         self._hot = list(self._torque_sub.values())
         if self.wait_for_recorder:
             from std_msgs.msg import Empty, Int64
@@ -508,20 +508,21 @@ class BridgeNode(Node):
 
     def _keep_behind_the_recorder(self, n: int) -> None:
         """Lockstep with a recorder: before tick ``n``, wait (at most RECORDER_WAIT_S) until the
-        recorder has taken the state of tick ``n - RECORDER_LAG_TICKS``."""
+        recorder has taken the state of tick ``n - RECORDER_LAG_TICKS``. ``recorder_waits`` counts the
+        waits, their seconds and the most ticks the run went on ahead of the recorder."""
         w = self.recorder_waits
-        if w['gave_up'] or n - self._recorder_tick <= RECORDER_LAG_TICKS:
-            return
-        t0 = time.monotonic()
-        while n - self._recorder_tick > RECORDER_LAG_TICKS:
-            if time.monotonic() - t0 > RECORDER_WAIT_S:
-                w['gave_up'] = True
-                self.get_logger().warning(f'tick {n}: the recorder is still at tick {self._recorder_tick} after '
-                                          f'{RECORDER_WAIT_S:g} s; the run no longer waits for it')
-                break
-            self._spin(0.02)
-        w['ticks'] += 1
-        w['seconds'] += time.monotonic() - t0
+        if not w['gave_up'] and n - self._recorder_tick > RECORDER_LAG_TICKS:
+            t0 = time.monotonic()
+            while n - self._recorder_tick > RECORDER_LAG_TICKS:
+                if time.monotonic() - t0 > RECORDER_WAIT_S:
+                    w['gave_up'] = True
+                    self.get_logger().warning(f'tick {n}: the recorder is still at tick {self._recorder_tick} after '
+                                              f'{RECORDER_WAIT_S:g} s; the run no longer waits for it')
+                    break
+                self._spin(0.02)
+            w['ticks'] += 1
+            w['seconds'] += time.monotonic() - t0
+        w['max_ahead_ticks'] = max(w['max_ahead_ticks'], n - self._recorder_tick)
 
     def _run_realtime(self, executor) -> None:
         p = self.scn.chain
