@@ -28,8 +28,8 @@ discovery -- how long a process that joins a running realtime truss (a recorder,
             takes to see every publisher of the run, with the run's processes announcing themselves at
             Fast DDS's default period (3 s, what runs use) and at 0.25 s (``ODDCHAIN_DDS_ANNOUNCEMENT_S``),
             side by side; and how long a lockstep walker's 7 processes take from their launch to tick 0
-            with the first announcements runs use (``dds_profile.INITIAL_ANNOUNCEMENTS``) and with Fast
-            DDS's, runs alternating.
+            with more first announcements (``dds_profile.TRIAL_INITIAL_ANNOUNCEMENTS``) and with Fast
+            DDS's (what runs use), runs alternating.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
@@ -682,17 +682,18 @@ def _log_time(log, text: str) -> float | None:
 
 
 def bench_startup(runs: int) -> dict:
-    """``runs`` lockstep walkers over DDS (7 processes, 1 s simulated) with the first announcements
-    runs use (dds_profile.INITIAL_ANNOUNCEMENTS) and as many with Fast DDS's (5 at 0.1 s), alternating,
-    each on a fresh domain: the time from the launch until the bridge's tick 0 [s]."""
+    """``runs`` lockstep walkers over DDS (7 processes, 1 s simulated) with the trial's first
+    announcements (dds_profile.TRIAL_INITIAL_ANNOUNCEMENTS) and as many with Fast DDS's (5 at 0.1 s,
+    what runs use), alternating, each on a fresh domain: the time from the launch until the bridge's
+    tick 0 [s]."""
     import shutil
     import subprocess
     import tempfile
     from pathlib import Path
 
-    from .dds_profile import INITIAL_ANNOUNCEMENTS, INITIAL_ANNOUNCEMENTS_ENV, fresh_domain_id
-    count, period = INITIAL_ANNOUNCEMENTS
-    settings = ((f'{count} at {period:g} s', ''), ('Fast DDS default', '0'))
+    from .dds_profile import INITIAL_ANNOUNCEMENTS_ENV, TRIAL_INITIAL_ANNOUNCEMENTS, fresh_domain_id
+    count, period = TRIAL_INITIAL_ANNOUNCEMENTS
+    settings = ((f'{count} at {period:g} s', f'{count},{period!r}'), ('Fast DDS default', '0'))
     times: dict[str, list] = {label: [] for label, _ in settings}
     tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-startup-'))
     try:
@@ -700,7 +701,7 @@ def bench_startup(runs: int) -> dict:
             for label, value in settings:
                 env = dict(os.environ, **{INITIAL_ANNOUNCEMENTS_ENV: value, 'ROS_DOMAIN_ID': str(fresh_domain_id())})
                 env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
-                work = tmp / f'{k}-{value or "ours"}'
+                work = tmp / f'{k}-{value.replace(",", "x")}'
                 t0 = time.time()
                 out = subprocess.run([sys.executable, '-m', 'oddchain_nodes.cli', 'run', 'walker', '--clock', 'lockstep',
                                       '--duration', '1', '--json', '--work-dir', str(work)], env=env,
@@ -716,13 +717,13 @@ def bench_startup(runs: int) -> dict:
     rows = []
     for label, value in settings:
         got = [t for t in times[label] if t is not None]
-        rows.append({'setting': label, 'initial_announcements': list(INITIAL_ANNOUNCEMENTS) if not value else [5, 0.1],
+        rows.append({'setting': label, 'initial_announcements': [count, period] if value != '0' else [5, 0.1],
                      'launch_to_tick0_s': times[label], 'median_s': float(np.median(got)) if got else None,
                      'max_s': max(got) if got else None, 'failed': len(times[label]) - len(got)})
-    ours, default = rows
-    ratio = default['median_s'] / ours['median_s'] if ours['median_s'] and default['median_s'] else None
+    trial, default = rows
+    ratio = default['median_s'] / trial['median_s'] if trial['median_s'] and default['median_s'] else None
     return {'scenario': 'walker', 'clock': 'lockstep', 'processes': 7, 'runs_per_setting': runs, 'rows': rows,
-            'median_ratio_default_over_ours': ratio}
+            'median_ratio_default_over_trial': ratio}
 
 
 def _print(res: dict) -> None:
@@ -742,8 +743,8 @@ def _print(res: dict) -> None:
             f = lambda v: f'{v:.2f}' if v is not None else ' - '        # noqa: E731
             print(f'  {r["setting"]:17s}: median {f(r["median_s"])} s, max {f(r["max_s"])} s; runs: '
                   + ' '.join(f(t) for t in r['launch_to_tick0_s']) + (f' ({r["failed"]} failed)' if r['failed'] else ''))
-        if st['median_ratio_default_over_ours']:
-            print(f'  median, default / {st["rows"][0]["setting"]}: {st["median_ratio_default_over_ours"]:.2f}x')
+        if st['median_ratio_default_over_trial']:
+            print(f'  median, default / {st["rows"][0]["setting"]}: {st["median_ratio_default_over_trial"]:.2f}x')
         return
     if res['bench'] == 'response':
         b, per = res['paper_bound_s'], res['control_period_s']

@@ -445,8 +445,8 @@ def build_parser() -> argparse.ArgumentParser:
                            'recorder: the MCAP recorder under the N = 22 load and multiples of it; response: the 2-unit '
                            'impulse test over DDS in realtime, repeated, against the paper\'s 50 ms bound; discovery: '
                            'how long a process joining a running run takes to see all of it, at Fast DDS\'s '
-                           'announcement period and at 0.25 s, and a run\'s launch to tick 0 with its processes\' '
-                           'first announcements and with Fast DDS\'s.')
+                           'announcement period and at 0.25 s, and a run\'s launch to tick 0 with more first '
+                           'announcements and with Fast DDS\'s.')
     bench.add_argument('which', choices=('physics', 'dds', 'tracker', 'recorder', 'response', 'discovery'))
     bench.add_argument('--json', action='store_true', help='print one JSON object with the figures')
     bench.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests; dds: no largest-N search)')

@@ -1,6 +1,6 @@
 """Fast DDS XML profiles: the SHM sizes of the processes that carry a run's whole message load
-(recorder, load generator, camera, replay), the first announcements of a run's processes
-(INITIAL_ANNOUNCEMENTS: how fast they find each other at start-up), and, where asked for, every
+(recorder, load generator, camera, replay), and, where asked for, the first announcements of a
+run's processes (INITIAL_ANNOUNCEMENTS: how fast they find each other at start-up) and every
 process's announcement period (ANNOUNCEMENT_S: how fast a process that joins a running run finds
 its participants).
 
@@ -328,20 +328,26 @@ def _duration(seconds: float) -> str:
     return f'<sec>{sec}</sec><nanosec>{int(round((seconds - sec) * 1e9))}</nanosec>'
 
 
-#: The first announcements (SPDP) of each process that starts with a run: count and period [s]
-#: (Fast DDS: 5 at 0.1 s, then one every 3 s, FASTDDS_ANNOUNCEMENT_S).
+#: The first announcements (SPDP) of each process that starts with a run: count and period [s];
+#: (0, 0.0): Fast DDS's own, 5 at 0.1 s, then one every 3 s (FASTDDS_ANNOUNCEMENT_S). What runs use.
 #:
 #: A run's processes start one after another over 1-3 s (their imports share 2 cores), and a process
 #: that announces itself first does so before the later ones listen. Those later ones learned of it
 #: only from its next periodic announcement, up to 3 s on: a lockstep walker's tick 0 (7 processes)
 #: came 2.3-2.6 s after its processes were all started in 4 runs and 4.9-5.4 s in 6, nothing in
-#: between (2026-12-22, scratch). With 30 announcements 0.2 s apart (the first 6 s of each process)
-#: it came after 2.5-3.0 s in 5 of 5 runs. ``oddchain bench discovery`` times it from the launch,
-#: runs alternating (2026-12-22: median 3.39 s with these, 5.98 s with Fast DDS's). After those 6 s
-#: a process announces itself at the period runs keep (ANNOUNCEMENT_S), so a running run's traffic
-#: is what it was. ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS`` ('COUNT,PERIOD', or '0' for Fast DDS's
-#: own) sets it for the processes started with it.
-INITIAL_ANNOUNCEMENTS = (30, 0.2)
+#: between (2026-12-22, scratch). With TRIAL_INITIAL_ANNOUNCEMENTS (30, 0.2 s apart: the first 6 s of
+#: each process) it came after 2.5-3.0 s in 5 of 5 runs; ``oddchain bench discovery`` times it from
+#: the launch, runs alternating (2026-12-22: median 3.39 s with them, 5.98 s with Fast DDS's).
+#: **Not adopted.** With them the default for a few hours (2026-12-22), 3 of 4 test-suite runs had one
+#: failure each, all in a run's first seconds: a reading lost over UDP at 0.5 s, a 2 s stall of every
+#: vertex's torque, a joining recorder losing 551 samples. Against 3 of 3 passing CI runs the day
+#: before. Not shown to be the cause, but not shown not to be. ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS``
+#: ('COUNT,PERIOD', or '0' for Fast DDS's) sets them for the processes started with it.
+INITIAL_ANNOUNCEMENTS = (0, 0.0)
+
+#: The first announcements ``bench discovery`` sets beside Fast DDS's (INITIAL_ANNOUNCEMENTS says why
+#: runs do not use them).
+TRIAL_INITIAL_ANNOUNCEMENTS = (30, 0.2)
 
 #: Environment variable that sets :data:`INITIAL_ANNOUNCEMENTS` ('0': Fast DDS's default).
 INITIAL_ANNOUNCEMENTS_ENV = 'ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS'
