@@ -122,6 +122,14 @@ def cpu_ticks(pid: int) -> int:
     return int(f[11]) + int(f[12]) if f else 0
 
 
+def on_both_cores(func, items) -> list:
+    """``[func(x) for x in items]`` in two forked worker processes (a pure CPU-bound test's independent
+    runs, on the machine's 2 cores); ``func`` must be a module-level function."""
+    import multiprocessing
+    with multiprocessing.get_context('fork').Pool(2) as pool:
+        return pool.map(func, items)
+
+
 def assert_no_leftovers(pids):
     left = [p for p in pids if pid_alive(p)]
     assert not left, f'processes left behind: {left}'

@@ -10,11 +10,9 @@ neighbour of a deflected unit reacts after the kick (its time against the 50 ms 
 """
 from __future__ import annotations
 
-import multiprocessing
-
 import pytest
 
-from conftest import assert_no_leftovers
+from conftest import assert_no_leftovers, on_both_cores
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_run import run_dds
@@ -115,8 +113,7 @@ def test_walker_window_has_the_papers_gait_locally():
 
     assert (0.019, 0.15) in WALKER_WINDOW
     runs = [(tilt, kick) for kick in ('1e-3', '-1e-3') for tilt in (0.0, 0.1, 0.2)]
-    with multiprocessing.get_context('fork').Pool(2) as pool:      # six local runs, two at a time
-        v = dict(zip(runs, pool.map(_window_velocity, runs)))
+    v = dict(zip(runs, on_both_cores(_window_velocity, runs)))     # six local runs, two at a time
     for kick in ('1e-3', '-1e-3'):
         assert abs(v[0.0, kick]) < 5e-5                    # < 0.05 mm/s: a step forward, an equal step back
         v1, v2 = v[0.1, kick], v[0.2, kick]

@@ -4,11 +4,11 @@ Paper references: Methods Sec. 2 (odd von Mises truss: Jacobian J, CEP at ko_c/B
 main text eq. (3) / SI eq. DispersionSI (one-way waves), SI Sec. 4 (discrete model).
 """
 import math
-import multiprocessing
 
 import numpy as np
 import pytest
 
+from conftest import on_both_cores
 from sim_bridge.physics import ChainEngine, ChainParams, ParameterError, SimulationDiverged, SingularDynamics
 from sim_bridge.torque_law import chain_torques, odd_torque
 
@@ -208,8 +208,7 @@ def test_truss_static_below_and_snapping_above_threshold_near_cep_value():
     assert abs(ko_c - theory) / theory < TOL_KO_C, ko_c
     # snapping frequency ~ (ko - ko_c)^(1/2)
     deltas = np.array([0.01, 0.02, 0.04, 0.08])
-    with multiprocessing.get_context('fork').Pool(2) as pool:     # 4 runs of ~6 s each: on both cores
-        omegas = np.array(pool.map(_truss_omega, [ko_c + d for d in deltas]))
+    omegas = np.array(on_both_cores(_truss_omega, [ko_c + d for d in deltas]))     # 4 runs of ~6 s each
     assert np.all(omegas > 0)
     exponent = np.polyfit(np.log(deltas), np.log(omegas), 1)[0]
     assert abs(exponent - EXPONENT) < EXPONENT_TOL, (ko_c, exponent, omegas)

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from conftest import assert_no_leftovers, oddchain
+from conftest import assert_no_leftovers, oddchain, on_both_cores
 
 KO_C_TOL = 0.05                    # issue 6: onset ko_c/B within 5 % of 1/(2 sqrt 5)
 EXPONENT, EXPONENT_TOL = 0.5, 0.1  # issue 6: fitted frequency exponent 0.5 +- 0.1
@@ -206,10 +206,8 @@ def _onset_alone(material) -> float:
 def test_the_truss_onsets_step_together_and_equal_one_bisection_per_material():
     """The three materials' bisections run side by side (one run each per step, over the workers):
     the same onsets as a bisection of each material alone, with the same number of runs."""
-    import multiprocessing
     from oddchain_nodes import report
-    with multiprocessing.get_context('fork').Pool(2) as pool:     # each material alone, two at a time
-        alone = pool.map(_onset_alone, report.TRUSS_MATERIALS)
+    alone = on_both_cores(_onset_alone, report.TRUSS_MATERIALS)     # each material alone, two at a time
     ticks = []
     with report.worker_pool(2):
         together = report.truss_onsets(report.TRUSS_MATERIALS, lambda: ticks.append(1))

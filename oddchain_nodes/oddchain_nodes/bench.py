@@ -583,6 +583,15 @@ def bench_response(quick: bool) -> dict:
 TRIAL_ANNOUNCEMENT_S = 0.25
 
 
+def _fresh_run_env(settings: dict[str, str]) -> dict[str, str]:
+    """The environment of a discovery bench's run: this one with ``settings``, on a domain no port of
+    which exists (``fresh_domain_id``), and no profiles file inherited (each process writes its own)."""
+    from .dds_profile import fresh_domain_id
+    env = dict(os.environ, **settings, ROS_DOMAIN_ID=str(fresh_domain_id()))
+    env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+    return env
+
+
 def discovery_probe(topics: list[str], timeout: float) -> dict:
     """What a process that joins a running run sees (run in a fresh process, with plain rclpy and no
     profile of ours, as a user's own tool would be): the time from its node's creation until each of
@@ -617,7 +626,7 @@ def bench_discovery(quick: bool) -> dict:
 
     from sim_bridge.topics import STATE_TOPIC, angle_topic, torque_topic
 
-    from .dds_profile import ANNOUNCEMENT_ENV, fresh_domain_id, initial_announcements
+    from .dds_profile import ANNOUNCEMENT_ENV, initial_announcements
     n_probes = 4 if quick else 10
     n = load('truss').chain.n_vertices
     topics = [STATE_TOPIC] + [f(i) for i in range(n) for f in (angle_topic, torque_topic)]
@@ -627,8 +636,7 @@ def bench_discovery(quick: bool) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-discovery-'))
     try:
         for label, period in (('Fast DDS default', 0.0), (f'{TRIAL_ANNOUNCEMENT_S:g} s', TRIAL_ANNOUNCEMENT_S)):
-            env = dict(os.environ, **{ANNOUNCEMENT_ENV: repr(period), 'ROS_DOMAIN_ID': str(fresh_domain_id())})
-            env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+            env = _fresh_run_env({ANNOUNCEMENT_ENV: repr(period)})
             work = tmp / label.replace(' ', '_')
             run = subprocess.Popen([sys.executable, '-m', 'oddchain_nodes.cli', 'run', 'truss', '--clock', 'realtime',
                                     '--duration', '600', '--json', '--work-dir', str(work)], env=env,
@@ -691,7 +699,7 @@ def bench_startup(runs: int) -> dict:
     import tempfile
     from pathlib import Path
 
-    from .dds_profile import INITIAL_ANNOUNCEMENTS_ENV, TRIAL_INITIAL_ANNOUNCEMENTS, fresh_domain_id
+    from .dds_profile import INITIAL_ANNOUNCEMENTS_ENV, TRIAL_INITIAL_ANNOUNCEMENTS
     count, period = TRIAL_INITIAL_ANNOUNCEMENTS
     settings = ((f'{count} at {period:g} s', f'{count},{period!r}'), ('Fast DDS default', '0'))
     times: dict[str, list] = {label: [] for label, _ in settings}
@@ -699,8 +707,7 @@ def bench_startup(runs: int) -> dict:
     try:
         for k in range(runs):
             for label, value in settings:
-                env = dict(os.environ, **{INITIAL_ANNOUNCEMENTS_ENV: value, 'ROS_DOMAIN_ID': str(fresh_domain_id())})
-                env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+                env = _fresh_run_env({INITIAL_ANNOUNCEMENTS_ENV: value})
                 work = tmp / f'{k}-{value.replace(",", "x")}'
                 t0 = time.time()
                 out = subprocess.run([sys.executable, '-m', 'oddchain_nodes.cli', 'run', 'walker', '--clock', 'lockstep',
