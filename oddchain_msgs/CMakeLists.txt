@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ChainState.msg"
   "msg/TrackedMarkers.msg"
   "msg/RunEvent.msg"
+  "msg/RecorderProgress.msg"
   "srv/Kick.srv"
   DEPENDENCIES builtin_interfaces
 )

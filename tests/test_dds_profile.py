@@ -95,7 +95,9 @@ def test_a_runs_processes_announce_themselves_often_at_first_and_fast_dds_reads_
                          env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and 'XMLPARSER' not in out.stderr and 'Error' not in out.stderr, out.stderr
 
-def test_a_recorded_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch):
+def test_a_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch):
+    """Every run's (a recorder can join one started without it), sized by what each sends: the bridge
+    its state, clock and encoders in either clock (not the vertices' angles and torques as well)."""
     from oddchain_nodes.core.scenario import load
     from oddchain_nodes.dds_profile import (DEFAULT_SEGMENT_BYTES, RECORDER_HEALTH_CHECK_MS, SEGMENT_ENV,
                                             SHM_SAMPLE_BYTES, env_count, segment_for)
@@ -110,15 +112,16 @@ def test_a_recorded_runs_senders_get_segments_that_hold_the_recorders_health_che
         segment_for(2, 0)
     # the truss's bridge (state, clock, 4 encoders) and vertices (angle, torque)
     scn = load('truss', {})
-    specs = [bridge_spec(scn, {}, 'realtime', Path('/tmp/r.json'))] + vertex_specs(scn, 'realtime')
     monkeypatch.delenv(SEGMENT_ENV, raising=False)
-    use_sender_segments(specs[0], specs[1:], scn, 'realtime')
-    assert specs[0].env[SEGMENT_ENV] == str(segment_for(len(per_tick_topics(scn, 'realtime')), 0.01)) == str(4 << 20)
-    assert [s.env[SEGMENT_ENV] for s in specs[1:]] == [str(segment_for(2, 0.01))] * 4 == [str(3 << 19)] * 4
-    # a size the user set is every node's, the recorded run's sizes are not put over it
+    for clock in ('realtime', 'lockstep'):
+        specs = [bridge_spec(scn, {}, clock, Path('/tmp/r.json'))] + vertex_specs(scn, clock)
+        use_sender_segments(specs[0], specs[1:], scn)
+        assert specs[0].env[SEGMENT_ENV] == str(segment_for(len(per_tick_topics(scn, 'realtime')), 0.01)) == str(4 << 20)
+        assert [s.env[SEGMENT_ENV] for s in specs[1:]] == [str(segment_for(2, 0.01))] * 4 == [str(3 << 19)] * 4
+    # a size the user set is every node's, the run's sizes are not put over it
     specs = [bridge_spec(scn, {}, 'realtime', Path('/tmp/r.json'))]
     monkeypatch.setenv(SEGMENT_ENV, '0')
-    use_sender_segments(specs[0], [], scn, 'realtime')
+    use_sender_segments(specs[0], [], scn)
     assert SEGMENT_ENV not in specs[0].env and env_count(SEGMENT_ENV) == 0
     monkeypatch.setenv(SEGMENT_ENV, 'lots')
     with pytest.raises(ValueError, match="ODDCHAIN_SHM_SEGMENT_BYTES = 'lots' is not allowed: an integer >= 0"):

@@ -19,8 +19,9 @@ send in a run, runs out of its one default segment. Measured (2-core VM, best-ef
 24 default segments' worth on the generator.
 
 A receiver held up for seconds (the recorder stopped, or starved on a loaded machine) leaves the
-senders' buffers in their segments: a recorded run's bridge and vertices therefore get segments that
-hold the recorder's health-check window of what they send (:func:`segment_for`, set by
+senders' buffers in their segments: every run's bridge and vertices (a recorder can join a run that
+was started without one) therefore get segments that hold the recorder's health-check window of
+what they send (:func:`segment_for`, set by
 ``dds_run.use_sender_segments`` through ``$ODDCHAIN_SHM_SEGMENT_BYTES``, read by
 ``node_main.run_node``).
 

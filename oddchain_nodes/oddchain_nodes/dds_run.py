@@ -94,17 +94,21 @@ def vertex_specs(scn: Scenario, clock: str, respawn: Optional[bool] = None,
     return specs
 
 
-def use_sender_segments(bridge: NodeSpec, vertices: list[NodeSpec], scn: Scenario, clock: str) -> None:
-    """A recorded run: the ``bridge`` and the ``vertices`` get SHM segments that hold the recorder's
-    health-check window of their samples (``dds_profile.segment_for``), so that a recorder held up for
-    seconds loses nothing they sent meanwhile; unless ``$ODDCHAIN_SHM_SEGMENT_BYTES`` is set (the
-    user's size for every node, 0 for Fast DDS's default). The vertices send 2 samples a tick (angle,
+def use_sender_segments(bridge: NodeSpec, vertices: list[NodeSpec], scn: Scenario) -> None:
+    """The ``bridge`` and the ``vertices`` get SHM segments that hold the recorder's health-check
+    window of their samples (``dds_profile.segment_for``), so that a recorder held up for seconds
+    loses nothing they sent meanwhile; unless ``$ODDCHAIN_SHM_SEGMENT_BYTES`` is set (the user's size
+    for every node, 0 for Fast DDS's default). Every run, recorded or not: a recorder can join it
+    (``oddchain record``; with Fast DDS's 512 KiB the truss's bridge holds only ~70 ticks, less than a
+    lockstep run's RECORDER_LAG_TICKS). The memory is the machine's /dev/shm: 4 MiB for the truss's
+    bridge, 1.5 MiB a vertex, ~48 MiB in all at N = 22. The vertices send 2 samples a tick (angle,
     torque), the bridge its per-tick topics (state, clock, the encoders)."""
     from .dds_profile import SEGMENT_ENV, segment_for
     if SEGMENT_ENV in os.environ:
         return
     period = scn.chain.control_period
-    bridge.env[SEGMENT_ENV] = str(segment_for(len(per_tick_topics(scn, clock)), period))
+    # the bridge's own per-tick topics (state, clock, encoders): the realtime list, in either clock
+    bridge.env[SEGMENT_ENV] = str(segment_for(len(per_tick_topics(scn, 'realtime')), period))
     for spec in vertices:
         spec.env[SEGMENT_ENV] = str(segment_for(2, period))
 
@@ -310,7 +314,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         specs += camera_specs(scn, work)
     if record is not None:
         specs.append(recorder_spec(scn, clock, Path(record).resolve(), work, meta, record_options))
-        use_sender_segments(bridge, vertices, scn, clock)
+    use_sender_segments(bridge, vertices, scn)
     if scn.run['rt_priority'] > 0:            # node_main.use_rt_priority: SCHED_FIFO in every node of the run
         for spec in specs:
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])

@@ -409,6 +409,8 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
     outside and the camera's calibration: those made before it joined are in the file too). The run's metadata comes from the bridge
     (``/oddchain/run_info``) and is written as the ``oddchain_run`` record when it arrives. The file has
     the layout ``run --record`` writes, so ``analyze``, ``info``, ``replay`` and ``render`` read it.
+    Like the run's own, it says how far it has got and that it leaves, and a lockstep run keeps
+    behind it (``sim_bridge.recorder_pace``): held up for seconds, it loses nothing.
     ``progress(elapsed_s, stats_summary, sim_time_s)`` is called about once a second."""
     import signal
 

@@ -28,9 +28,13 @@ its subscriptions and, for each ready one, takes every queued message in a tight
   (``/chain/events``, the camera's calibration), so a recorder that joins late still gets them.
 * Joining a run that goes on (``oddchain record``, :mod:`oddchain_nodes.live`): the same node, built in
   the command's process with ``attach``: no topics given (every one discovered), no ready message
-  (no bridge waits for it), the run's metadata from ``/oddchain/run_info``; ``spin(should_stop)`` asks
+  (tick 0 is past), the run's metadata from ``/oddchain/run_info``; ``spin(should_stop)`` asks
   the command between rounds whether to stop (Ctrl-C, ``--duration``, the bridge gone at the run's
   end), and the tick check compares ``/chain/state`` with the ticks from its first recorded one.
+* Pace: every recorder says how far it has got (``RecorderProgress`` on
+  ``/oddchain/recorder_progress``, every ``PROGRESS_S``) and that it leaves as it stops (waiting up to
+  ``LEAVING_ACK_S`` for the bridge's acknowledgement); a lockstep bridge keeps within
+  RECORDER_LAG_TICKS of the slowest (``sim_bridge.recorder_pace``), the run's own or one that joined.
 * SIGINT / SIGTERM (also during start-up): stop taking new topics, drain what is queued for ``drain_s``, write the stats
   (metadata record + ``stats_path`` JSON), the summary and the footer, exit 0. SIGKILL: the file
   reads up to its last closed chunk (``chunk_seconds``, default 1 s).
@@ -50,7 +54,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
-from std_msgs.msg import Empty, Int64
+from std_msgs.msg import Empty
 
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS, env_count, use_profile
@@ -64,8 +68,10 @@ DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibratio
 TICKED_TYPES = ('oddchain_msgs/msg/ChainState', 'oddchain_msgs/msg/EncoderReading', 'oddchain_msgs/msg/VertexAngle',
                 'oddchain_msgs/msg/TorqueCommand')
 IMAGE_PREFIX = '/camera/image'
-#: [s] how often the run's recorder says how far it has got (RECORDER_PROGRESS_TOPIC).
+#: [s] how often a recorder says how far it has got (RECORDER_PROGRESS_TOPIC).
 PROGRESS_S = 0.02
+#: [s] the longest a stopping recorder waits for the bridge to acknowledge that it leaves.
+LEAVING_ACK_S = 1.0
 
 
 def find_msg(pkg: str, name: str) -> Path:
@@ -123,9 +129,11 @@ class RecorderNode(Node):
         self._ready_pub = self.create_publisher(Empty, RECORDER_READY_TOPIC, latched_qos())
         self._given = list(self.subs)
         self.ready = False
-        # The run's own recorder tells a lockstep bridge how far it has got (an attached one does not:
-        # the run does not wait for a recorder it did not start with).
-        self._progress_pub = None if attach else self.create_publisher(Int64, RECORDER_PROGRESS_TOPIC, progress_qos())
+        # It tells a lockstep bridge how far it has got, and that it leaves (sim_bridge.recorder_pace):
+        # the run keeps behind it, whether it is the run's own or joined it.
+        from oddchain_msgs.msg import RecorderProgress
+        self._progress_msg = RecorderProgress
+        self._progress_pub = self.create_publisher(RecorderProgress, RECORDER_PROGRESS_TOPIC, progress_qos())
         self._progress_at = 0.0
 
     def add_topic(self, topic: str, type_name: str, reliable: bool, latched: bool = False) -> None:
@@ -225,12 +233,21 @@ class RecorderNode(Node):
         """Publish the tick of the last state taken (RECORDER_PROGRESS_TOPIC), at most every
         PROGRESS_S."""
         now = time.monotonic()
-        if self._progress_pub is None or now - self._progress_at < PROGRESS_S:
+        if now - self._progress_at < PROGRESS_S:
             return
         tick = self.state_tick('last')
         if tick is not None:
             self._progress_at = now
-            self._progress_pub.publish(Int64(data=tick))
+            self._progress_pub.publish(self._progress_msg(recorder=self.get_fully_qualified_name(), tick=tick))
+
+    def say_leaving(self, timeout: float = LEAVING_ACK_S) -> bool:
+        """Tell the bridge that this recorder stops (it no longer waits for it), and wait at most
+        ``timeout`` for the acknowledgement; True when acknowledged (or no bridge listens)."""
+        from rclpy.duration import Duration
+        tick = self.state_tick('last')
+        self._progress_pub.publish(self._progress_msg(recorder=self.get_fully_qualified_name(),
+                                                      tick=-1 if tick is None else tick, leaving=True))
+        return self._progress_pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def _check_ready(self) -> None:
         if all(self.subs[t].get_publisher_count() >= 1 for t in self._given):
@@ -272,6 +289,11 @@ class RecorderNode(Node):
                 'missing_by_topic': missing}
 
     def close(self) -> dict:
+        """Say that it leaves (:meth:`say_leaving`), then write the stats and the file's end."""
+        try:
+            self.say_leaving()
+        except Exception as exc:      # a context a signal shut down: the file matters more
+            self.get_logger().warning(f'could not say that it leaves: {type(exc).__name__}: {exc}')
         stats = self.rec.close({**self.tick_check(), **self.extra_stats})
         if self.stats_path:
             tmp = Path(self.stats_path).with_suffix('.tmp')

@@ -11,7 +11,9 @@ so a lockstep DDS run reproduces the local run exactly.
   answer a repeated reading with the same torque), so that one lost sample costs that long, not a
   heartbeat period. A vertex that does not answer within ``tick_timeout`` is counted
   (tick_timeouts), its motor torque is zeroed (a watchdog event) and it is not waited for again
-  until it answers (a respawned vertex rejoins).
+  until it answers (a respawned vertex rejoins). The run also keeps within RECORDER_LAG_TICKS of the
+  slowest of its recorders, the run's own and any that joined (:mod:`sim_bridge.recorder_pace`;
+  ``recorder_waits`` in the result).
 * realtime: wall-clock ticks at 1/control_period; a vertex whose last command is older than
   ``watchdog_timeout`` gets torque 0 (watchdog event). Latency = receipt time of a torque - stamp of
   the encoder reading it was computed from; torques take effect at the next physics tick.
@@ -79,15 +81,19 @@ from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_P
 
 #: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
 FLUSH_TIMEOUT_S = 5.0
-#: [ticks] how far a recorded lockstep run may get ahead of its recorder (RECORDER_PROGRESS_TOPIC).
-#: A lockstep run ticks as fast as DDS allows (~500 ticks/s for the truss here), so a recorder held
-#: up for a second (a loaded machine) fell ~500 ticks behind: its senders reclaimed the oldest
-#: buffers of their SHM segments (``dds_profile.segment_for``: a vertex's holds ~600 ticks), and a
-#: 2.5 s pause lost 500-670 of every vertex's angles and torques (2026-12-21). The bridge now waits.
+#: [ticks] how far a lockstep run may get ahead of the slowest of its recorders (the run's own and
+#: any that joined: :mod:`sim_bridge.recorder_pace`). A lockstep run ticks as fast as DDS allows
+#: (~500 ticks/s for the truss here), so a recorder held up for a second (a loaded machine) fell
+#: ~500 ticks behind: its senders reclaimed the oldest buffers of their SHM segments
+#: (``dds_profile.segment_for``: a vertex's holds ~600 ticks, the truss's bridge ~300), and a 2.5 s
+#: pause lost 500-670 of every vertex's angles and torques (2026-12-21). The bridge now waits.
 RECORDER_LAG_TICKS = 200
-#: [s] the longest one tick waits for the recorder to catch up; after that the run stops waiting for
-#: it (a recorder that hangs must not hang the run) and says so once.
+#: [s] the longest the run waits for a recorder that gets no further; after that it stops waiting for
+#: that one (a recorder that hangs must not hang the run) and says so once.
 RECORDER_WAIT_S = 5.0
+#: The run's own recorder (``dds_run.recorder_spec``): a bridge with wait_for_recorder waits for it
+#: from tick 0 on, before its first progress message.
+RUN_RECORDER = '/chain/recorder'
 #: [s] tick 0 still waiting after this long: the bridge logs for what (once), e.g. an external vertex.
 WAIT_SAY_S = 2.0
 #: The bridge's parameters that can be set while the run goes on (the keys of a schedule's ``set``).
@@ -137,16 +143,21 @@ class BridgeNode(Node):
         self._clock_pub = self.create_publisher(Clock, '/clock', state_qos())
         self._recorder_ready = not self.wait_for_recorder
         self.waiting_for: list[str] = []         # what tick 0 still waits for (wait_for_graph)
-        self._recorder_tick = -1                 # the last state the run's recorder has taken
-        self.recorder_waits = {'ticks': 0, 'seconds': 0.0, 'gave_up': False, 'max_ahead_ticks': 0}
         self._hot = list(self._torque_sub.values())
         if self.wait_for_recorder:
-            from std_msgs.msg import Empty, Int64
+            from std_msgs.msg import Empty
             self._ready_sub = self.create_subscription(Empty, RECORDER_READY_TOPIC, self._on_recorder_ready,
                                                        latched_qos())
+        # Lockstep: the run keeps behind its recorders, its own and any that join (recorder_pace).
+        self._pace = None
+        if self.clock_mode == 'lockstep':
+            from oddchain_msgs.msg import RecorderProgress
+            from sim_bridge.recorder_pace import RecorderPace
+            self._pace = RecorderPace(RECORDER_LAG_TICKS, RECORDER_WAIT_S,
+                                      expected=[RUN_RECORDER] if self.wait_for_recorder else [])
             self._progress_sub = self.create_subscription(
-                Int64, RECORDER_PROGRESS_TOPIC, lambda m: setattr(self, '_recorder_tick', max(self._recorder_tick, m.data)),
-                progress_qos())
+                RecorderProgress, RECORDER_PROGRESS_TOPIC,
+                lambda m: self._pace.heard(m.recorder, m.tick, m.leaving), progress_qos())
             self._hot.append(self._progress_sub)
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
         # Changes made from outside while the run goes on (kicks; ko, tau_max, digital_stiffness, strain
@@ -465,8 +476,7 @@ class BridgeNode(Node):
         timeout = float(self.scn.run['tick_timeout'])
         resend = float(self.scn.run['tick_resend'])
         for n in range(self.loop.n_ticks):
-            if self.wait_for_recorder:
-                self._keep_behind_the_recorder(n)
+            self._pace.keep_behind(n, lambda: self._spin(0.02), self.get_logger().warning)
             self.loop.apply_schedule(on_set=lambda a: self._scheduled_set(executor, a))
             self._apply_live(executor)
             self.current_tick = n
@@ -505,24 +515,6 @@ class BridgeNode(Node):
             self._publish_state(time_msg(self.loop.engine.t))
             if n == 0:
                 self._first_tick_done()
-
-    def _keep_behind_the_recorder(self, n: int) -> None:
-        """Lockstep with a recorder: before tick ``n``, wait (at most RECORDER_WAIT_S) until the
-        recorder has taken the state of tick ``n - RECORDER_LAG_TICKS``. ``recorder_waits`` counts the
-        waits, their seconds and the most ticks the run went on ahead of the recorder."""
-        w = self.recorder_waits
-        if not w['gave_up'] and n - self._recorder_tick > RECORDER_LAG_TICKS:
-            t0 = time.monotonic()
-            while n - self._recorder_tick > RECORDER_LAG_TICKS:
-                if time.monotonic() - t0 > RECORDER_WAIT_S:
-                    w['gave_up'] = True
-                    self.get_logger().warning(f'tick {n}: the recorder is still at tick {self._recorder_tick} after '
-                                              f'{RECORDER_WAIT_S:g} s; the run no longer waits for it')
-                    break
-                self._spin(0.02)
-            w['ticks'] += 1
-            w['seconds'] += time.monotonic() - t0
-        w['max_ahead_ticks'] = max(w['max_ahead_ticks'], n - self._recorder_tick)
 
     def _run_realtime(self, executor) -> None:
         p = self.scn.chain
@@ -590,8 +582,8 @@ class BridgeNode(Node):
             out['torques_delivered_fraction'] = len(lat) / expected if expected else 0.0
         if self.clock_mode == 'realtime':
             out['overruns'] = self.counts['overruns']
-        elif self.wait_for_recorder:
-            out['recorder_waits'] = dict(self.recorder_waits, seconds=round(self.recorder_waits['seconds'], 3))
+        elif self._pace.recorders:
+            out['recorder_waits'] = self._pace.summary()
         if self.live_events:             # the analysis knows of the kicks and sets made from outside
             self.loop.scn = with_events(self.scn, self.live_events)
             out['live_events'] = [{'t': e.t, e.kind: e.args} for e in self.live_events]
@@ -602,13 +594,14 @@ class BridgeNode(Node):
 
     def flush_published(self, timeout: float = FLUSH_TIMEOUT_S) -> list[str]:
         """Wait until every matched reader has acknowledged the last samples of the state, the clock and,
-        when a recorder records the run, the readings of the vertices still there; returns the topics
+        when a recorder records the run (its own, or one that joined a lockstep run), the readings of
+        the vertices still there; returns the topics
         that were not (best-effort writers, realtime readings, count as acknowledged). Without a recorder
         the readings are left out: the vertices have answered them, and the reader of a killed vertex
         stays matched until Fast DDS notices it is gone, which made a respawn run wait the whole timeout."""
         from oddchain_nodes.node_main import wait_for_acks
         pubs = [self._state_pub, self._clock_pub, self._events_pub]
-        if self.wait_for_recorder:
+        if self.wait_for_recorder or (self._pace is not None and self._pace.recorders):
             pubs += [p for i, p in self._enc_pub.items() if i not in self.absent]
         unacked = wait_for_acks(pubs, timeout)
         if unacked:

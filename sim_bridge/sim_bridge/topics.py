@@ -36,9 +36,10 @@ STATE_TOPIC = f'{NAMESPACE}/state'
 #: The recorder says here (std_msgs/Empty, latched) that every topic it was given has matched a
 #: publisher; a bridge with wait_for_recorder holds tick 0 until then. Outside the recorded prefixes.
 RECORDER_READY_TOPIC = '/oddchain/recorder_ready'
-#: The run's own recorder (``run --record``) says here (std_msgs/Int64, best effort, keep last 1)
-#: the tick of the last state it has taken, about 50 times a second; a lockstep bridge that records
-#: keeps within ``bridge_node.RECORDER_LAG_TICKS`` of it. Outside the recorded prefixes.
+#: Every recorder of ours (the run's own, ``run --record``, and one that joins, ``oddchain record``)
+#: says here (oddchain_msgs/RecorderProgress: its name, the tick of the last state it has taken)
+#: about 50 times a second, and that it leaves as it stops; a lockstep bridge keeps within
+#: ``bridge_node.RECORDER_LAG_TICKS`` of the slowest. Outside the recorded prefixes.
 RECORDER_PROGRESS_TOPIC = '/oddchain/recorder_progress'
 KICK_SERVICE = f'{NAMESPACE}/kick'
 #: The changes made to a run from outside (kicks, the bridge's parameters set live), as the bridge
@@ -71,9 +72,10 @@ def events_qos() -> QoSProfile:
 
 
 def progress_qos() -> QoSProfile:
-    """Best effort, keep last 1: only the newest counts, and a lost one is replaced 20 ms later."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+    """Reliable, keep last 10: the newest of each recorder counts, but a recorder's last word (that it
+    leaves) must arrive, and not be pushed out of the reader's history by another recorder's."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def latched_qos() -> QoSProfile:

@@ -1,0 +1,98 @@
+"""A lockstep run's pace against its recorders (pure: no ROS; the bridge is its shell).
+
+A lockstep run ticks as fast as DDS allows (~500 ticks/s for the truss here), so a recorder held up
+for a second (a loaded machine, a stopped process) fell ~500 ticks behind: its senders reclaimed the
+oldest buffers of their SHM segments and its reader history overflowed, and it lost samples. So
+the bridge keeps within ``lag_ticks`` of the slowest recorder it knows of.
+
+How the pieces fit:
+
+* Every recorder of ours (``recorder_node.RecorderNode``: the run's own, ``run --record``, and one
+  that joined the run, ``oddchain record``) publishes ``oddchain_msgs/RecorderProgress`` on
+  ``topics.RECORDER_PROGRESS_TOPIC`` about 50 times a second: its name and the tick of the last
+  ``/chain/state`` it has taken; and ``leaving`` once as it stops (reliably, acknowledged before
+  it exits).
+* The bridge hands each message to :meth:`RecorderPace.heard` and calls :meth:`RecorderPace.keep_behind`
+  before every lockstep tick, which spins the node (``spin``) until the slowest recorder has taken
+  the state of tick ``n - lag_ticks``.
+* The run's own recorder is ``expected`` from the start (at tick -1), so the run waits for it even
+  before its first word. A recorder that joins counts from its first word; one that leaves, from
+  then on, not.
+* A recorder that has not got further for ``wait_s`` while the run waits for it is given up (the
+  run must not hang on a recorder that hangs or was killed): it is named once through ``warn`` and
+  not waited for again, the others still are.
+
+``summary()`` is the bridge's ``recorder_waits``: the waits (``ticks``, ``seconds``), the most ticks
+the run went on ahead of the slowest recorder (``max_ahead_ticks``), every recorder heard of
+(``recorders``), those given up (``gave_up_on``, and ``gave_up`` whether any).
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable, Iterable
+
+
+class RecorderPace:
+    def __init__(self, lag_ticks: int, wait_s: float, expected: Iterable[str] = (),
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if lag_ticks < 1 or not wait_s > 0:
+            raise ValueError(f'lag_ticks = {lag_ticks}, wait_s = {wait_s}: need >= 1 and > 0')
+        self.lag_ticks, self.wait_s, self.clock = int(lag_ticks), float(wait_s), clock
+        now = clock()
+        #: name -> [last tick taken, time it last got further] of the recorders waited for
+        self.at: dict[str, list] = {name: [-1, now] for name in expected}
+        self.recorders: list[str] = list(self.at)
+        self.gave_up_on: list[str] = []
+        self.left: list[str] = []
+        self.ticks = 0
+        self.seconds = 0.0
+        self.max_ahead = 0
+
+    def heard(self, name: str, tick: int, leaving: bool = False) -> None:
+        """A recorder's word: it has taken the state of ``tick`` (``leaving``: and it stops)."""
+        if name in self.gave_up_on or name in self.left:
+            return
+        if name not in self.recorders:
+            self.recorders.append(name)
+        if leaving:
+            self.at.pop(name, None)
+            self.left.append(name)
+            return
+        entry = self.at.setdefault(name, [tick, self.clock()])
+        if tick > entry[0]:
+            entry[0], entry[1] = tick, self.clock()
+
+    def slowest(self) -> tuple[str, int] | None:
+        """The recorder furthest behind, and its tick; None: no recorder to wait for."""
+        if not self.at:
+            return None
+        name = min(self.at, key=lambda k: self.at[k][0])
+        return name, self.at[name][0]
+
+    def keep_behind(self, n: int, spin: Callable[[], None], warn: Callable[[str], None]) -> None:
+        """Before tick ``n``: ``spin()`` (which delivers the recorders' words to :meth:`heard`) until
+        the slowest recorder has taken the state of tick ``n - lag_ticks``, giving up on one that has
+        not got further for ``wait_s`` meanwhile."""
+        slow = self.slowest()
+        if slow is not None and n - slow[1] > self.lag_ticks:
+            t0 = self.clock()
+            while slow is not None and n - slow[1] > self.lag_ticks:
+                name, tick = slow
+                now = self.clock()
+                if now - max(t0, self.at[name][1]) > self.wait_s:
+                    self.at.pop(name)
+                    self.gave_up_on.append(name)
+                    warn(f'tick {n}: the recorder {name} is still at tick {tick} after {self.wait_s:g} s; '
+                         'the run no longer waits for it')
+                else:
+                    spin()
+                slow = self.slowest()
+            self.ticks += 1
+            self.seconds += self.clock() - t0
+        if slow is not None:
+            self.max_ahead = max(self.max_ahead, n - slow[1])
+
+    def summary(self) -> dict:
+        return {'ticks': self.ticks, 'seconds': round(self.seconds, 3), 'max_ahead_ticks': self.max_ahead,
+                'recorders': list(self.recorders), 'gave_up_on': list(self.gave_up_on),
+                'gave_up': bool(self.gave_up_on)}
