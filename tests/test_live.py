@@ -402,7 +402,7 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
     # ticks). Whether it waited is not checked: in 2 of ~14 runs (2026-12-22) the run stood still
     # during the pause by itself (never more than 23-33 ticks ahead, no wait, nothing lost), as the
     # run's own held-up recorder test saw once in CI: a reader stopped at the moment it holds its SHM
-    # port's lock holds every sender to that port (README Known gaps, recorder).
+    # port's lock holds every sender to that port (README, Recordings).
     assert w['max_ahead_ticks'] <= RECORDER_LAG_TICKS, w
     assert w['gave_up_on'] == [] and not w['gave_up'], w
     assert_no_leftovers(nodes + [p.pid for p in procs])
