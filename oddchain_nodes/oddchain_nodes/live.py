@@ -652,12 +652,17 @@ def add_parsers(sub) -> None:
     timeout_arg(kk)
     kk.set_defaults(func=main_args)
 
+    from sim_bridge.recorder_pace import RECORDER_LAG_TICKS, RECORDER_WAIT_S
+
     from .core.mcap_io import COMPRESSIONS
     rc = sub.add_parser('record', help='record a running emulation to MCAP from now on (what ros2 bag record does)',
                         description='Join a running emulation on this ROS_DOMAIN_ID with a recorder and write every '
                         'chain topic to OUT.mcap (the layout of run --record: analyze, info, replay and render read it), '
                         "with the run's metadata from its bridge, until Ctrl-C (exit 0), --duration or the end of "
-                        'the run. The changes made to the run before it joined (/chain/events) are in the file too.')
+                        'the run. The changes made to the run before it joined (/chain/events) are in the file too. '
+                        f'A lockstep run keeps within {RECORDER_LAG_TICKS} ticks of this recorder from its first '
+                        'message on: it waits while the recorder is behind, so a recorder held up loses nothing (it '
+                        f'gives up on one that gets no further for {RECORDER_WAIT_S:g} s).')
     rc.add_argument('output', metavar='OUT.mcap')
     rc.add_argument('--duration', type=float, default=0.0, metavar='S',
                     help='stop after S seconds of wall-clock time (default 0: at Ctrl-C or when the run ends)')

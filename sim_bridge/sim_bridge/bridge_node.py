@@ -72,6 +72,7 @@ from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import ParameterError, SimulationDiverged
 from sim_bridge.progress import ProgressFile
+from sim_bridge.recorder_pace import RECORDER_LAG_TICKS, RECORDER_WAIT_S, RecorderPace
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
 from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
@@ -81,16 +82,6 @@ from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_P
 
 #: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
 FLUSH_TIMEOUT_S = 5.0
-#: [ticks] how far a lockstep run may get ahead of the slowest of its recorders (the run's own and
-#: any that joined: :mod:`sim_bridge.recorder_pace`). A lockstep run ticks as fast as DDS allows
-#: (~500 ticks/s for the truss here), so a recorder held up for a second (a loaded machine) fell
-#: ~500 ticks behind: its senders reclaimed the oldest buffers of their SHM segments
-#: (``dds_profile.segment_for``: a vertex's holds ~600 ticks, the truss's bridge ~300), and a 2.5 s
-#: pause lost 500-670 of every vertex's angles and torques (2026-12-21). The bridge now waits.
-RECORDER_LAG_TICKS = 200
-#: [s] the longest the run waits for a recorder that gets no further; after that it stops waiting for
-#: that one (a recorder that hangs must not hang the run) and says so once.
-RECORDER_WAIT_S = 5.0
 #: The run's own recorder (``dds_run.recorder_spec``): a bridge with wait_for_recorder waits for it
 #: from tick 0 on, before its first progress message.
 RUN_RECORDER = '/chain/recorder'
@@ -152,7 +143,6 @@ class BridgeNode(Node):
         self._pace = None
         if self.clock_mode == 'lockstep':
             from oddchain_msgs.msg import RecorderProgress
-            from sim_bridge.recorder_pace import RecorderPace
             self._pace = RecorderPace(RECORDER_LAG_TICKS, RECORDER_WAIT_S,
                                       expected=[RUN_RECORDER] if self.wait_for_recorder else [])
             self._progress_sub = self.create_subscription(

@@ -31,6 +31,17 @@ from __future__ import annotations
 import time
 from typing import Callable, Iterable
 
+#: [ticks] how far a lockstep run may get ahead of the slowest of its recorders (the run's own and
+#: any that joined). A lockstep run ticks as fast as DDS allows
+#: (~500 ticks/s for the truss here), so a recorder held up for a second (a loaded machine) fell
+#: ~500 ticks behind: its senders reclaimed the oldest buffers of their SHM segments
+#: (``dds_profile.segment_for``: a vertex's holds ~600 ticks, the truss's bridge ~300), and a 2.5 s
+#: pause lost 500-670 of every vertex's angles and torques (2026-12-21). The bridge now waits.
+RECORDER_LAG_TICKS = 200
+#: [s] the longest the run waits for a recorder that gets no further; after that it stops waiting for
+#: that one (a recorder that hangs must not hang the run) and says so once.
+RECORDER_WAIT_S = 5.0
+
 
 class RecorderPace:
     def __init__(self, lag_ticks: int, wait_s: float, expected: Iterable[str] = (),
