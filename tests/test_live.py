@@ -343,33 +343,37 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
 
 
 @pytest.mark.integration
-def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_up_and_not_one_that_left(tmp_path):
-    """Two ``oddchain record`` join a lockstep truss: one is stopped (SIGSTOP) for 2.5 s mid-run and
-    continued, the other records 2 s and leaves. The run waits for the stopped one
-    (sim_bridge.recorder_pace: never more than RECORDER_LAG_TICKS ahead of it) and so it loses
-    nothing, to the run's last tick; a joining recorder used to get no such wait, and a stall of a
-    second lost hundreds of samples (551 in one CI). The one that left said so and is not waited
-    for: the run gives up on no recorder (had its word been lost, the run would have waited 5 s for
-    it and given it up)."""
+def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_up_and_not_one_that_left_or_was_killed(tmp_path):
+    """Three ``oddchain record`` join a lockstep truss: one is stopped (SIGSTOP) for 2.5 s mid-run and
+    continued, one records 2 s and leaves, one is killed (SIGKILL) once it records. The run waits for
+    the stopped one (sim_bridge.recorder_pace: never more than RECORDER_LAG_TICKS ahead of it) and so
+    it loses nothing, to the run's last tick; a joining recorder used to get no such wait, and a stall
+    of a second lost hundreds of samples (551 in one CI). The one that left said so, and the killed
+    one is found gone (its process): neither is waited for, and the run gives up on no recorder (had
+    the word been lost, or the process not been checked, the run would have waited 5 s for it and
+    given it up)."""
     from oddchain_nodes.core.mcap_io import RecordingError, read_recording
     from sim_bridge.bridge_node import RECORDER_LAG_TICKS
-    work, held_mcap, left_mcap = tmp_path / 'work', tmp_path / 'held.mcap', tmp_path / 'left.mcap'
-    errs = [tmp_path / 'held.err', tmp_path / 'left.err']
-    # 150 s: ~20 s of wall-clock time here, against the ~2-6 s the recorders' joining takes
+    names = ('held', 'left', 'killed')
+    work, mcaps, errs = tmp_path / 'work', {k: tmp_path / f'{k}.mcap' for k in names}, {k: tmp_path / f'{k}.err' for k in names}
+
+    def states(name):
+        try:
+            return read_recording(mcaps[name]).count('/chain/state')
+        except (FileNotFoundError, RecordingError):            # not yet, or only its first bytes
+            return 0
+    # 150 s: ~20-30 s of wall-clock time here, against the ~2-6 s the recorders' joining takes
     with running(work, 'truss', '--duration', '150') as (run, log, nodes):
         t_first = time.monotonic()                    # about when tick 0 was done
-        procs = [subprocess.Popen([str(ROOT / 'oddchain'), 'record', str(f), '--json', '--timeout', '20', *extra],
-                                  stdout=subprocess.PIPE, stderr=e.open('w'), text=True)
-                 for f, e, extra in ((held_mcap, errs[0], []), (left_mcap, errs[1], ['--duration', '2']))]
-        held = procs[0]
+        procs = {k: subprocess.Popen([str(ROOT / 'oddchain'), 'record', str(mcaps[k]), '--json', '--timeout', '20',
+                                      *(['--duration', '2'] if k == 'left' else [])],
+                                     stdout=subprocess.PIPE, stderr=errs[k].open('w'), text=True) for k in names}
+        held = procs['held']
         try:
-            # recording the states: the first chunk with some (1 s of messages) is in the file
-            def states():
-                try:
-                    return read_recording(held_mcap).count('/chain/state')
-                except (FileNotFoundError, RecordingError):            # not yet, or only its first bytes
-                    return 0
-            wait_for(states, 60, interval=0.2, what='the recorder to record')
+            # recording the states: the first chunk with some (1 s of messages) is in each file
+            wait_for(lambda: states('held') and states('killed'), 60, interval=0.2, what='the recorders to record')
+            procs['killed'].kill()
+            procs['killed'].wait()
             time.sleep(0.5)
             paused_at = time.monotonic() - t_first
             os.kill(held.pid, signal.SIGSTOP)
@@ -377,35 +381,36 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
                 time.sleep(2.5)
             finally:
                 os.kill(held.pid, signal.SIGCONT)
-            outs = [p.communicate(timeout=300)[0] for p in procs]
+            outs = {k: procs[k].communicate(timeout=300)[0] for k in ('held', 'left')}
             out, err = run.communicate(timeout=300)
         finally:
-            for p in procs:
+            for p in procs.values():
                 if p.poll() is None:
                     p.kill()
                     p.wait()
     assert run.returncode == 0, err
-    assert [p.returncode for p in procs] == [0, 0], [e.read_text()[-2000:] for e in errs]
+    assert [procs[k].returncode for k in names] == [0, 0, -signal.SIGKILL], [errs[k].read_text()[-2000:] for k in names]
     s = json.loads(out)
-    st, gone = (json.loads(o) for o in outs)
+    st, gone = json.loads(outs['held']), json.loads(outs['left'])
     # the pause was in the run (else this test says nothing: make the run longer)
     assert paused_at + 2.5 < s['wall_time_s'], (paused_at, s['wall_time_s'])
     assert gone['stopped_because'] == 'duration' and st['stopped_because'] == 'run ended', (gone, st)
     assert 0 < st['first_tick'] < st['last_tick'] == s['ticks'] == 15000, st
     assert st['lost'] == 0 and st['missing_vs_ticks'] == 0, \
         ({t: v['lost'] for t, v in st['topics'].items() if v['lost']}, st['missing_by_topic'], s['recorder_waits'])
-    assert read_recording(held_mcap).count('/chain/state') == st['last_tick'] - st['first_tick'] + 1
+    assert read_recording(mcaps['held']).count('/chain/state') == st['last_tick'] - st['first_tick'] + 1
     w = s['recorder_waits']
-    names = [f'/oddchain/record_{p.pid}' for p in procs]
-    assert sorted(w['recorders']) == sorted(names), w
+    name = {k: f'/oddchain/record_{procs[k].pid}' for k in names}
+    assert sorted(w['recorders']) == sorted(name.values()), w
     # It never went on more than RECORDER_LAG_TICKS ahead of the stopped one (without the wait: ~1700
     # ticks). Whether it waited is not checked: in 2 of ~14 runs (2026-12-22) the run stood still
     # during the pause by itself (never more than 23-33 ticks ahead, no wait, nothing lost), as the
     # run's own held-up recorder test saw once in CI: a reader stopped at the moment it holds its SHM
     # port's lock holds every sender to that port (README, Recordings).
     assert w['max_ahead_ticks'] <= RECORDER_LAG_TICKS, w
-    assert w['gave_up_on'] == [] and not w['gave_up'], w
-    assert_no_leftovers(nodes + [p.pid for p in procs])
+    assert w['gone'] == [name['killed']] and w['gave_up_on'] == [] and not w['gave_up'], w
+    assert f"the recorder {name['killed']} is gone" in log.read_text()
+    assert_no_leftovers(nodes + [p.pid for p in procs.values()])
 
 
 @pytest.mark.integration

@@ -1,7 +1,12 @@
 """The lockstep run's pace against its recorders (sim_bridge.recorder_pace): pure, no ROS."""
 import pytest
 
-from sim_bridge.recorder_pace import RecorderPace
+import os
+import subprocess
+import sys
+import time
+
+from sim_bridge.recorder_pace import GONE_CHECK_S, RecorderPace, process_alive
 
 
 class Clock:
@@ -20,8 +25,8 @@ def pace(expected=(), lag=200, wait_s=5.0):
 def test_without_recorders_the_run_never_waits():
     p, _ = pace()
     p.keep_behind(10_000, spin=lambda: pytest.fail('spun'), warn=pytest.fail)
-    assert p.summary() == {'ticks': 0, 'seconds': 0.0, 'max_ahead_ticks': 0, 'recorders': [], 'gave_up_on': [],
-                           'gave_up': False}
+    assert p.summary() == {'ticks': 0, 'seconds': 0.0, 'max_ahead_ticks': 0, 'recorders': [], 'gone': [],
+                           'gave_up_on': [], 'gave_up': False}
 
 
 def test_the_runs_own_recorder_is_waited_for_before_its_first_word():
@@ -107,6 +112,48 @@ def test_a_recorder_that_catches_up_slowly_is_waited_for_as_long_as_it_gets_furt
         p.heard('/chain/recorder', at[0])
     p.keep_behind(210, spin, warn=pytest.fail)
     assert at[0] == 10 and p.summary()['gave_up'] is False
+
+
+def test_a_recorder_that_is_gone_is_dropped_once_it_gets_no_further_and_not_given_up_after_wait_s():
+    p, clock = pace(expected=['/chain/recorder'], wait_s=5.0)
+    p.heard('/chain/recorder', 1000)
+    p.heard('/oddchain/record_7', 900)                # killed (SIGKILL) after this: no word that it leaves
+    asked, said = [], []
+
+    def spin():
+        clock.t += 0.05
+        p.heard('/chain/recorder', 1000)
+    p.keep_behind(1150, spin, said.append, alive=lambda name: asked.append(name) or name != '/oddchain/record_7')
+    assert said == ['tick 1150: the recorder /oddchain/record_7 is gone (at tick 900, without a word); '
+                    'the run no longer waits for it']
+    s = p.summary()
+    assert s['gone'] == ['/oddchain/record_7'] and s['gave_up_on'] == [] and not s['gave_up'], s
+    assert GONE_CHECK_S < s['seconds'] <= GONE_CHECK_S + 0.1 and asked == ['/oddchain/record_7']
+    # one that is there (stopped, say) is waited for as before
+    p2, clock2 = pace(expected=['/chain/recorder'], wait_s=1.0)
+    p2.heard('/chain/recorder', 0)
+
+    def spin2():
+        clock2.t += 0.05
+    p2.keep_behind(300, spin2, said.append, alive=lambda name: True)
+    assert p2.summary()['gave_up_on'] == ['/chain/recorder'] and p2.summary()['gone'] == []
+
+
+def test_a_process_is_alive_until_it_exits_and_a_zombie_counts_as_gone():
+    assert process_alive(os.getpid())
+    child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])
+    try:
+        assert process_alive(child.pid)
+        child.kill()
+        for _ in range(200):                      # killed, not yet reaped: a zombie
+            if not process_alive(child.pid):
+                break
+            time.sleep(0.01)
+        assert not process_alive(child.pid)
+    finally:
+        child.kill()
+        child.wait()
+    assert not process_alive(child.pid)
 
 
 def test_bad_settings_are_refused_by_name():

@@ -662,7 +662,8 @@ def add_parsers(sub) -> None:
                         'the run. The changes made to the run before it joined (/chain/events) are in the file too. '
                         f'A lockstep run keeps within {RECORDER_LAG_TICKS} ticks of this recorder from its first '
                         'message on: it waits while the recorder is behind, so a recorder held up loses nothing (it '
-                        f'gives up on one that gets no further for {RECORDER_WAIT_S:g} s).')
+                        f'stops waiting for one that is gone, and gives up on one that gets no further for '
+                        f'{RECORDER_WAIT_S:g} s).')
     rc.add_argument('output', metavar='OUT.mcap')
     rc.add_argument('--duration', type=float, default=0.0, metavar='S',
                     help='stop after S seconds of wall-clock time (default 0: at Ctrl-C or when the run ends)')

@@ -43,7 +43,9 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import signal
+import socket
 import time
 from contextlib import ExitStack
 from pathlib import Path
@@ -238,15 +240,18 @@ class RecorderNode(Node):
         tick = self.state_tick('last')
         if tick is not None:
             self._progress_at = now
-            self._progress_pub.publish(self._progress_msg(recorder=self.get_fully_qualified_name(), tick=tick))
+            self._progress_pub.publish(self._progress(tick))
+
+    def _progress(self, tick: int, leaving: bool = False):
+        return self._progress_msg(recorder=self.get_fully_qualified_name(), tick=tick, leaving=leaving,
+                                  host=socket.gethostname(), pid=os.getpid())
 
     def say_leaving(self, timeout: float = LEAVING_ACK_S) -> bool:
         """Tell the bridge that this recorder stops (it no longer waits for it), and wait at most
         ``timeout`` for the acknowledgement; True when acknowledged (or no bridge listens)."""
         from rclpy.duration import Duration
         tick = self.state_tick('last')
-        self._progress_pub.publish(self._progress_msg(recorder=self.get_fully_qualified_name(),
-                                                      tick=-1 if tick is None else tick, leaving=True))
+        self._progress_pub.publish(self._progress(-1 if tick is None else tick, leaving=True))
         return self._progress_pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def _check_ready(self) -> None:

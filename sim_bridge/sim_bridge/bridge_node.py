@@ -54,6 +54,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import time
 from pathlib import Path
 
@@ -72,7 +73,7 @@ from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import ParameterError, SimulationDiverged
 from sim_bridge.progress import ProgressFile
-from sim_bridge.recorder_pace import RECORDER_LAG_TICKS, RECORDER_WAIT_S, RecorderPace
+from sim_bridge.recorder_pace import RECORDER_LAG_TICKS, RECORDER_WAIT_S, RecorderPace, process_alive
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
 from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
@@ -145,9 +146,9 @@ class BridgeNode(Node):
             from oddchain_msgs.msg import RecorderProgress
             self._pace = RecorderPace(RECORDER_LAG_TICKS, RECORDER_WAIT_S,
                                       expected=[RUN_RECORDER] if self.wait_for_recorder else [])
+            self._recorder_at: dict[str, tuple[str, int]] = {}      # name -> (host, pid)
             self._progress_sub = self.create_subscription(
-                RecorderProgress, RECORDER_PROGRESS_TOPIC,
-                lambda m: self._pace.heard(m.recorder, m.tick, m.leaving), progress_qos())
+                RecorderProgress, RECORDER_PROGRESS_TOPIC, self._on_recorder_progress, progress_qos())
             self._hot.append(self._progress_sub)
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
         # Changes made from outside while the run goes on (kicks; ko, tau_max, digital_stiffness, strain
@@ -466,7 +467,7 @@ class BridgeNode(Node):
         timeout = float(self.scn.run['tick_timeout'])
         resend = float(self.scn.run['tick_resend'])
         for n in range(self.loop.n_ticks):
-            self._pace.keep_behind(n, lambda: self._spin(0.02), self.get_logger().warning)
+            self._pace.keep_behind(n, lambda: self._spin(0.02), self.get_logger().warning, self._recorder_alive)
             self.loop.apply_schedule(on_set=lambda a: self._scheduled_set(executor, a))
             self._apply_live(executor)
             self.current_tick = n
@@ -505,6 +506,16 @@ class BridgeNode(Node):
             self._publish_state(time_msg(self.loop.engine.t))
             if n == 0:
                 self._first_tick_done()
+
+    def _on_recorder_progress(self, m) -> None:
+        self._recorder_at[m.recorder] = (m.host, m.pid)
+        self._pace.heard(m.recorder, m.tick, m.leaving)
+
+    def _recorder_alive(self, name: str) -> bool:
+        """False only for a recorder on this host whose process is gone (one on another host, or one
+        not heard from yet, counts as alive: the pace gives up on it after RECORDER_WAIT_S)."""
+        host, pid = self._recorder_at.get(name, ('', 0))
+        return not (host == socket.gethostname() and pid > 0) or process_alive(pid)
 
     def _run_realtime(self, executor) -> None:
         p = self.scn.chain

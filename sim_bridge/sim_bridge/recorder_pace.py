@@ -18,16 +18,21 @@ How the pieces fit:
 * The run's own recorder is ``expected`` from the start (at tick -1), so the run waits for it even
   before its first word. A recorder that joins counts from its first word; one that leaves, from
   then on, not.
+* A recorder that is gone (killed: it said nothing) is not waited for: while the run waits for a
+  recorder that has not got further for ``GONE_CHECK_S``, it asks ``alive(name)`` (the bridge checks
+  the recorder's process where it runs on the same host), and drops one that is not.
 * A recorder that has not got further for ``wait_s`` while the run waits for it is given up (the
-  run must not hang on a recorder that hangs or was killed): it is named once through ``warn`` and
-  not waited for again, the others still are.
+  run must not hang on a recorder that hangs, or that is gone on another host): it is named once
+  through ``warn`` and not waited for again, the others still are.
 
 ``summary()`` is the bridge's ``recorder_waits``: the waits (``ticks``, ``seconds``), the most ticks
 the run went on ahead of the slowest recorder (``max_ahead_ticks``), every recorder heard of
-(``recorders``), those given up (``gave_up_on``, and ``gave_up`` whether any).
+(``recorders``), those found gone (``gone``) and those given up (``gave_up_on``, and ``gave_up``
+whether any).
 """
 from __future__ import annotations
 
+import os
 import time
 from typing import Callable, Iterable
 
@@ -41,6 +46,8 @@ RECORDER_LAG_TICKS = 200
 #: [s] the longest the run waits for a recorder that gets no further; after that it stops waiting for
 #: that one (a recorder that hangs must not hang the run) and says so once.
 RECORDER_WAIT_S = 5.0
+#: [s] a recorder waited for that has not got further for this long is asked after (``alive``).
+GONE_CHECK_S = 0.2
 
 
 class RecorderPace:
@@ -55,13 +62,14 @@ class RecorderPace:
         self.recorders: list[str] = list(self.at)
         self.gave_up_on: list[str] = []
         self.left: list[str] = []
+        self.gone: list[str] = []
         self.ticks = 0
         self.seconds = 0.0
         self.max_ahead = 0
 
     def heard(self, name: str, tick: int, leaving: bool = False) -> None:
         """A recorder's word: it has taken the state of ``tick`` (``leaving``: and it stops)."""
-        if name in self.gave_up_on or name in self.left:
+        if name in self.gave_up_on or name in self.left or name in self.gone:
             return
         if name not in self.recorders:
             self.recorders.append(name)
@@ -80,17 +88,24 @@ class RecorderPace:
         name = min(self.at, key=lambda k: self.at[k][0])
         return name, self.at[name][0]
 
-    def keep_behind(self, n: int, spin: Callable[[], None], warn: Callable[[str], None]) -> None:
+    def keep_behind(self, n: int, spin: Callable[[], None], warn: Callable[[str], None],
+                    alive: Callable[[str], bool] = lambda name: True) -> None:
         """Before tick ``n``: ``spin()`` (which delivers the recorders' words to :meth:`heard`) until
-        the slowest recorder has taken the state of tick ``n - lag_ticks``, giving up on one that has
-        not got further for ``wait_s`` meanwhile."""
+        the slowest recorder has taken the state of tick ``n - lag_ticks``; dropping one that has not
+        got further for GONE_CHECK_S and is not ``alive``, and giving up on one that has not got
+        further for ``wait_s``."""
         slow = self.slowest()
         if slow is not None and n - slow[1] > self.lag_ticks:
             t0 = self.clock()
             while slow is not None and n - slow[1] > self.lag_ticks:
                 name, tick = slow
-                now = self.clock()
-                if now - max(t0, self.at[name][1]) > self.wait_s:
+                stuck = self.clock() - max(t0, self.at[name][1])
+                if stuck > GONE_CHECK_S and not alive(name):
+                    self.at.pop(name)
+                    self.gone.append(name)
+                    warn(f'tick {n}: the recorder {name} is gone (at tick {tick}, without a word); '
+                         'the run no longer waits for it')
+                elif stuck > self.wait_s:
                     self.at.pop(name)
                     self.gave_up_on.append(name)
                     warn(f'tick {n}: the recorder {name} is still at tick {tick} after {self.wait_s:g} s; '
@@ -105,5 +120,20 @@ class RecorderPace:
 
     def summary(self) -> dict:
         return {'ticks': self.ticks, 'seconds': round(self.seconds, 3), 'max_ahead_ticks': self.max_ahead,
-                'recorders': list(self.recorders), 'gave_up_on': list(self.gave_up_on),
+                'recorders': list(self.recorders), 'gone': list(self.gone), 'gave_up_on': list(self.gave_up_on),
                 'gave_up': bool(self.gave_up_on)}
+
+
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` of this host is still there (a zombie counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:            # another user's: there
+        return True
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return True
