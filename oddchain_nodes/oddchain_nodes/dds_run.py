@@ -101,7 +101,7 @@ def use_sender_segments(bridge: NodeSpec, vertices: list[NodeSpec], scn: Scenari
     for every node, 0 for Fast DDS's default). Every run, recorded or not: a recorder can join it
     (``oddchain record``; with Fast DDS's 512 KiB the truss's bridge holds only ~70 ticks, less than a
     lockstep run's RECORDER_LAG_TICKS). The memory is the machine's /dev/shm: 4 MiB for the truss's
-    bridge, 1.5 MiB a vertex, ~48 MiB in all at N = 22. The vertices send 2 samples a tick (angle,
+    bridge, 1.5 MiB a vertex, ~47 MiB in all at N = 22 (the wave). The vertices send 2 samples a tick (angle,
     torque), the bridge its per-tick topics (state, clock, the encoders)."""
     from .dds_profile import SEGMENT_ENV, segment_for
     if SEGMENT_ENV in os.environ:
