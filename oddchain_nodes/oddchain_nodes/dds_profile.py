@@ -342,7 +342,10 @@ def _duration(seconds: float) -> str:
 #: **Not adopted.** With them the default for a few hours (2026-12-22), 3 of 4 test-suite runs had one
 #: failure each, all in a run's first seconds: a reading lost over UDP at 0.5 s, a 2 s stall of every
 #: vertex's torque, a joining recorder losing 551 samples. Against 3 of 3 passing CI runs the day
-#: before. Not shown to be the cause, but not shown not to be. ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS``
+#: before. Not shown to be the cause, but not shown not to be. Two of the three have another cause
+#: since (a lockstep run did not wait for a joined recorder; a reader stopped by a test can stop the
+#: senders to its SHM port: README, Recordings), and the whole suite passed with them later that day
+#: (1 run). ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS``
 #: ('COUNT,PERIOD', or '0' for Fast DDS's) sets them for the processes started with it.
 INITIAL_ANNOUNCEMENTS = (0, 0.0)
 
