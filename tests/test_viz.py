@@ -151,7 +151,11 @@ def test_the_viz_node_draws_a_realtime_run_and_the_runs_recorder_records_it(tmp_
     at no more than the asked rate; the viz command ends by itself when the run does."""
     from oddchain_nodes.core.mcap_io import read_recording
     work, rec = tmp_path / 'work', tmp_path / 'crawler.mcap'
-    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'crawler', '--clock', 'realtime', '--duration', '8',
+    # 12 s: the run's recorder records the markers only once the viz process knows of it, and a process
+    # that joins a run learns of most of its participants from their periodic announcement, up to 3 s
+    # on (README Known gaps, discovery): an 8 s run once got 35 of the 84 marker arrays drawn (CI,
+    # 2026-12-22), under the 40 asked for below.
+    run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'crawler', '--clock', 'realtime', '--duration', '12',
                             '--record', str(rec), '--json', '--work-dir', str(work)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     viz = None
@@ -177,7 +181,7 @@ def test_the_viz_node_draws_a_realtime_run_and_the_runs_recorder_records_it(tmp_
     scene = scene_from_metadata(c.run_metadata())
     assert scene.ground_y is not None
     n = _check_markers_against_states(c, scene)
-    assert n >= 40, (n, summary)                      # ~20 Hz over most of the 8 s run
+    assert n >= 40, (n, summary)                      # ~20 Hz over at least 2 s of the 12 s run
     times = [m.log_time_ns * 1e-9 for m in c.messages if m.topic == VIZ]
     assert len(times) / (times[-1] - times[0]) <= 20 * 1.1
     assert_no_leftovers(nodes + [viz.pid])
