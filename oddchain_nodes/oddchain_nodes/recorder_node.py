@@ -137,6 +137,7 @@ class RecorderNode(Node):
         self._progress_msg = RecorderProgress
         self._progress_pub = self.create_publisher(RecorderProgress, RECORDER_PROGRESS_TOPIC, progress_qos())
         self._progress_at = 0.0
+        self._me = dict(recorder=self.get_fully_qualified_name(), host=socket.gethostname(), pid=os.getpid())
 
     def add_topic(self, topic: str, type_name: str, reliable: bool, latched: bool = False) -> None:
         """Record ``topic``; ``latched``: transient local (every publisher must offer it)."""
@@ -243,8 +244,7 @@ class RecorderNode(Node):
             self._progress_pub.publish(self._progress(tick))
 
     def _progress(self, tick: int, leaving: bool = False):
-        return self._progress_msg(recorder=self.get_fully_qualified_name(), tick=tick, leaving=leaving,
-                                  host=socket.gethostname(), pid=os.getpid())
+        return self._progress_msg(tick=tick, leaving=leaving, **self._me)
 
     def say_leaving(self, timeout: float = LEAVING_ACK_S) -> bool:
         """Tell the bridge that this recorder stops (it no longer waits for it), and wait at most

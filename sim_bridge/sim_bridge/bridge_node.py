@@ -466,8 +466,9 @@ class BridgeNode(Node):
         p = self.scn.chain
         timeout = float(self.scn.run['tick_timeout'])
         resend = float(self.scn.run['tick_resend'])
+        spin, warn = (lambda: self._spin(0.02)), self.get_logger().warning
         for n in range(self.loop.n_ticks):
-            self._pace.keep_behind(n, lambda: self._spin(0.02), self.get_logger().warning, self._recorder_alive)
+            self._pace.keep_behind(n, spin, warn, self._recorder_alive)
             self.loop.apply_schedule(on_set=lambda a: self._scheduled_set(executor, a))
             self._apply_live(executor)
             self.current_tick = n
