@@ -259,7 +259,7 @@ def segment_for(samples_per_tick: int, control_period: float,
     2.5 s lost 166-185 of the bridge's 250 states and up to 13 of each vertex's angles and torques.
     Sized for the recorder's health-check window, a recorder held up for up to that long loses
     nothing at 100 ticks a second (a lockstep run, which ticks faster, waits for its recorder
-    instead: ``bridge_node.RECORDER_LAG_TICKS``)."""
+    instead: ``recorder_pace.RECORDER_LAG_TICKS``)."""
     if samples_per_tick < 0 or not control_period > 0 or not hold_s >= 0:
         raise ValueError(f'samples_per_tick = {samples_per_tick}, control_period = {control_period}, '
                          f'hold_s = {hold_s}: need >= 0, > 0 and >= 0')

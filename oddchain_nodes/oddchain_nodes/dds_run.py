@@ -107,8 +107,7 @@ def use_sender_segments(bridge: NodeSpec, vertices: list[NodeSpec], scn: Scenari
     if SEGMENT_ENV in os.environ:
         return
     period = scn.chain.control_period
-    # the bridge's own per-tick topics (state, clock, encoders): the realtime list, in either clock
-    bridge.env[SEGMENT_ENV] = str(segment_for(len(per_tick_topics(scn, 'realtime')), period))
+    bridge.env[SEGMENT_ENV] = str(segment_for(len(bridge_tick_topics(scn)), period))
     for spec in vertices:
         spec.env[SEGMENT_ENV] = str(segment_for(2, period))
 
@@ -134,13 +133,20 @@ def bridge_spec(scn: Scenario, overrides: dict[str, Any], clock: str, result_pat
     return NodeSpec('/chain/bridge', cmd, main=True)
 
 
+def bridge_tick_topics(scn: Scenario) -> list[str]:
+    """The bridge's own topics with one message per control tick: the state, the clock, the encoders."""
+    from sim_bridge.topics import STATE_TOPIC, encoder_topic
+    hinged, _ = _vertex_roles(scn)
+    return [STATE_TOPIC, '/clock'] + [encoder_topic(i) for i in hinged]
+
+
 def per_tick_topics(scn: Scenario, clock: str) -> list[str]:
     """The recorded topics with one message per control tick, checked against the bridge's tick count
     (in realtime the best-effort control loop's angles and torques may drop, so only the bridge's own)."""
-    from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
-    hinged, enabled = _vertex_roles(scn)
-    per_tick = [STATE_TOPIC, '/clock'] + [encoder_topic(i) for i in hinged]
+    from sim_bridge.topics import angle_topic, torque_topic
+    per_tick = bridge_tick_topics(scn)
     if clock == 'lockstep':
+        hinged, enabled = _vertex_roles(scn)
         per_tick += [angle_topic(i) for i in hinged] + [torque_topic(i) for i in enabled]
     return per_tick
 
@@ -166,7 +172,7 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
                   options: dict[str, Any] | None = None) -> NodeSpec:
     """The recorder node: every chain topic of the scenario from the start, the rest discovered;
     ``meta`` is the run's :func:`run_metadata` file."""
-    from sim_bridge.topics import EVENTS_TOPIC, STATE_TOPIC, angle_topic, encoder_topic, torque_topic
+    from sim_bridge.topics import EVENTS_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, angle_topic, encoder_topic, torque_topic
     hinged, enabled = _vertex_roles(scn)
     topics = {STATE_TOPIC: 'oddchain_msgs/msg/ChainState', '/clock': 'rosgraph_msgs/msg/Clock',
               EVENTS_TOPIC: 'oddchain_msgs/msg/RunEvent'}
@@ -185,7 +191,7 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
     for k in ('compression', 'chunk_seconds'):
         if k in opts:
             cmd += ['-p', f'{k}:={opts[k]}']
-    return NodeSpec('/chain/recorder', cmd)
+    return NodeSpec(RUN_RECORDER_NODE, cmd)
 
 
 def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:

@@ -58,6 +58,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Empty
 
+from oddchain_msgs.msg import RecorderProgress
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS, env_count, use_profile
 from oddchain_nodes.node_main import use_rt_priority
@@ -133,8 +134,6 @@ class RecorderNode(Node):
         self.ready = False
         # It tells a lockstep bridge how far it has got, and that it leaves (sim_bridge.recorder_pace):
         # the run keeps behind it, whether it is the run's own or joined it.
-        from oddchain_msgs.msg import RecorderProgress
-        self._progress_msg = RecorderProgress
         self._progress_pub = self.create_publisher(RecorderProgress, RECORDER_PROGRESS_TOPIC, progress_qos())
         self._progress_at = 0.0
         self._me = dict(recorder=self.get_fully_qualified_name(), host=socket.gethostname(), pid=os.getpid())
@@ -244,7 +243,7 @@ class RecorderNode(Node):
             self._progress_pub.publish(self._progress(tick))
 
     def _progress(self, tick: int, leaving: bool = False):
-        return self._progress_msg(tick=tick, leaving=leaving, **self._me)
+        return RecorderProgress(tick=tick, leaving=leaving, **self._me)
 
     def say_leaving(self, timeout: float = LEAVING_ACK_S) -> bool:
         """Tell the bridge that this recorder stops (it no longer waits for it), and wait at most

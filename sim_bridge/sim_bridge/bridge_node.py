@@ -68,7 +68,7 @@ from rclpy.parameter import Parameter as RclpyParameter
 from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 
-from oddchain_msgs.msg import ChainState, EncoderReading, RunEvent, TorqueCommand
+from oddchain_msgs.msg import ChainState, EncoderReading, RecorderProgress, RunEvent, TorqueCommand
 from oddchain_msgs.srv import Kick
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics import ParameterError, SimulationDiverged
@@ -77,15 +77,12 @@ from sim_bridge.recorder_pace import RECORDER_LAG_TICKS, RECORDER_WAIT_S, Record
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
 from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
-                               RUN_INFO_TOPIC, STATE_TOPIC, angle_topic, control_qos, encoder_topic, events_qos,
-                               latched_qos, progress_qos, state_qos, torque_topic, vertex_name)
+                               RUN_INFO_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, angle_topic, control_qos, encoder_topic,
+                               events_qos, latched_qos, progress_qos, state_qos, torque_topic, vertex_name)
 
 
 #: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
 FLUSH_TIMEOUT_S = 5.0
-#: The run's own recorder (``dds_run.recorder_spec``): a bridge with wait_for_recorder waits for it
-#: from tick 0 on, before its first progress message.
-RUN_RECORDER = '/chain/recorder'
 #: [s] tick 0 still waiting after this long: the bridge logs for what (once), e.g. an external vertex.
 WAIT_SAY_S = 2.0
 #: The bridge's parameters that can be set while the run goes on (the keys of a schedule's ``set``).
@@ -143,9 +140,8 @@ class BridgeNode(Node):
         # Lockstep: the run keeps behind its recorders, its own and any that join (recorder_pace).
         self._pace = None
         if self.clock_mode == 'lockstep':
-            from oddchain_msgs.msg import RecorderProgress
             self._pace = RecorderPace(RECORDER_LAG_TICKS, RECORDER_WAIT_S,
-                                      expected=[RUN_RECORDER] if self.wait_for_recorder else [])
+                                      expected=[RUN_RECORDER_NODE] if self.wait_for_recorder else [])
             self._recorder_at: dict[str, tuple[str, int]] = {}      # name -> (host, pid)
             self._progress_sub = self.create_subscription(
                 RecorderProgress, RECORDER_PROGRESS_TOPIC, self._on_recorder_progress, progress_qos())

@@ -36,10 +36,13 @@ STATE_TOPIC = f'{NAMESPACE}/state'
 #: The recorder says here (std_msgs/Empty, latched) that every topic it was given has matched a
 #: publisher; a bridge with wait_for_recorder holds tick 0 until then. Outside the recorded prefixes.
 RECORDER_READY_TOPIC = '/oddchain/recorder_ready'
+#: The run's own recorder node (``run --record``): a bridge with wait_for_recorder waits for it by this
+#: name from tick 0 on, before its first progress message.
+RUN_RECORDER_NODE = '/chain/recorder'
 #: Every recorder of ours (the run's own, ``run --record``, and one that joins, ``oddchain record``)
 #: says here (oddchain_msgs/RecorderProgress: its name, the tick of the last state it has taken)
 #: about 50 times a second, and that it leaves as it stops; a lockstep bridge keeps within
-#: ``bridge_node.RECORDER_LAG_TICKS`` of the slowest. Outside the recorded prefixes.
+#: ``recorder_pace.RECORDER_LAG_TICKS`` of the slowest. Outside the recorded prefixes.
 RECORDER_PROGRESS_TOPIC = '/oddchain/recorder_progress'
 KICK_SERVICE = f'{NAMESPACE}/kick'
 #: The changes made to a run from outside (kicks, the bridge's parameters set live), as the bridge
