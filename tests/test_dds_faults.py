@@ -116,13 +116,17 @@ def test_rogue_torques_are_clamped_or_dropped():
 
 
 @pytest.fixture
-def udp_only(monkeypatch):
-    """The run's processes talk UDPv4 only, no Fast DDS shared memory. A vertex SIGKILLed in the
-    middle of a shared-memory exchange can leave its neighbours' transport wedged: in one fresh-clone
-    CI run (2026-12-14) vertices 0 and 2 went silent for good when vertex 1 was killed at tick 238,
-    never even logging their neighbour timeout (Fast DDS issue 5469: killing one subscriber with
-    kill -9 affects the others). These tests are about our timeouts, not about Fast DDS's shared
-    memory, so they kill over UDP."""
+def off_profile(monkeypatch):
+    """``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, which these tests set so as to kill over UDP only: a vertex
+    SIGKILLed in the middle of a shared-memory exchange can leave its neighbours' transport wedged (one
+    fresh-clone CI run, 2026-12-14: vertices 0 and 2 went silent for good when vertex 1 was killed at
+    tick 238, never even logging their neighbour timeout; Fast DDS issue 5469). It does not do that:
+    under LOCALHOST discovery rmw_fastrtps adds an SHM transport of its own (measured 2026-12-22; pinned
+    in test_dds_profile), so these runs still talk SHM. What it does do is keep our one-host profile
+    out (:func:`dds_profile.single_host` is false: rmw's default SHM sizes, as in every passing run of
+    these tests since 2026-12-14) and give the writers ``MULTIHOST_HEARTBEAT_S``, so that a sample lost
+    around the kill is sent again within 0.1 s (with Fast DDS's 3 s a neighbour's angle once came
+    1.5 s late, and a reading of the kill's tick 2.3 s late)."""
     monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 
 
@@ -141,7 +145,7 @@ def _kill_later(log_dir, delay: float, name: str, record: dict):
     return on_start
 
 
-def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp_path, udp_only):
+def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp_path, off_profile):
     ov = {'duration': '4.0', 'keep_going': 'true'}
     scn = load('truss', ov)
     killed: dict = {}
@@ -161,13 +165,13 @@ def test_killed_vertex_triggers_the_watchdog_and_the_chain_keeps_integrating(tmp
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
-def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_path, udp_only):
+def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_path, off_profile):
     # keep_going, no respawn: after its death the bridge stops waiting for vertex 1 (tick_timeout) and
     # its neighbours for its angle (neighbor_timeout), once each. Waiting 0.5 s per tick, as the
     # neighbours once did, would make these 2000 ticks last 1000 s: past the launch's 150 s timeout.
-    # 20 s simulated, ~4-9 s of ticking after the kill: a sample lost over UDP waits for the writer's
-    # heartbeat (Fast DDS: every 3 s) to be repaired, and an 8 s run once ended 2.3 s after vertex 0's
-    # reading of the kill's tick was lost, vertex 0 still waiting for it (2026-12-22, make test).
+    # 20 s simulated, ~4-9 s of ticking after the kill: a lost sample waits for the writer's heartbeat
+    # to be repaired (Fast DDS's: every 3 s; here 0.1 s, off_profile), and an 8 s run once ended 2.3 s
+    # after vertex 0's reading of the kill's tick was lost, vertex 0 still waiting for it (2026-12-22).
     ov = {'duration': '20.0', 'keep_going': 'true', 'tick_timeout': '1.0'}
     killed: dict = {}
     out = run_dds(load('truss', ov), ov, clock='lockstep', log_dir=tmp_path, timeout=150,
@@ -198,24 +202,26 @@ def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_pat
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
-def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, udp_only):
+def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     # tick_timeout above the vertices' neighbour timeout (0.5 s): the dead vertex's neighbours, which
     # wait that long for its angle, must not be declared absent with it.
-    # 40 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's
+    # 60 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's
     # lockstep speeds; the run must go on well past the rejoin. The new process takes seconds to
     # start and join, and meanwhile the run goes on at full speed (a dead vertex costs one timeout):
-    # a 10 s run (1000 ticks) once ended before it was back.
+    # a 10 s run (1000 ticks) once ended before it was back, and a 40 s run (2026-12-22, make test) had
+    # it back at tick 3005, 3.2 s after the timeout at 835 ticks/s, 5 ticks short of the 1000 to go
+    # that the check below wants.
     # No tick_resend within the timeout: a resent reading lets a process respawned in under a second
     # answer the very tick its predecessor died in (a fresh-clone CI run: no timeout at all). This test is
     # about rejoining after the bridge has given up on the dead vertex; the resend is tested on its own.
-    ov = {'duration': '40.0', 'respawn': 'true', 'tick_timeout': '1.0', 'tick_resend': '100'}
+    ov = {'duration': '60.0', 'respawn': 'true', 'tick_timeout': '1.0', 'tick_resend': '100'}
     scn = load('truss', ov)
     killed: dict = {}
     out = run_dds(scn, ov, clock='lockstep', log_dir=tmp_path, on_start=_kill_later(tmp_path, 0.5, '/chain/v02', killed),
                   say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     assert any('respawned /chain/v02' in e for e in out['launcher_events']), out['launcher_events']
-    assert out['tick_timeouts'] >= 1 and out['ticks'] == 4000
+    assert out['tick_timeouts'] >= 1 and out['ticks'] == 6000
     tq = np.load(out['trajectory_npz'])['torques']
     # The new process commands vertex 2 again: the bridge waits for it once more (it is not absent at
     # the end) and its torques are back. (Not "every torque != 0": the law acts on quantised encoder

@@ -95,6 +95,65 @@ def test_a_runs_processes_announce_themselves_often_at_first_and_fast_dds_reads_
                          env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and 'XMLPARSER' not in out.stderr and 'Error' not in out.stderr, out.stderr
 
+def test_writers_off_the_one_host_profile_get_a_short_heartbeat_and_fast_dds_reads_it(monkeypatch, tmp_path):
+    """On our one-host profile no heartbeat is set (Fast DDS's 3 s); a process off it (several hosts,
+    or transports of the user's) gets MULTIHOST_HEARTBEAT_S in a default writer profile, which Fast DDS
+    reads without an XML error; the environment sets another period, a bad one is refused by name."""
+    import subprocess
+    import sys
+    from oddchain_nodes.dds_profile import HEARTBEAT_ENV, MULTIHOST_HEARTBEAT_S, heartbeat_period
+    hb = ET.fromstring(profile_xml(heartbeat_s=0.1)).find(f'{NS}data_writer')
+    assert hb.get('is_default_profile') == 'true'
+    assert (hb.findtext(f'{NS}times/{NS}heartbeat_period/{NS}sec'),
+            hb.findtext(f'{NS}times/{NS}heartbeat_period/{NS}nanosec')) == ('0', '100000000')
+    assert ET.fromstring(profile_xml()).find(f'{NS}data_writer') is None
+    with pytest.raises(ValueError, match='heartbeat_s = -1'):
+        profile_xml(heartbeat_s=-1)
+    monkeypatch.delenv(HEARTBEAT_ENV, raising=False)
+    monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.delenv('FASTDDS_BUILTIN_TRANSPORTS', raising=False)
+    assert heartbeat_period() == 0.0                                  # one host: Fast DDS's
+    monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    assert heartbeat_period() == MULTIHOST_HEARTBEAT_S == 0.1
+    monkeypatch.setenv(HEARTBEAT_ENV, '0')
+    assert heartbeat_period() == 0.0
+    monkeypatch.setenv(HEARTBEAT_ENV, '0.5')
+    assert heartbeat_period() == 0.5
+    monkeypatch.setenv(HEARTBEAT_ENV, 'often')
+    with pytest.raises(ValueError, match="ODDCHAIN_DDS_HEARTBEAT_S = 'often' is not allowed"):
+        heartbeat_period()
+    monkeypatch.delenv(HEARTBEAT_ENV)
+    monkeypatch.setattr('tempfile.tempdir', str(tmp_path))
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
+    monkeypatch.delenv('ODDCHAIN_DDS_ANNOUNCEMENT_S', raising=False)
+    path = use_profile()                                              # a joiner gets it too
+    got = ET.parse(path).getroot().find(f'{NS}data_writer/{NS}times/{NS}heartbeat_period/{NS}nanosec')
+    assert got.text == '100000000'
+    env = dict(os.environ, FASTDDS_DEFAULT_PROFILES_FILE=path)
+    out = subprocess.run([sys.executable, '-c', 'import rclpy; rclpy.init(); n = rclpy.create_node("reads_hb"); '
+                          'from std_msgs.msg import String; n.create_publisher(String, "hb_probe", 10)'],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and 'XMLPARSER' not in out.stderr and 'Error' not in out.stderr, out.stderr
+
+
+def test_fastdds_builtin_transports_udpv4_does_not_keep_a_localhost_run_off_shared_memory(tmp_path):
+    """Pins what rmw_fastrtps does (measured 2026-12-22) that the docs of the SIGKILL tests rely on:
+    under LOCALHOST discovery it adds an SHM transport of its own to a participant, so with
+    ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` a process still listens on a Fast DDS SHM port (and its
+    samples to a process on this host go through it). Should an rmw update change that, the tests'
+    fixture (test_dds_faults.off_profile) and the README (Faults) are to be read again."""
+    import subprocess
+    import sys
+    code = ('import rclpy; rclpy.init(); n = rclpy.create_node("shm_probe"); '
+            "print(sum('/dev/shm/fastdds_port' in line for line in open('/proc/self/maps')))")
+    env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS='UDPv4', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.strip().splitlines()[-1]) >= 1, out.stdout
+
+
 def test_a_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch):
     """Every run's (a recorder can join one started without it), sized by what each sends: the bridge
     its state, clock and encoders in either clock (not the vertices' angles and torques as well)."""

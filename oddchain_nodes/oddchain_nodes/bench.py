@@ -30,6 +30,12 @@ discovery -- how long a process that joins a running realtime truss (a recorder,
             side by side; and how long a lockstep walker's 7 processes take from their launch to tick 0
             with more first announcements (``dds_profile.TRIAL_INITIAL_ANNOUNCEMENTS``) and with Fast
             DDS's (what runs use), runs alternating.
+link     -- a lockstep truss, its reliable writers' heartbeat at Fast DDS's 3 s and at the 0.1 s that a run
+            over several hosts uses (``dds_profile.MULTIHOST_HEARTBEAT_S``), runs alternating: on one host
+            (SHM: the cost there), and split over two network namespaces (vertices 2-3 on the other
+            "host", over UDPv4) joined by a plain link (the cost) and by a link shaped to drop packets
+            (what a lost sample costs: tick resends, timeouts, vertices declared absent). Needs root and
+            iproute2.
 
 ``--json`` prints one JSON object with the same figures (field names in the README).
 """
@@ -733,7 +739,110 @@ def bench_startup(runs: int) -> dict:
             'median_ratio_default_over_trial': ratio}
 
 
+#: The link ``bench link`` shapes: a token bucket on both ends of the veth (``tc ... tbf``) that drops
+#: what overflows a burst of ~one packet (2026-12-22: 30-45 % of the link's packets in a 10 s lockstep
+#: truss, most of them in the discovery bursts and the resent ones; this kernel has no netem to drop
+#: at random).
+LINK_SHAPE = {'rate': '2mbit', 'burst': '1600', 'latency': '1ms'}
+#: Simulated seconds of each ``bench link`` run (1000 ticks).
+LINK_RUN_S = 10.0
+#: The links of ``bench link``: one host (every process on this host's SHM), two hosts over a plain
+#: veth, two hosts over a veth shaped by LINK_SHAPE.
+LINKS = ('one host', 'plain', 'shaped')
+
+
+def _link_run(link: str, heartbeat: str) -> dict:
+    """One lockstep truss of ``bench link`` over ``link`` with ``$ODDCHAIN_DDS_HEARTBEAT_S`` = ``heartbeat``,
+    on a fresh domain: its summary's figures and the link's packet counts."""
+    import subprocess
+
+    from . import netns
+    from .dds_profile import HEARTBEAT_ENV, fresh_domain_id
+    env = {HEARTBEAT_ENV: heartbeat, 'ROS_DOMAIN_ID': str(fresh_domain_id())}
+    counts = {'sent_packets': 0, 'dropped_packets': 0}
+    if link == 'one host':
+        r = subprocess.run([sys.executable, '-m', 'oddchain_nodes.cli', 'run', 'truss', '--duration', repr(LINK_RUN_S),
+                            '--json'], env=dict(os.environ, **env), capture_output=True, text=True, timeout=400)
+        out = json.loads(r.stdout) if r.returncode == 0 else {'error': r.stderr[-2000:] or f'exit {r.returncode}'}
+    else:
+        with netns.two_hosts() as hosts:
+            if link == 'shaped':
+                netns.shape(hosts, **LINK_SHAPE)
+            out = netns.split_truss(hosts, LINK_RUN_S, **env)
+            counts = netns.link_counts(hosts)
+    return {'ticks': out.get('ticks'), 'loop_s': out.get('wall_time_s'), 'resends': out.get('tick_resends'),
+            'timeouts': out.get('tick_timeouts'), 'absent': out.get('absent_vertices'),
+            'error': (out.get('error') or '')[-300:] or None,
+            'sent_packets': counts['sent_packets'], 'dropped_packets': counts['dropped_packets']}
+
+
+def bench_link(quick: bool) -> dict:
+    """A lockstep truss, its reliable writers' heartbeat at Fast DDS's 3 s and at
+    dds_profile.MULTIHOST_HEARTBEAT_S (what a run over several hosts uses), runs alternating: on one
+    host (SHM, where runs keep Fast DDS's period: the cost there), split over two network namespaces
+    (vertices 2-3 on host B, over UDPv4: ``netns``) joined by a plain link (the cost) and by one
+    shaped to drop packets (LINK_SHAPE: what the period repairs). Per run: the tick loop's wall time,
+    the bridge's tick resends and timeouts, the vertices declared absent at the end, and the link's
+    packets and drops."""
+    from . import netns
+    from .dds_profile import MULTIHOST_HEARTBEAT_S
+    why = netns.available()
+    if why:
+        raise SystemExit(f'bench link: {why}')
+    runs = 2 if quick else 4
+    settings = (('Fast DDS 3 s', '0', 3.0),
+                (f'{MULTIHOST_HEARTBEAT_S:g} s', repr(MULTIHOST_HEARTBEAT_S), MULTIHOST_HEARTBEAT_S))
+    rows = []
+    for link in LINKS:
+        got: dict[str, list] = {label: [] for label, _, _ in settings}
+        for k in range(runs):
+            for label, value, _ in settings:
+                r = _link_run(link, value)
+                got[label].append(r)
+                _progress(f'{link}, {label}, run {k + 1}/{runs}: ' + (
+                    f'{r["ticks"]} ticks in {r["loop_s"]:.2f} s, {r["resends"]} resends, {r["timeouts"]} timeouts'
+                    + (f', {r["dropped_packets"]} of {r["sent_packets"] + r["dropped_packets"]} packets dropped'
+                       if link != 'one host' else '')
+                    if r['error'] is None and r['loop_s'] is not None else f'failed: {r["error"]}'), 'link')
+        for label, _, period in settings:
+            ok = [r for r in got[label] if r['error'] is None and r['loop_s'] is not None]
+            loop = float(np.median([r['loop_s'] for r in ok])) if ok else None
+            ticks = float(np.median([r['ticks'] for r in ok])) if ok else None
+            sent = sum(r['sent_packets'] + r['dropped_packets'] for r in ok)
+            rows.append({'link': link, 'setting': label, 'heartbeat_s': period, 'runs': got[label],
+                         'median_loop_s': loop, 'median_ticks_per_s': ticks / loop if ok and loop else None,
+                         'resends': sum(r['resends'] or 0 for r in ok), 'timeouts': sum(r['timeouts'] or 0 for r in ok),
+                         'runs_with_absent_vertices': sum(bool(r['absent']) for r in ok),
+                         'drop_fraction': sum(r['dropped_packets'] for r in ok) / sent if sent else 0.0,
+                         'failed': len(got[label]) - len(ok)})
+    return {'bench': 'link', 'scenario': 'truss', 'clock': 'lockstep', 'duration_s': LINK_RUN_S,
+            'runs_per_setting': runs, 'shape': LINK_SHAPE, 'rows': rows}
+
+
 def _print(res: dict) -> None:
+    if res['bench'] == 'link':
+        print(f'bench link: lockstep truss, {res["duration_s"]:g} s simulated, {res["runs_per_setting"]} runs per '
+              'setting alternating; one host: every process on this host (SHM); plain, shaped: vertices 2-3 in '
+              'another network namespace (UDPv4 over a veth), shaped: tbf '
+              f'{res["shape"]["rate"]}, burst {res["shape"]["burst"]} B, latency {res["shape"]["latency"]}')
+        print(f'  {"link":8s} {"heartbeat":>13s} {"ticks/s":>8s} {"loop s":>7s} {"resends":>8s} {"timeouts":>9s} '
+              f'{"absent":>7s} {"dropped":>8s}')
+        for r in res['rows']:
+            tps = f'{r["median_ticks_per_s"]:.0f}' if r['median_ticks_per_s'] else '-'
+            loop = f'{r["median_loop_s"]:.2f}' if r['median_loop_s'] else '-'
+            print(f'  {r["link"]:8s} {r["setting"]:>13s} {tps:>8s} {loop:>7s} {r["resends"]:>8d} {r["timeouts"]:>9d} '
+                  f'{r["runs_with_absent_vertices"]:>7d} '
+                  + (f'{100 * r["drop_fraction"]:>7.1f}%' if r['link'] != 'one host' else f'{"-":>8s}')
+                  + (f'  ({r["failed"]} runs failed)' if r['failed'] else ''))
+        by = {(r['link'], r['heartbeat_s'] == 3.0): r for r in res['rows']}
+        for link in LINKS:
+            base, short = by[link, True], by[link, False]
+            if base['median_loop_s'] and short['median_loop_s']:
+                print(f'  {link} link: tick loop time, short heartbeat / Fast DDS\'s = '
+                      f'{short["median_loop_s"] / base["median_loop_s"]:.2f}')
+        print('  (ticks/s: median over the runs; resends, timeouts: sums; absent: runs that ended with a vertex '
+              'declared absent)')
+        return
     if res['bench'] == 'discovery':
         print(f'a process joining a realtime truss over DDS: seconds until it sees all {res["topics"]} publishers '
               f'({res["probes_per_setting"]} joiners per setting, one after another)')
@@ -920,6 +1029,8 @@ def main(args) -> int:
         res = bench_response(args.quick)
     elif args.which == 'discovery':
         res = bench_discovery(args.quick)
+    elif args.which == 'link':
+        res = bench_link(args.quick)
     else:
         res = bench_tracker(args.quick)
     if args.json:

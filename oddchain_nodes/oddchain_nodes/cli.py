@@ -17,6 +17,7 @@ from typing import Any
 from sim_bridge.controller import ControllerError
 from sim_bridge.physics import ParameterError
 
+from .dds_profile import MULTIHOST_HEARTBEAT_S
 from .launcher import Interrupted, signal_exit_code, signal_name
 
 PAPER_KO_C_OVER_B = 1.0 / (2.0 * 5 ** 0.5)
@@ -446,8 +447,11 @@ def build_parser() -> argparse.ArgumentParser:
                            'impulse test over DDS in realtime, repeated, against the paper\'s 50 ms bound; discovery: '
                            'how long a process joining a running run takes to see all of it, at Fast DDS\'s '
                            'announcement period and at 0.25 s, and a run\'s launch to tick 0 with more first '
-                           'announcements and with Fast DDS\'s.')
-    bench.add_argument('which', choices=('physics', 'dds', 'tracker', 'recorder', 'response', 'discovery'))
+                           'announcements and with Fast DDS\'s; link: a lockstep truss, its writers\' heartbeat at '
+                           f'Fast DDS\'s 3 s and at {MULTIHOST_HEARTBEAT_S:g} s (what a run over several hosts uses), '
+                           'on one host and split over two network namespaces (UDPv4) joined by a plain link and '
+                           'by one shaped to drop packets (needs root).')
+    bench.add_argument('which', choices=('physics', 'dds', 'tracker', 'recorder', 'response', 'discovery', 'link'))
     bench.add_argument('--json', action='store_true', help='print one JSON object with the figures')
     bench.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests; dds: no largest-N search)')
     bench.set_defaults(func=cmd_bench)

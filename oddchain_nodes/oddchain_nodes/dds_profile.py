@@ -1,8 +1,9 @@
 """Fast DDS XML profiles: the SHM sizes of the processes that carry a run's whole message load
-(recorder, load generator, camera, replay), and, where asked for, the first announcements of a
-run's processes (INITIAL_ANNOUNCEMENTS: how fast they find each other at start-up) and every
-process's announcement period (ANNOUNCEMENT_S: how fast a process that joins a running run finds
-its participants).
+(recorder, load generator, camera, replay), the reliable writers' heartbeat period of a process of a
+run over several hosts (MULTIHOST_HEARTBEAT_S: how soon a lost sample is sent again), and, where asked for,
+the first announcements of a run's processes (INITIAL_ANNOUNCEMENTS: how fast they find each other
+at start-up) and every process's announcement period (ANNOUNCEMENT_S: how fast a process that joins
+a running run finds its participants).
 
 Fast DDS moves samples between processes on one host through its shared-memory (SHM) transport:
 
@@ -303,18 +304,24 @@ FASTDDS_ANNOUNCEMENT_S = 3.0
 ANNOUNCEMENT_ENV = 'ODDCHAIN_DDS_ANNOUNCEMENT_S'
 
 
-def announcement_period() -> float:
-    """ANNOUNCEMENT_S, or the period in ``$ODDCHAIN_DDS_ANNOUNCEMENT_S`` (0: Fast DDS's default)."""
-    text = os.environ.get(ANNOUNCEMENT_ENV, '')
+def env_period(name: str, default: float) -> float:
+    """The period [s] in ``$name`` (``default`` where unset or empty; 0: Fast DDS's default), in [0, 60];
+    refused by name otherwise."""
+    text = os.environ.get(name, '').strip()
     if not text:
-        return ANNOUNCEMENT_S
+        return default
     try:
         value = float(text)
     except ValueError:
         value = -1.0
     if not 0 <= value <= 60:
-        raise ValueError(f'{ANNOUNCEMENT_ENV} = {text!r} is not allowed: a period in [0, 60] s (0: Fast DDS default)')
+        raise ValueError(f'{name} = {text!r} is not allowed: a period in [0, 60] s (0: Fast DDS default)')
     return value
+
+
+def announcement_period() -> float:
+    """ANNOUNCEMENT_S, or the period in ``$ODDCHAIN_DDS_ANNOUNCEMENT_S`` (0: Fast DDS's default)."""
+    return env_period(ANNOUNCEMENT_ENV, ANNOUNCEMENT_S)
 
 
 def discovery_period() -> float:
@@ -322,6 +329,32 @@ def discovery_period() -> float:
     A process that joins a running run has seen every participant's periodic announcement only once
     it has been on the domain this long."""
     return announcement_period() or FASTDDS_ANNOUNCEMENT_S
+
+
+#: The heartbeat period [s] of the reliable writers of a process that is not on our one-host profile
+#: (not :func:`single_host`: a run over several hosts, ``ROS_STATIC_PEERS``, or the user's own
+#: ``FASTDDS_BUILTIN_TRANSPORTS``); on one host runs keep Fast DDS's 3 s (FASTDDS_HEARTBEAT_S). A
+#: reliable sample lost on the way is sent again once the reader learns from a heartbeat that it
+#: missed it, and the reader holds the later samples of that writer until then. The bridge's
+#: ``tick_resend`` (0.25 s) sends new samples after a lost one, but with Fast DDS's period that did not
+#: always repair it over a lossy link: ``oddchain bench link`` (2026-12-22, lockstep truss with two
+#: vertices on the far side of a veth shaped to drop packets, 4 runs each) saw 7 ticks wait past
+#: ``tick_timeout`` (2 s) and a tick loop of 6.62 s (median) with 3 s, none and 3.30 s with 0.1 s; over
+#: the plain link 1.75 s and 1.66 s (no cost seen).
+#: ``$ODDCHAIN_DDS_HEARTBEAT_S`` sets another period for the processes started with it (0: Fast DDS's).
+MULTIHOST_HEARTBEAT_S = 0.1
+
+#: Fast DDS's own heartbeat period of a reliable writer [s] (``WriterTimes::heartbeat_period``).
+FASTDDS_HEARTBEAT_S = 3.0
+
+#: Environment variable that sets the writers' heartbeat period [s] ('0': Fast DDS's default).
+HEARTBEAT_ENV = 'ODDCHAIN_DDS_HEARTBEAT_S'
+
+
+def heartbeat_period() -> float:
+    """The reliable writers' heartbeat period [s] of this process (0: Fast DDS's default): that of
+    ``$ODDCHAIN_DDS_HEARTBEAT_S``, else MULTIHOST_HEARTBEAT_S where not :func:`single_host`, else 0."""
+    return env_period(HEARTBEAT_ENV, 0.0 if single_host() else MULTIHOST_HEARTBEAT_S)
 
 
 def _duration(seconds: float) -> str:
@@ -340,8 +373,8 @@ def _duration(seconds: float) -> str:
 #: each process) it came after 2.5-3.0 s in 5 of 5 runs; ``oddchain bench discovery`` times it from
 #: the launch, runs alternating (2026-12-22: median 3.39 s with them, 5.98 s with Fast DDS's).
 #: **Not adopted.** With them the default for a few hours (2026-12-22), 3 of 4 test-suite runs had one
-#: failure each, all in a run's first seconds: a reading lost over UDP at 0.5 s, a 2 s stall of every
-#: vertex's torque, a joining recorder losing 551 samples. Against 3 of 3 passing CI runs the day
+#: failure each, all in a run's first seconds: a reading lost at 0.5 s (the dead-vertex test), a 2 s
+#: stall of every vertex's torque, a joining recorder losing 551 samples. Against 3 of 3 passing CI runs the day
 #: before. Not shown to be the cause, but not shown not to be. Two of the three have another cause
 #: since (a lockstep run did not wait for a joined recorder; a reader stopped by a test can stop the
 #: senders to its SHM port: README, Recordings), and the whole suite passed with them later that day
@@ -377,16 +410,19 @@ def initial_announcements() -> tuple[int, float]:
 
 def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
                 transports: bool = True, announcement_s: float = 0.0, health_check_ms: int = 0,
-                initial_announcements: tuple[int, float] = (0, 0.0)) -> str:
+                initial_announcements: tuple[int, float] = (0, 0.0), heartbeat_s: float = 0.0) -> str:
     """The profiles document: a default participant with a sized SHM transport (where ``transports``
     and a size or ``health_check_ms`` is set; ``health_check_ms``: the SHM ports' health-check timeout,
     :data:`RECORDER_HEALTH_CHECK_MS`), its announcement period (``announcement_s`` > 0; 0: Fast
     DDS's default) and its first announcements (``initial_announcements``: count and period [s],
-    :data:`INITIAL_ANNOUNCEMENTS`; count 0: Fast DDS's default) and, without ``reader_data_sharing``,
-    default readers without data sharing."""
+    :data:`INITIAL_ANNOUNCEMENTS`; count 0: Fast DDS's default); default writers with a heartbeat
+    period of ``heartbeat_s`` (> 0; 0: Fast DDS's, :data:`MULTIHOST_HEARTBEAT_S`) and, without
+    ``reader_data_sharing``, default readers without data sharing."""
     if port_queue_capacity < 0 or segment_bytes < 0 or health_check_ms < 0:
         raise ValueError(f'port_queue_capacity = {port_queue_capacity}, segment_bytes = {segment_bytes}, '
                          f'health_check_ms = {health_check_ms}: must be >= 0 (0: Fast DDS default)')
+    if not heartbeat_s >= 0:
+        raise ValueError(f'heartbeat_s = {heartbeat_s}: must be >= 0 [s] (0: Fast DDS default)')
     if not announcement_s >= 0:
         raise ValueError(f'announcement_s = {announcement_s}: must be >= 0 [s] (0: Fast DDS default)')
     count, period = initial_announcements
@@ -420,6 +456,10 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
     if rtps:
         body += ('  <participant profile_name="oddchain_participant" is_default_profile="true"><rtps>\n'
                  f'{rtps}  </rtps></participant>\n')
+    if heartbeat_s:
+        body += ('  <data_writer profile_name="oddchain_writer" is_default_profile="true">\n'
+                 f'    <times><heartbeat_period>{_duration(heartbeat_s)}</heartbeat_period></times>\n'
+                 '  </data_writer>\n')
     if not reader_data_sharing:
         body += ('  <data_reader profile_name="oddchain_reader" is_default_profile="true">\n'
                  '    <qos><data_sharing><kind>OFF</kind></data_sharing></qos>\n'
@@ -429,7 +469,8 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
 
 def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
                 health_check_ms: int = 0, with_run: bool = False) -> str:
-    """Write the profile (with the announcement period of :func:`announcement_period`) and set
+    """Write the profile (with the announcement period of :func:`announcement_period` and the writers'
+    heartbeat period of :func:`heartbeat_period`) and set
     ``FASTDDS_DEFAULT_PROFILES_FILE`` (call before ``rclpy.init``). Every node process of ours calls
     it (``node_main.run_node`` for those that need nothing else). ``with_run``: a process the launcher
     starts with a run (its nodes, recorder, camera), which announces itself as
@@ -441,7 +482,8 @@ def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
         return ''
     xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host(),
                       announcement_s=announcement_period(), health_check_ms=health_check_ms,
-                      initial_announcements=initial_announcements() if with_run else (0, 0.0))
+                      initial_announcements=initial_announcements() if with_run else (0, 0.0),
+                      heartbeat_s=heartbeat_period())
     if xml == profile_xml():                  # nothing to set: Fast DDS's defaults, no file
         return ''
     fd, path = tempfile.mkstemp(prefix=f'{PROFILE_PREFIX}{os.getpid()}-', suffix='.xml')
