@@ -739,15 +739,10 @@ def bench_startup(runs: int) -> dict:
             'median_ratio_default_over_trial': ratio}
 
 
-#: The link ``bench link`` shapes: a token bucket on both ends of the veth (``tc ... tbf``) that drops
-#: what overflows a burst of ~one packet (2026-12-22: 30-45 % of the link's packets in a 10 s lockstep
-#: truss, most of them in the discovery bursts and the resent ones; this kernel has no netem to drop
-#: at random).
-LINK_SHAPE = {'rate': '2mbit', 'burst': '1600', 'latency': '1ms'}
 #: Simulated seconds of each ``bench link`` run (1000 ticks).
 LINK_RUN_S = 10.0
 #: The links of ``bench link``: one host (every process on this host's SHM), two hosts over a plain
-#: veth, two hosts over a veth shaped by LINK_SHAPE.
+#: veth, two hosts over a veth shaped by ``netns.LOSSY``.
 LINKS = ('one host', 'plain', 'shaped')
 
 
@@ -767,7 +762,7 @@ def _link_run(link: str, heartbeat: str) -> dict:
     else:
         with netns.two_hosts() as hosts:
             if link == 'shaped':
-                netns.shape(hosts, **LINK_SHAPE)
+                netns.shape(hosts, **netns.LOSSY)
             out = netns.split_truss(hosts, LINK_RUN_S, **env)
             counts = netns.link_counts(hosts)
     return {'ticks': out.get('ticks'), 'loop_s': out.get('wall_time_s'), 'resends': out.get('tick_resends'),
@@ -776,21 +771,34 @@ def _link_run(link: str, heartbeat: str) -> dict:
             'sent_packets': counts['sent_packets'], 'dropped_packets': counts['dropped_packets']}
 
 
+def _link_run_ok(r: dict) -> bool:
+    return r['error'] is None and r['loop_s'] is not None
+
+
+def _link_run_text(link: str, r: dict) -> str:
+    if not _link_run_ok(r):
+        return f'failed: {r["error"]}'
+    text = f'{r["ticks"]} ticks in {r["loop_s"]:.2f} s, {r["resends"]} resends, {r["timeouts"]} timeouts'
+    if link != 'one host':
+        text += f', {r["dropped_packets"]} of {r["sent_packets"] + r["dropped_packets"]} packets dropped'
+    return text
+
+
 def bench_link(quick: bool) -> dict:
     """A lockstep truss, its reliable writers' heartbeat at Fast DDS's 3 s and at
     dds_profile.MULTIHOST_HEARTBEAT_S (what a run over several hosts uses), runs alternating: on one
     host (SHM, where runs keep Fast DDS's period: the cost there), split over two network namespaces
     (vertices 2-3 on host B, over UDPv4: ``netns``) joined by a plain link (the cost) and by one
-    shaped to drop packets (LINK_SHAPE: what the period repairs). Per run: the tick loop's wall time,
+    shaped to drop packets (``netns.LOSSY``: what the period repairs). Per run: the tick loop's wall time,
     the bridge's tick resends and timeouts, the vertices declared absent at the end, and the link's
     packets and drops."""
     from . import netns
-    from .dds_profile import MULTIHOST_HEARTBEAT_S
+    from .dds_profile import FASTDDS_HEARTBEAT_S, MULTIHOST_HEARTBEAT_S
     why = netns.available()
     if why:
         raise SystemExit(f'bench link: {why}')
     runs = 2 if quick else 4
-    settings = (('Fast DDS 3 s', '0', 3.0),
+    settings = ((f'Fast DDS {FASTDDS_HEARTBEAT_S:g} s', '0', FASTDDS_HEARTBEAT_S),
                 (f'{MULTIHOST_HEARTBEAT_S:g} s', repr(MULTIHOST_HEARTBEAT_S), MULTIHOST_HEARTBEAT_S))
     rows = []
     for link in LINKS:
@@ -799,13 +807,9 @@ def bench_link(quick: bool) -> dict:
             for label, value, _ in settings:
                 r = _link_run(link, value)
                 got[label].append(r)
-                _progress(f'{link}, {label}, run {k + 1}/{runs}: ' + (
-                    f'{r["ticks"]} ticks in {r["loop_s"]:.2f} s, {r["resends"]} resends, {r["timeouts"]} timeouts'
-                    + (f', {r["dropped_packets"]} of {r["sent_packets"] + r["dropped_packets"]} packets dropped'
-                       if link != 'one host' else '')
-                    if r['error'] is None and r['loop_s'] is not None else f'failed: {r["error"]}'), 'link')
+                _progress(f'{link}, {label}, run {k + 1}/{runs}: {_link_run_text(link, r)}', 'link')
         for label, _, period in settings:
-            ok = [r for r in got[label] if r['error'] is None and r['loop_s'] is not None]
+            ok = [r for r in got[label] if _link_run_ok(r)]
             loop = float(np.median([r['loop_s'] for r in ok])) if ok else None
             ticks = float(np.median([r['ticks'] for r in ok])) if ok else None
             sent = sum(r['sent_packets'] + r['dropped_packets'] for r in ok)
@@ -816,7 +820,7 @@ def bench_link(quick: bool) -> dict:
                          'drop_fraction': sum(r['dropped_packets'] for r in ok) / sent if sent else 0.0,
                          'failed': len(got[label]) - len(ok)})
     return {'bench': 'link', 'scenario': 'truss', 'clock': 'lockstep', 'duration_s': LINK_RUN_S,
-            'runs_per_setting': runs, 'shape': LINK_SHAPE, 'rows': rows}
+            'runs_per_setting': runs, 'shape': netns.LOSSY, 'rows': rows}
 
 
 def _print(res: dict) -> None:
@@ -834,11 +838,9 @@ def _print(res: dict) -> None:
                   f'{r["runs_with_absent_vertices"]:>7d} '
                   + (f'{100 * r["drop_fraction"]:>7.1f}%' if r['link'] != 'one host' else f'{"-":>8s}')
                   + (f'  ({r["failed"]} runs failed)' if r['failed'] else ''))
-        by = {(r['link'], r['heartbeat_s'] == 3.0): r for r in res['rows']}
-        for link in LINKS:
-            base, short = by[link, True], by[link, False]
+        for base, short in zip(res['rows'][::2], res['rows'][1::2]):      # per link: Fast DDS's, then ours
             if base['median_loop_s'] and short['median_loop_s']:
-                print(f'  {link} link: tick loop time, short heartbeat / Fast DDS\'s = '
+                print(f'  {base["link"]} link: tick loop time, short heartbeat / Fast DDS\'s = '
                       f'{short["median_loop_s"] / base["median_loop_s"]:.2f}')
         print('  (ticks/s: median over the runs; resends, timeouts: sums; absent: runs that ended with a vertex '
               'declared absent)')

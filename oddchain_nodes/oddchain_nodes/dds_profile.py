@@ -338,9 +338,9 @@ def discovery_period() -> float:
 #: missed it, and the reader holds the later samples of that writer until then. The bridge's
 #: ``tick_resend`` (0.25 s) sends new samples after a lost one, but with Fast DDS's period that did not
 #: always repair it over a lossy link: ``oddchain bench link`` (2026-12-22, lockstep truss with two
-#: vertices on the far side of a veth shaped to drop packets, 4 runs each) saw 7 ticks wait past
-#: ``tick_timeout`` (2 s) and a tick loop of 6.62 s (median) with 3 s, none and 3.30 s with 0.1 s; over
-#: the plain link 1.75 s and 1.66 s (no cost seen).
+#: vertices on the far side of a veth shaped to drop packets, 4 runs each) saw 5 ticks wait past
+#: ``tick_timeout`` (2 s) and a tick loop of 6.53 s (median) with 3 s, none and 2.84 s with 0.1 s; over
+#: the plain link 2.01 s and 1.84 s, on one host 1.80 s and 1.68 s (no cost seen).
 #: ``$ODDCHAIN_DDS_HEARTBEAT_S`` sets another period for the processes started with it (0: Fast DDS's).
 MULTIHOST_HEARTBEAT_S = 0.1
 
@@ -374,8 +374,8 @@ def _duration(seconds: float) -> str:
 #: the launch, runs alternating (2026-12-22: median 3.39 s with them, 5.98 s with Fast DDS's).
 #: **Not adopted.** With them the default for a few hours (2026-12-22), 3 of 4 test-suite runs had one
 #: failure each, all in a run's first seconds: a reading lost at 0.5 s (the dead-vertex test), a 2 s
-#: stall of every vertex's torque, a joining recorder losing 551 samples. Against 3 of 3 passing CI runs the day
-#: before. Not shown to be the cause, but not shown not to be. Two of the three have another cause
+#: stall of every vertex's torque, a joining recorder losing 551 samples. Against 3 of 3 passing CI
+#: runs the day before. Not shown to be the cause, but not shown not to be. Two of the three have another cause
 #: since (a lockstep run did not wait for a joined recorder; a reader stopped by a test can stop the
 #: senders to its SHM port: README, Recordings), and the whole suite passed with them later that day
 #: (1 run). ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS``

@@ -90,6 +90,12 @@ def _tc(ns: str, *args: str) -> str:
     return subprocess.run(['ip', 'netns', 'exec', ns, 'tc', *args], check=True, capture_output=True, text=True).stdout
 
 
+#: A token bucket that drops what overflows a burst of ~one packet (``tc ... tbf``): 30-45 % of the
+#: link's packets in a 10 s lockstep truss (2026-12-22), most of them in the discovery bursts and
+#: the resent ones. This kernel has no netem to drop at random.
+LOSSY = {'rate': '2mbit', 'burst': '1600', 'latency': '1ms'}
+
+
 def shape(hosts: Hosts, rate: str, burst: str, latency: str) -> None:
     """A token bucket on both ends of the link (``tc qdisc add ... tbf``): ``rate`` (e.g. '2mbit'),
     ``burst`` bytes, packets queued longer than ``latency`` dropped."""
