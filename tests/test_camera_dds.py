@@ -41,5 +41,7 @@ def test_realtime_run_with_camera_tracker_keeps_up_and_matches_ground_truth(tmp_
     s = json.loads(oddchain('analyze', str(rec), '--json').stdout)
     # 2 s analysis window: FFT bins 0.5 Hz apart (~30 % of 1.7 Hz), refined by a parabola; 10 %.
     assert res['snap_frequency_hz'] == pytest.approx(s['snap_frequency_hz'], rel=0.1)
-    # the frames are on the run's clock (their states' sim time), as the states are: the same window
+    # the frames are on the run's clock (their states' sim time), as the states are: the same window,
+    # to a frame (20 ms) and a tick (10 ms). It is cut in time and missing frames are filled: cut by
+    # count, frames dropped before it moved it late (CI, 2026-12-22: 2.05 s against 2.01 s).
     assert res['analysis_window_s'] == pytest.approx(s['analysis_window_s'], abs=0.03)

@@ -257,3 +257,41 @@ def test_a_video_of_a_run_tracked_into_a_recording_gives_the_runs_analysis(tmp_p
         assert again[k] == pytest.approx(lab[k], rel=1e-6), k     # arm_length 0.075 against the tracked
     r = oddchain('track', str(video), '--markers', '4', '--record', str(named), *cal, '--scenario', 'crawler')
     assert r.returncode == 1 and 'n_vertices = 6' in r.stderr and '--markers 4' in r.stderr, r.stderr
+
+
+def _tracked(truth, frames: np.ndarray) -> dict:
+    """What ``track_video`` returns for a perfect tracker that saw ``frames`` (indices of the truth)."""
+    return {'video': 'synthetic', 'fps': 50, 'valid_fraction': 1.0, 'calibration': {}, 'n_markers': 4,
+            'frames': [{'t': float(truth.t[k] - truth.t[0]),
+                        'markers': [{'id': i, 'x_m': float(x), 'y_m': float(y), 'x_px': 0.0, 'y_px': 0.0,
+                                     'valid': True} for i, (x, y) in enumerate(truth.positions[k])]}
+                       for k in frames]}
+
+
+def test_frames_missing_unevenly_neither_move_the_analysis_window_nor_the_frequency(tmp_path):
+    """A tracker that drops frames to keep up (the camera test allows 10 %) leaves gaps in the frames'
+    times. Cut by sample count, the window moved late by half the frames missing before it, and an FFT
+    that took the frames as evenly spaced read the frequency high: 30 frames dropped before 4 s and 10
+    after put the window at 4.2 s instead of 4.0 s and read 1.803 Hz instead of 1.665 Hz (+8 %). The
+    window is cut in time and the missing frames are filled (and counted): the same figures."""
+    from oddchain_nodes.core.recording_analysis import analyze, trajectory
+    from oddchain_nodes.track_video import write_recording
+    truth_path = tmp_path / 'truss.mcap'
+    r = oddchain('run', 'truss', '--transport', 'local', '--record', str(truth_path), '--set', 'duration=8')
+    assert r.returncode == 0, r.stderr
+    truth = trajectory(read_recording(truth_path), 'state')
+    every = np.arange(0, len(truth.t), 2)                          # 50 fps of the 100 Hz states
+    rng = np.random.default_rng(1)
+    before = every[(every > 0) & (truth.t[every] < truth.t[0] + 4.0)]
+    after = every[(truth.t[every] > truth.t[0] + 4.1) & (every < every[-1])]
+    gone = np.concatenate([rng.choice(before, 30, replace=False), rng.choice(after, 10, replace=False)])
+    res = {}
+    for name, frames in (('all', every), ('dropped', np.setdiff1d(every, gone))):
+        write_recording(_tracked(truth, frames), tmp_path / f'{name}.mcap',
+                        dict(s.split('=') for s in TRUSS_SETUP))
+        res[name] = analyze(read_recording(tmp_path / f'{name}.mcap'))
+    full, dropped = res['all'], res['dropped']
+    assert full['frames'] == len(every) and full['frames_filled'] == 0 and full['snapping']
+    assert dropped['frames'] == len(every) - 40 and dropped['frames_filled'] == 40
+    assert dropped['analysis_window_s'] == full['analysis_window_s']
+    assert dropped['snap_frequency_hz'] == pytest.approx(full['snap_frequency_hz'], rel=0.01)

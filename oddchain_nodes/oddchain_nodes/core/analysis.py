@@ -37,9 +37,17 @@ class Trajectory:
     torques: np.ndarray      # (T, N) motor torques [N m]
     chain_direction: np.ndarray   # unit vector along the rest chain
     source: str = 'ground truth'
+    filled_frames: int = 0   # samples interpolated where frames were missing (tracked markers)
 
     def window(self, fraction: float = TRANSIENT_FRACTION) -> slice:
-        return slice(int(len(self.t) * fraction), len(self.t))
+        """The analysis window: the samples from ``fraction`` of the run's time span on. In time, not in
+        samples: where samples are missing unevenly (frames a tracker dropped) a cut by count moved the
+        window later by half the frames missing before it (2026-12-22: 2.05 s instead of 2.01 s). On
+        uniform samples both cuts are the same sample. 1 ns of slack for times rebuilt from stamps."""
+        if len(self.t) == 0:
+            return slice(0, 0)
+        start = self.t[0] + fraction * (self.t[-1] - self.t[0])
+        return slice(int(np.argmax(self.t >= start - 1e-9)), len(self.t))
 
 
 def robust_growth(values) -> float:

@@ -79,12 +79,37 @@ def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
         for j, i in enumerate(m.ids):
             if m.valid[j]:
                 pos[k, i] = (m.x[j], m.y[j])
+    t, pos, filled = _with_missing_frames(t, pos)
     pos = _fill_invalid(pos)
     ext, n_left = _with_anchors(pos, params, direction)
     dtheta = (turning_angles(ext) + (math.pi - theta0))[:, n_left:n_left + n]
     dtheta = np.where(_hinged(params, None, n)[None, :], dtheta, 0.0)
     return Trajectory(t, pos, dtheta, np.zeros((len(t), n)), direction,
-                      source='tracked markers (/chain/markers)')
+                      source='tracked markers (/chain/markers)', filled_frames=filled)
+
+
+def _with_missing_frames(t: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The frames on their uniform grid: where frames are missing (the tracker dropped them to keep up,
+    or the recording lost them), a gap of k frame periods (the median one) gets k - 1 frames of
+    unknown positions (NaN) at evenly spaced times, which :func:`_fill_invalid` then interpolates as
+    markers not found. The FFT and the analysis window assume uniform samples; without the missing
+    frames 5 % of them dropped read the frequency 5 % high. Returns (t, pos, how many were added)."""
+    if len(t) < 3:
+        return t, pos, 0
+    period = float(np.median(np.diff(t)))
+    if not period > 0:
+        return t, pos, 0
+    missing = np.maximum(np.rint(np.diff(t) / period).astype(int) - 1, 0)
+    if not missing.any():
+        return t, pos, 0
+    times, rows = [t[:1]], [pos[:1]]
+    for k, m in enumerate(missing):
+        if m:
+            times.append(t[k] + (t[k + 1] - t[k]) * np.arange(1, m + 1) / (m + 1))
+            rows.append(np.full((m,) + pos.shape[1:], np.nan))
+        times.append(t[k + 1:k + 2])
+        rows.append(pos[k + 1:k + 2])
+    return np.concatenate(times), np.concatenate(rows), int(missing.sum())
 
 
 def _marker_times(contents: RecordingContents, stamps: np.ndarray, have_state: bool) -> np.ndarray:
@@ -262,7 +287,7 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
     hinged = [i for i in range(n) if np.any(tr.dtheta[:, i] != 0)]
     out: dict[str, Any] = {
         'recording': str(contents.path), 'complete': contents.complete, 'source': tr.source,
-        'scenario': meta.get('scenario', ''), 'frames': int(len(tr.t)),
+        'scenario': meta.get('scenario', ''), 'frames': int(len(tr.t) - tr.filled_frames),
         'duration_s': float(tr.t[-1] - tr.t[0]) if len(tr.t) else 0.0,
         'analysis_window_s': [float(tw[0]), float(tw[-1])] if len(tw) else [0.0, 0.0],
         'dominant_frequency_hz': f,
@@ -304,6 +329,7 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         for k in TORQUE_FIGURES:
             out.pop(k, None)
         out['torques'] = 'unknown: the markers carry none'
+        out['frames_filled'] = tr.filled_frames     # missing frames, interpolated (_with_missing_frames)
     out['_trajectory'] = tr
     # The locomotion figure: the centre of mass along the axis the run's own locomotion is measured on
     # (the rail, for the walker), in body lengths, and its linear fit over the analysis window.
