@@ -275,6 +275,24 @@ def test_stale_shm_files_are_those_no_process_maps_or_locks(tmp_path):
     assert sorted(f.name for f in tmp_path.iterdir()) == sorted(locked + mapped + ['other_file'])
 
 
+def test_the_ports_a_process_listens_on_are_those_whose_lock_it_holds(tmp_path):
+    import fcntl
+
+    from oddchain_nodes.dds_profile import listening_ports, shallow_ports
+    for port, size in ((7003, 52400), (47411, 1352880), (47413, 52400)):
+        (tmp_path / f'fastdds_port{port}').write_bytes(b'\0' * size)
+        (tmp_path / f'fastdds_port{port}_el').write_bytes(b'')
+    with open(tmp_path / 'fastdds_port7003_el', 'ab') as a, open(tmp_path / 'fastdds_port47411_el', 'ab') as b:
+        fcntl.flock(a, fcntl.LOCK_EX)
+        fcntl.flock(b, fcntl.LOCK_EX)
+        mine = listening_ports(shm_dir=tmp_path)
+        assert listening_ports(os.getppid(), shm_dir=tmp_path) == {}       # not the parent's locks
+    assert mine == {7003: 52400, 47411: 1352880}                          # 47413: nobody's lock
+    assert listening_ports(shm_dir=tmp_path) == {}                        # released
+    # 52 400 bytes: Fast DDS's default 512 descriptors; 1 352 880: the recorder's 65 536
+    assert shallow_ports(mine, 65536) == [7003] and shallow_ports(mine, 512) == []
+
+
 @pytest.mark.integration
 def test_a_live_participants_shm_files_are_not_stale():
     import subprocess

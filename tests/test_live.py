@@ -353,6 +353,8 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
     the word been lost, or the process not been checked, the run would have waited 5 s for it and
     given it up)."""
     from oddchain_nodes.core.mcap_io import RecordingError, read_recording
+    from oddchain_nodes.dds_profile import shallow_ports
+    from oddchain_nodes.recorder_node import PORT_QUEUE_DEFAULT
     from sim_bridge.bridge_node import RECORDER_LAG_TICKS
     names = ('held', 'left', 'killed')
     work, mcaps, errs = tmp_path / 'work', {k: tmp_path / f'{k}.mcap' for k in names}, {k: tmp_path / f'{k}.err' for k in names}
@@ -399,8 +401,12 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
     assert paused_at + 2.5 + 2.0 < s['wall_time_s'], (paused_at, s['wall_time_s'])
     assert gone['stopped_because'] == 'duration' and st['stopped_because'] == 'run ended', (gone, st)
     assert 0 < st['first_tick'] < st['last_tick'] == s['ticks'] == 15000, st
+    # Its SHM ports are deep (a CI run lost 110-155 samples a topic here: 36 ticks of the backlog, ~512
+    # samples, came in, what Fast DDS's default port holds; which port it had was not known then).
+    ports = {int(p): b for p, b in st['shm_listen_ports'].items()}
+    assert len(ports) == 2 and not shallow_ports(ports, PORT_QUEUE_DEFAULT), ports
     assert st['lost'] == 0 and st['missing_vs_ticks'] == 0, \
-        ({t: v['lost'] for t, v in st['topics'].items() if v['lost']}, st['missing_by_topic'], s['recorder_waits'])
+        ({t: v['lost'] for t, v in st['topics'].items() if v['lost']}, st['missing_by_topic'], s['recorder_waits'], ports)
     assert read_recording(mcaps['held']).count('/chain/state') == st['last_tick'] - st['first_tick'] + 1
     w = s['recorder_waits']
     name = {k: f'/oddchain/record_{procs[k].pid}' for k in names}

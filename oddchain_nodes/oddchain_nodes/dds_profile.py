@@ -123,6 +123,39 @@ def _lock_held(path: Path) -> bool:
         return True
 
 
+#: [bytes] a Fast DDS SHM port's file per descriptor of its queue, at least: measured 1 352 880 bytes
+#: for 65 536 descriptors (20.6) and 52 400 for the default 512 (102, with the port's fixed part).
+PORT_BYTES_PER_DESCRIPTOR = 20
+
+
+def listening_ports(pid: int | None = None, shm_dir: Path = SHM_DIR) -> dict[int, int]:
+    """The SHM ports process ``pid`` (default: this one) listens on, port -> its file's size [bytes]:
+    those whose ``_el`` lock file it holds (``/proc/locks``). Every participant here listens on two:
+    one in its domain's range and one from 7000 up, shared by all domains."""
+    pid = os.getpid() if pid is None else int(pid)
+    held = set()
+    try:
+        for line in Path('/proc/locks').read_text().splitlines():
+            f = line.split()
+            if len(f) > 5 and f[1] == 'FLOCK' and f[4] == str(pid):
+                held.add(int(f[5].rsplit(':', 1)[1]))
+    except (OSError, ValueError):
+        return {}
+    out = {}
+    for port, f in fastdds_ports(shm_dir).items():
+        try:
+            if f.with_name(f.name + '_el').stat().st_ino in held:
+                out[port] = f.stat().st_size
+        except OSError:                       # gone meanwhile
+            continue
+    return out
+
+
+def shallow_ports(ports: dict[int, int], capacity: int) -> list[int]:
+    """The ports of :func:`listening_ports` too small to hold ``capacity`` descriptors."""
+    return sorted(p for p, size in ports.items() if size < PORT_BYTES_PER_DESCRIPTOR * capacity)
+
+
 def stale_shm_files(shm_dir: Path = SHM_DIR) -> list[Path]:
     """The Fast DDS SHM files in ``shm_dir`` that no process uses: for each port or segment, all its
     files, when none of them is mapped by a process and none of its lock files is held. Processes

@@ -60,7 +60,8 @@ from std_msgs.msg import Empty
 
 from oddchain_msgs.msg import RecorderProgress
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
-from oddchain_nodes.dds_profile import RECORDER_HEALTH_CHECK_MS, env_count, use_profile
+from oddchain_nodes.dds_profile import (RECORDER_HEALTH_CHECK_MS, env_count, listening_ports, shallow_ports,
+                                        single_host, use_profile)
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import (EVENTS_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC,
@@ -115,6 +116,7 @@ class RecorderNode(Node):
         if metadata is not None:
             self.rec.add_metadata('oddchain_run', metadata)
         self.extra_stats: dict = {}             # more for the stats record (``oddchain record``: how it joined)
+        self.shm_ports = self._check_ports()
         self.subs: dict[str, object] = {}
         self._defs: dict[str, str] = {}
         self.stopping = False
@@ -292,13 +294,28 @@ class RecorderNode(Node):
         return {'bridge_ticks': ticks, 'missing_vs_ticks': sum(missing.values()),
                 'missing_by_topic': missing}
 
+    def _check_ports(self) -> dict[str, int]:
+        """The SHM ports this process listens on (port -> bytes), for the stats; a warning where one is
+        too small for the queue its profile asks for (``use_recorder_profile``): a recorder held up
+        for a moment then loses what overflows it. A CI run (2026-12-22) had a joined recorder, stopped
+        2.5 s, take 36 ticks (~512 samples, Fast DDS's default queue) of its 200-tick backlog and lose
+        the rest, though every recorder's ports checked here were deep; this says which it had."""
+        ports = listening_ports()
+        want = env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT) or 512
+        shallow = shallow_ports(ports, want) if single_host() else []
+        if shallow:
+            self.get_logger().warning(
+                f'listening on SHM port(s) {shallow} of {[ports[p] for p in shallow]} bytes, too small for '
+                f'{want} descriptors: a hold-up of the recorder can lose samples (./oddchain clean-shm)')
+        return {str(p): size for p, size in sorted(ports.items())}
+
     def close(self) -> dict:
         """Say that it leaves (:meth:`say_leaving`), then write the stats and the file's end."""
         try:
             self.say_leaving()
         except Exception as exc:      # a context a signal shut down: the file matters more
             self.get_logger().warning(f'could not say that it leaves: {type(exc).__name__}: {exc}')
-        stats = self.rec.close({**self.tick_check(), **self.extra_stats})
+        stats = self.rec.close({**self.tick_check(), 'shm_listen_ports': self.shm_ports, **self.extra_stats})
         if self.stats_path:
             tmp = Path(self.stats_path).with_suffix('.tmp')
             tmp.write_text(json.dumps(stats, indent=1))
