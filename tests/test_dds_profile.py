@@ -293,6 +293,22 @@ def test_the_ports_a_process_listens_on_are_those_whose_lock_it_holds(tmp_path):
     assert shallow_ports(mine, 65536) == [7003] and shallow_ports(mine, 512) == []
 
 
+def test_a_run_removes_only_old_unused_ports_as_it_starts(tmp_path):
+    """``remove_stale_ports``: the ports no process uses, made STALE_PORT_MIN_AGE_S ago or earlier; not
+    a segment, and not a port made a moment ago (a process may be creating it: not yet mapped or locked)."""
+    from conftest import wait_for
+    from oddchain_nodes.dds_profile import remove_stale_ports, stale_shm_files
+    port = ['fastdds_port7003', 'fastdds_port7003_el']
+    for name in port + ['fastdds_0123456789abcdef']:
+        (tmp_path / name).write_bytes(b'\0' * 64)
+    assert remove_stale_ports(tmp_path)['files'] == 0                     # made a moment ago: kept
+    assert stale_shm_files(tmp_path, ports_only=True, min_age_s=0.3) == []
+    got = wait_for(lambda: stale_shm_files(tmp_path, ports_only=True, min_age_s=0.3), 5, what='the port to age')
+    assert [f.name for f in got] == port                                  # the segment is not a port
+    r = stale_shm_files(tmp_path)                                         # no age, all objects: both
+    assert len(r) == 3
+
+
 @pytest.mark.integration
 def test_a_live_participants_shm_files_are_not_stale():
     import subprocess

@@ -39,7 +39,8 @@ leaves it behind, and the next process that listens on port P reuses it *with it
 samples; the same run on an unused domain lost none). :func:`fresh_domain_id` finds a domain none
 of whose ports exists, for a closed experiment such as the recorder bench, and
 :func:`remove_stale_shm` (``./oddchain clean-shm``, and the test session when it ends) removes the
-ports and segments that no process uses any more. The profile files carry their process's id in
+ports and segments that no process uses any more, and :func:`remove_stale_ports` such ports as a run
+or a recorder starts. The profile files carry their process's id in
 their name (``oddchain-fastdds-<pid>-*.xml``): a process removes its own at exit, and
 :func:`remove_stale_profiles` (also run by ``clean-shm``) removes those whose process is gone
 (SIGKILL skips the exit handler).
@@ -51,10 +52,13 @@ import fcntl
 import os
 import re
 import tempfile
+import time
 from pathlib import Path
 
 #: Fast DDS's default SHM segment size [bytes].
 DEFAULT_SEGMENT_BYTES = 512 * 1024
+#: Fast DDS's default SHM port queue [descriptors] (``port_queue_capacity`` 0 in our profiles).
+DEFAULT_PORT_QUEUE = 512
 #: Publishing processes of an N = 22 run (bridge, 22 vertices, tracker): one process that sends what
 #: they all send (the load generator, a replay) gets their default segments.
 RUN_PUBLISHING_PROCESSES = 24
@@ -156,31 +160,59 @@ def shallow_ports(ports: dict[int, int], capacity: int) -> list[int]:
     return sorted(p for p, size in ports.items() if size < PORT_BYTES_PER_DESCRIPTOR * capacity)
 
 
-def stale_shm_files(shm_dir: Path = SHM_DIR) -> list[Path]:
+def stale_shm_files(shm_dir: Path = SHM_DIR, ports_only: bool = False, min_age_s: float = 0.0) -> list[Path]:
     """The Fast DDS SHM files in ``shm_dir`` that no process uses: for each port or segment, all its
     files, when none of them is mapped by a process and none of its lock files is held. Processes
-    killed with SIGKILL leave such files behind (a port's capacity is then reused, see above)."""
+    killed with SIGKILL leave such files behind (a port's capacity is then reused, see above).
+    ``ports_only``: only ports; ``min_age_s``: only objects all of whose files were made (ctime) that
+    long ago, so that a port a process is creating this moment (not yet mapped or locked) is left alone."""
     if not shm_dir.is_dir():
         return []
     groups: dict[str, list[Path]] = {}
     for f in shm_dir.iterdir():
         m = _SHM_OBJECT.fullmatch(f.name)
-        if m:
+        if m and (m.group(1).startswith('fastdds_port') or not ports_only):
             groups.setdefault(m.group(1), []).append(f)
     mapped = _mapped_shm_files(shm_dir)
+    newest = time.time() - min_age_s
     stale = []
     for files in groups.values():
         if any(f.name in mapped for f in files):
             continue
         if any(f.name.endswith(('_el', '_sl')) and _lock_held(f) for f in files):
             continue
+        try:
+            if min_age_s > 0 and max(f.stat().st_ctime for f in files) > newest:
+                continue
+        except FileNotFoundError:           # removed meanwhile
+            continue
         stale += files
     return sorted(stale)
 
 
-def remove_stale_shm(shm_dir: Path = SHM_DIR, dry_run: bool = False) -> dict:
+#: [s] how old a port that no process uses must be before a run or a recorder removes it as it starts
+#: (:func:`remove_stale_ports`).
+STALE_PORT_MIN_AGE_S = 2.0
+
+
+def remove_stale_ports(shm_dir: Path = SHM_DIR) -> dict:
+    """Remove the SHM ports that no process uses (:func:`stale_shm_files`, ports only, at least
+    :data:`STALE_PORT_MIN_AGE_S` old): done by a run before its processes start and by a recorder
+    before its participant, so that none of them listens on a port a killed process left.
+
+    Such a port is not always made anew (2026-12-22): after the tests that SIGKILL a vertex of a run
+    (tests/test_dds_faults.py, whose runs have Fast DDS's default ports), a recorder that joined a run
+    on the same domain listened on ports 7000 and 20911 of 52 400 bytes, the 512 descriptors of the
+    killed processes' ports, instead of its own 65 536; stopped for 2.5 s it took 36 ticks of its
+    backlog and lost the rest (110-155 samples a topic, as in two CI runs). In scratch runs a port
+    left by a killed process was made anew at its new owner's size; what differs was not found."""
+    return remove_stale_shm(shm_dir, ports_only=True, min_age_s=STALE_PORT_MIN_AGE_S)
+
+
+def remove_stale_shm(shm_dir: Path = SHM_DIR, dry_run: bool = False, ports_only: bool = False,
+                     min_age_s: float = 0.0) -> dict:
     """Remove :func:`stale_shm_files` (or only list them); returns counts and bytes."""
-    stale = stale_shm_files(shm_dir)
+    stale = stale_shm_files(shm_dir, ports_only, min_age_s)
     size = 0
     removed = 0
     for f in stale:

@@ -60,8 +60,8 @@ from std_msgs.msg import Empty
 
 from oddchain_msgs.msg import RecorderProgress
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
-from oddchain_nodes.dds_profile import (RECORDER_HEALTH_CHECK_MS, env_count, listening_ports, shallow_ports,
-                                        single_host, use_profile)
+from oddchain_nodes.dds_profile import (DEFAULT_PORT_QUEUE, RECORDER_HEALTH_CHECK_MS, env_count, listening_ports,
+                                        remove_stale_ports, shallow_ports, single_host, use_profile)
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import (EVENTS_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC,
@@ -301,12 +301,12 @@ class RecorderNode(Node):
         2.5 s, take 36 ticks (~512 samples, Fast DDS's default queue) of its 200-tick backlog and lose
         the rest, though every recorder's ports checked here were deep; this says which it had."""
         ports = listening_ports()
-        want = env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT) or 512
+        want = env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT) or DEFAULT_PORT_QUEUE
         shallow = shallow_ports(ports, want) if single_host() else []
         if shallow:
             self.get_logger().warning(
                 f'listening on SHM port(s) {shallow} of {[ports[p] for p in shallow]} bytes, too small for '
-                f'{want} descriptors: a hold-up of the recorder can lose samples (./oddchain clean-shm)')
+                f'{want} descriptors: a hold-up of the recorder can lose samples (README, Recordings)')
         return {str(p): size for p, size in sorted(ports.items())}
 
     def close(self) -> dict:
@@ -344,6 +344,8 @@ def use_recorder_profile(segment_bytes: int = 0) -> str:
         health = env_count('ODDCHAIN_RECORDER_SHM_HEALTH_MS', RECORDER_HEALTH_CHECK_MS)
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
+    if single_host():
+        remove_stale_ports()          # not a port a killed process left, with its small queue
     return use_profile(port_queue_capacity=queue, reader_data_sharing=False, segment_bytes=segment_bytes,
                        health_check_ms=health, with_run=True)
 

@@ -92,8 +92,9 @@ def _with_missing_frames(t: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np
     """The frames on their uniform grid: where frames are missing (the tracker dropped them to keep up,
     or the recording lost them), a gap of k frame periods (the median one) gets k - 1 frames of
     unknown positions (NaN) at evenly spaced times, which :func:`_fill_invalid` then interpolates as
-    markers not found. The FFT and the analysis window assume uniform samples; without the missing
-    frames 5 % of them dropped read the frequency 5 % high. Returns (t, pos, how many were added)."""
+    markers not found. The FFT and the analysis window assume uniform samples: without the missing
+    frames, a truss filmed at 50 fps with 40 of its 400 frames dropped (10 of them in the window) read
+    1.803 Hz for 1.665 Hz (tests/test_mcap_io.py). Returns (t, pos, how many were added)."""
     if len(t) < 3:
         return t, pos, 0
     period = float(np.median(np.diff(t)))
