@@ -198,7 +198,8 @@ STALE_PORT_MIN_AGE_S = 2.0
 def remove_stale_ports(shm_dir: Path = SHM_DIR) -> dict:
     """Remove the SHM ports that no process uses (:func:`stale_shm_files`, ports only, at least
     :data:`STALE_PORT_MIN_AGE_S` old): done by a run before its processes start and by a recorder
-    before its participant, so that none of them listens on a port a killed process left.
+    before its participant, so that none of them listens on a port a killed process left. Only on
+    one host (:func:`single_host`: our SHM profile); elsewhere nothing is removed (``files`` 0).
 
     Such a port is not always made anew (2026-12-22): after the tests that SIGKILL a vertex of a run
     (tests/test_dds_faults.py, whose runs have Fast DDS's default ports), a recorder that joined a run
@@ -206,6 +207,8 @@ def remove_stale_ports(shm_dir: Path = SHM_DIR) -> dict:
     killed processes' ports, instead of its own 65 536; stopped for 2.5 s it took 36 ticks of its
     backlog and lost the rest (110-155 samples a topic, as in two CI runs). In scratch runs a port
     left by a killed process was made anew at its new owner's size; what differs was not found."""
+    if not single_host():
+        return {'files': 0, 'ports': 0, 'segments': 0, 'bytes': 0, 'dry_run': False}
     return remove_stale_shm(shm_dir, ports_only=True, min_age_s=STALE_PORT_MIN_AGE_S)
 
 

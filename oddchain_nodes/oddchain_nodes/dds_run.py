@@ -21,7 +21,7 @@ from sim_bridge.controller import check as check_controller, source_text
 from sim_bridge.progress import read_progress
 
 from .core.scenario import Scenario
-from .dds_profile import remove_stale_ports, single_host
+from .dds_profile import remove_stale_ports
 from .launcher import Interrupted, Launcher, NodeSpec
 
 PY = sys.executable
@@ -325,8 +325,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     if scn.run['rt_priority'] > 0:            # node_main.use_rt_priority: SCHED_FIFO in every node of the run
         for spec in specs:
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])
-    if single_host():
-        remove_stale_ports()                 # no process of the run on a port a killed one left
+    remove_stale_ports()                     # no process of the run on a port a killed one left
     launcher = Launcher(specs, log_dir, say=say)
     shown = [None]
 

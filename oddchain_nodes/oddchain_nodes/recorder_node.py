@@ -297,11 +297,11 @@ class RecorderNode(Node):
     def _check_ports(self) -> dict[str, int]:
         """The SHM ports this process listens on (port -> bytes), for the stats; a warning where one is
         too small for the queue its profile asks for (``use_recorder_profile``): a recorder held up
-        for a moment then loses what overflows it. A CI run (2026-12-22) had a joined recorder, stopped
-        2.5 s, take 36 ticks (~512 samples, Fast DDS's default queue) of its 200-tick backlog and lose
-        the rest, though every recorder's ports checked here were deep; this says which it had."""
+        for a moment then loses what overflows it. Two CI runs (2026-12-22) had a joined recorder,
+        stopped 2.5 s, take ~512 samples (36 ticks) of its 200-tick backlog and lose the rest: it was
+        on ports that killed processes had left (``dds_profile.remove_stale_ports``, now run first)."""
         ports = listening_ports()
-        want = env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT) or DEFAULT_PORT_QUEUE
+        want = recorder_port_queue() or DEFAULT_PORT_QUEUE
         shallow = shallow_ports(ports, want) if single_host() else []
         if shallow:
             self.get_logger().warning(
@@ -335,17 +335,22 @@ class RecorderNode(Node):
 PORT_QUEUE_DEFAULT = 65536
 
 
+def recorder_port_queue() -> int:
+    """The recorder's SHM port queue [descriptors]: ``$ODDCHAIN_RECORDER_PORT_QUEUE``, else
+    :data:`PORT_QUEUE_DEFAULT` (0: Fast DDS's). ValueError, by name, for a bad value."""
+    return env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT)
+
+
 def use_recorder_profile(segment_bytes: int = 0) -> str:
     """The recorder's DDS profile (before ``rclpy.init``): readers without data sharing, a deep SHM
     port (``$ODDCHAIN_RECORDER_PORT_QUEUE``) with a long health check (``$ODDCHAIN_RECORDER_SHM_HEALTH_MS``,
     ``dds_profile.RECORDER_HEALTH_CHECK_MS``: a recorder held up for a few seconds keeps its port)."""
     try:
-        queue = env_count('ODDCHAIN_RECORDER_PORT_QUEUE', PORT_QUEUE_DEFAULT)
+        queue = recorder_port_queue()
         health = env_count('ODDCHAIN_RECORDER_SHM_HEALTH_MS', RECORDER_HEALTH_CHECK_MS)
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
-    if single_host():
-        remove_stale_ports()          # not a port a killed process left, with its small queue
+    remove_stale_ports()              # not a port a killed process left, with its small queue
     return use_profile(port_queue_capacity=queue, reader_data_sharing=False, segment_bytes=segment_bytes,
                        health_check_ms=health, with_run=True)
 

@@ -103,14 +103,11 @@ def _with_missing_frames(t: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np
     missing = np.maximum(np.rint(np.diff(t) / period).astype(int) - 1, 0)
     if not missing.any():
         return t, pos, 0
-    times, rows = [t[:1]], [pos[:1]]
-    for k, m in enumerate(missing):
-        if m:
-            times.append(t[k] + (t[k + 1] - t[k]) * np.arange(1, m + 1) / (m + 1))
-            rows.append(np.full((m,) + pos.shape[1:], np.nan))
-        times.append(t[k + 1:k + 2])
-        rows.append(pos[k + 1:k + 2])
-    return np.concatenate(times), np.concatenate(rows), int(missing.sum())
+    at = np.arange(len(t)) + np.concatenate([[0], np.cumsum(missing)])     # each frame's place on the grid
+    grid = np.arange(at[-1] + 1)
+    out = np.full((len(grid),) + pos.shape[1:], np.nan)
+    out[at] = pos
+    return np.interp(grid, at, t), out, int(missing.sum())
 
 
 def _marker_times(contents: RecordingContents, stamps: np.ndarray, have_state: bool) -> np.ndarray:
