@@ -55,15 +55,14 @@ def test_the_announcement_period_is_set_with_or_without_transports(monkeypatch):
 
 
 def test_a_runs_processes_announce_themselves_often_at_first_and_fast_dds_reads_it(monkeypatch, tmp_path):
-    """A process started with a run announces itself as INITIAL_ANNOUNCEMENTS says (Fast DDS's own: no
-    file for it) or the environment's 'COUNT,PERIOD' (the bench's 30 at 0.2 s) before the period runs
+    """A process started with a run announces itself as INITIAL_ANNOUNCEMENTS says (30 at 0.2 s) or
+    the environment's 'COUNT,PERIOD' ('0': Fast DDS's own, no file for it) before the period runs
     keep; a process that joins a run (``with_run`` unset) gets no file for it. A bad value is refused by
     name, and Fast DDS reads the document without an XML error (an element it does not know is an
     error, and the node starts without the profile)."""
     import subprocess
     import sys
-    from oddchain_nodes.dds_profile import (INITIAL_ANNOUNCEMENTS, INITIAL_ANNOUNCEMENTS_ENV, TRIAL_INITIAL_ANNOUNCEMENTS,
-                                            initial_announcements)
+    from oddchain_nodes.dds_profile import INITIAL_ANNOUNCEMENTS, INITIAL_ANNOUNCEMENTS_ENV, initial_announcements
     first = ET.fromstring(profile_xml(initial_announcements=(30, 0.2), announcement_s=2.5)).find(
         f'{NS}participant/{NS}rtps/{NS}builtin/{NS}discovery_config')
     ia = first.find(f'{NS}initialAnnouncements')
@@ -73,8 +72,8 @@ def test_a_runs_processes_announce_themselves_often_at_first_and_fast_dds_reads_
     with pytest.raises(ValueError, match='initial_announcements'):
         profile_xml(initial_announcements=(5, 0.0))
     monkeypatch.delenv(INITIAL_ANNOUNCEMENTS_ENV, raising=False)
-    assert initial_announcements() == INITIAL_ANNOUNCEMENTS == (0, 0.0)        # runs: Fast DDS's (why: dds_profile)
-    for text, want in (('0', (0, 0.0)), ('12,0.5', (12, 0.5)), ('30,0.2', TRIAL_INITIAL_ANNOUNCEMENTS)):
+    assert initial_announcements() == INITIAL_ANNOUNCEMENTS == (30, 0.2)       # runs (why: dds_profile)
+    for text, want in (('0', (0, 0.0)), ('12,0.5', (12, 0.5)), ('30,0.2', INITIAL_ANNOUNCEMENTS)):
         monkeypatch.setenv(INITIAL_ANNOUNCEMENTS_ENV, text)
         assert initial_announcements() == want
     for bad in ('often', '0,1', '5,-1', '5'):
@@ -85,8 +84,9 @@ def test_a_runs_processes_announce_themselves_often_at_first_and_fast_dds_reads_
     monkeypatch.setattr('tempfile.tempdir', str(tmp_path))
     monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')          # use_profile sets it: monkeypatch puts it back
     monkeypatch.delenv('ODDCHAIN_DDS_ANNOUNCEMENT_S', raising=False)
+    monkeypatch.setenv(INITIAL_ANNOUNCEMENTS_ENV, '0')
     assert use_profile(with_run=True) == ''                          # Fast DDS's: nothing to set
-    monkeypatch.setenv(INITIAL_ANNOUNCEMENTS_ENV, '30,0.2')
+    monkeypatch.delenv(INITIAL_ANNOUNCEMENTS_ENV)
     assert use_profile() == ''                                       # a joiner: nothing to set
     path = use_profile(with_run=True)
     assert ET.parse(path).getroot().find(f'.//{NS}initialAnnouncements/{NS}count').text == '30'

@@ -364,8 +364,10 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
             return read_recording(mcaps[name]).count('/chain/state')
         except (FileNotFoundError, RecordingError):            # not yet, or only its first bytes
             return 0
-    # 150 s: ~20-30 s of wall-clock time here, against the ~2-6 s the recorders' joining takes
-    with running(work, 'truss', '--duration', '150') as (run, log, nodes):
+    # 80 s: the three recorders slow the run (150 s took 51 s of wall-clock time here, the pause
+    # began 5.3 s in: 2026-12-22), against the ~5 s the recorders' joining takes and the 4.5 s the
+    # pause and the kill after it need; the run's wall-clock time is checked against them below.
+    with running(work, 'truss', '--duration', '80') as (run, log, nodes):
         t_first = time.monotonic()                    # about when tick 0 was done
         procs = {k: subprocess.Popen([str(ROOT / 'oddchain'), 'record', str(mcaps[k]), '--json', '--timeout', '20',
                                       *(['--duration', '2'] if k == 'left' else [])],
@@ -400,7 +402,7 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
     # the pause, and the kill after it, were in the run (else this test says nothing: make the run longer)
     assert paused_at + 2.5 + 2.0 < s['wall_time_s'], (paused_at, s['wall_time_s'])
     assert gone['stopped_because'] == 'duration' and st['stopped_because'] == 'run ended', (gone, st)
-    assert 0 < st['first_tick'] < st['last_tick'] == s['ticks'] == 15000, st
+    assert 0 < st['first_tick'] < st['last_tick'] == s['ticks'] == 8000, st
     # Its SHM ports are deep (a CI run lost 110-155 samples a topic here: 36 ticks of the backlog, ~512
     # samples, came in, what Fast DDS's default port holds; which port it had was not known then).
     ports = {int(p): b for p, b in st['shm_listen_ports'].items()}

@@ -28,8 +28,8 @@ discovery -- how long a process that joins a running realtime truss (a recorder,
             takes to see every publisher of the run, with the run's processes announcing themselves at
             Fast DDS's default period (3 s, what runs use) and at 0.25 s (``ODDCHAIN_DDS_ANNOUNCEMENT_S``),
             side by side; and how long a lockstep walker's 7 processes take from their launch to tick 0
-            with more first announcements (``dds_profile.TRIAL_INITIAL_ANNOUNCEMENTS``) and with Fast
-            DDS's (what runs use), runs alternating.
+            with the first announcements runs use (``dds_profile.INITIAL_ANNOUNCEMENTS``) and with Fast
+            DDS's, runs alternating.
 link     -- a lockstep truss, its reliable writers' heartbeat at Fast DDS's 3 s and at the 0.1 s that a run
             over several hosts uses (``dds_profile.MULTIHOST_HEARTBEAT_S``), runs alternating: on one host
             (SHM: the cost there), and split over two network namespaces (vertices 2-3 on the other
@@ -696,17 +696,17 @@ def _log_time(log, text: str) -> float | None:
 
 
 def bench_startup(runs: int) -> dict:
-    """``runs`` lockstep walkers over DDS (7 processes, 1 s simulated) with the trial's first
-    announcements (dds_profile.TRIAL_INITIAL_ANNOUNCEMENTS) and as many with Fast DDS's (5 at 0.1 s,
-    what runs use), alternating, each on a fresh domain: the time from the launch until the bridge's
+    """``runs`` lockstep walkers over DDS (7 processes, 1 s simulated) with the first announcements
+    runs use (dds_profile.INITIAL_ANNOUNCEMENTS; 'trial' in the field names) and as many with Fast
+    DDS's (5 at 0.1 s), alternating, each on a fresh domain: the time from the launch until the bridge's
     tick 0 [s]."""
     import shutil
     import subprocess
     import tempfile
     from pathlib import Path
 
-    from .dds_profile import INITIAL_ANNOUNCEMENTS_ENV, TRIAL_INITIAL_ANNOUNCEMENTS
-    count, period = TRIAL_INITIAL_ANNOUNCEMENTS
+    from .dds_profile import INITIAL_ANNOUNCEMENTS, INITIAL_ANNOUNCEMENTS_ENV
+    count, period = INITIAL_ANNOUNCEMENTS
     settings = ((f'{count} at {period:g} s', f'{count},{period!r}'), ('Fast DDS default', '0'))
     times: dict[str, list] = {label: [] for label, _ in settings}
     tmp = Path(tempfile.mkdtemp(prefix='oddchain-bench-startup-'))

@@ -1,9 +1,10 @@
 """Fast DDS XML profiles: the SHM sizes of the processes that carry a run's whole message load
 (recorder, load generator, camera, replay), the reliable writers' heartbeat period of a process of a
-run over several hosts (MULTIHOST_HEARTBEAT_S: how soon a lost sample is sent again), and, where asked for,
-the first announcements of a run's processes (INITIAL_ANNOUNCEMENTS: how fast they find each other
-at start-up) and every process's announcement period (ANNOUNCEMENT_S: how fast a process that joins
-a running run finds its participants).
+run over several hosts (MULTIHOST_HEARTBEAT_S: how soon a lost sample is sent again), the first
+announcements of a run's processes (INITIAL_ANNOUNCEMENTS: more than Fast DDS's, so that they find
+each other at start-up without waiting for a periodic one) and, where asked for, every process's
+announcement period (ANNOUNCEMENT_S: how fast a process that joins a running run finds its
+participants).
 
 Fast DDS moves samples between processes on one host through its shared-memory (SHM) transport:
 
@@ -430,29 +431,28 @@ def _duration(seconds: float) -> str:
     return f'<sec>{sec}</sec><nanosec>{int(round((seconds - sec) * 1e9))}</nanosec>'
 
 
-#: The first announcements (SPDP) of each process that starts with a run: count and period [s];
-#: (0, 0.0): Fast DDS's own, 5 at 0.1 s, then one every 3 s (FASTDDS_ANNOUNCEMENT_S). What runs use.
+#: The first announcements (SPDP) of each process that starts with a run: count and period [s]
+#: (what runs use: 30, 0.2 s apart, the first 6 s of each process); (0, 0.0) would be Fast DDS's
+#: own, 5 at 0.1 s, then one every 3 s (FASTDDS_ANNOUNCEMENT_S).
 #:
 #: A run's processes start one after another over 1-3 s (their imports share 2 cores), and a process
-#: that announces itself first does so before the later ones listen. Those later ones learned of it
-#: only from its next periodic announcement, up to 3 s on: a lockstep walker's tick 0 (7 processes)
-#: came 2.3-2.6 s after its processes were all started in 4 runs and 4.9-5.4 s in 6, nothing in
-#: between (2026-12-22, scratch). With TRIAL_INITIAL_ANNOUNCEMENTS (30, 0.2 s apart: the first 6 s of
-#: each process) it came after 2.5-3.0 s in 5 of 5 runs; ``oddchain bench discovery`` times it from
-#: the launch, runs alternating (2026-12-22: median 3.39 s with them, 5.98 s with Fast DDS's).
-#: **Not adopted.** With them the default for a few hours (2026-12-22), 3 of 4 test-suite runs had one
-#: failure each, all in a run's first seconds: a reading lost at 0.5 s (the dead-vertex test), a 2 s
-#: stall of every vertex's torque, a joining recorder losing 551 samples. Against 3 of 3 passing CI
-#: runs the day before. Not shown to be the cause, but not shown not to be. Two of the three have another cause
-#: since (a lockstep run did not wait for a joined recorder; a reader stopped by a test can stop the
-#: senders to its SHM port: README, Recordings), and the whole suite passed with them later that day
-#: (1 run). ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS``
-#: ('COUNT,PERIOD', or '0' for Fast DDS's) sets them for the processes started with it.
-INITIAL_ANNOUNCEMENTS = (0, 0.0)
-
-#: The first announcements ``bench discovery`` sets beside Fast DDS's (INITIAL_ANNOUNCEMENTS says why
-#: runs do not use them).
-TRIAL_INITIAL_ANNOUNCEMENTS = (30, 0.2)
+#: that announces itself first does so before the later ones listen. With Fast DDS's own those later
+#: ones learned of it only from its next periodic announcement, up to 3 s on: a lockstep walker's
+#: tick 0 (7 processes) came 2.3-2.6 s after its processes were all started in 4 runs and 4.9-5.4 s
+#: in 6, nothing in between (2026-12-22, scratch). With 30 at 0.2 s it came after 2.5-3.0 s in 5 of
+#: 5 runs; ``oddchain bench discovery`` times it from the launch, runs alternating (2026-12-22: median
+#: 3.39 s with them, 5.98 s with Fast DDS's).
+#:
+#: Adopted on the evening of 2026-12-22. Tried earlier that day and put back: 3 of 4 test-suite runs
+#: with them had one failure each, all in a run's first seconds. A cause of each has been found and
+#: mended since: a joined recorder losing 551 samples (a lockstep run did not wait for a joined
+#: recorder; seen without them too); a 2 s stall of every vertex's torque (most likely a reader stopped
+#: by a test, which stops the senders to its SHM port: README, Recordings); vertices timing out early
+#: in the dead-vertex test (stale 512-descriptor SHM ports of killed processes, seen without them too:
+#: :func:`remove_stale_ports`). With them the suite passed in every run since (README, Known gaps,
+#: discovery). ``$ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS`` ('COUNT,PERIOD', or '0' for Fast DDS's) sets
+#: others for the processes started with it.
+INITIAL_ANNOUNCEMENTS = (30, 0.2)
 
 #: Environment variable that sets :data:`INITIAL_ANNOUNCEMENTS` ('0': Fast DDS's default).
 INITIAL_ANNOUNCEMENTS_ENV = 'ODDCHAIN_DDS_INITIAL_ANNOUNCEMENTS'
