@@ -446,7 +446,7 @@ def _duration(seconds: float) -> str:
 #: Adopted on the evening of 2026-12-22. Tried earlier that day and put back: 3 of 4 test-suite runs
 #: with them had one failure each, all in a run's first seconds. A cause of each has been found and
 #: mended since: a joined recorder losing 551 samples (a lockstep run did not wait for a joined
-#: recorder; seen without them too); a 2 s stall of every vertex's torque (most likely a reader stopped
+#: recorder; seen without them too); a 2 s stall of the vertices' torques (most likely a reader stopped
 #: by a test, which stops the senders to its SHM port: README, Recordings); vertices timing out early
 #: in the dead-vertex test (stale 512-descriptor SHM ports of killed processes, seen without them too:
 #: :func:`remove_stale_ports`). With them the suite passed in every run since (README, Known gaps,
