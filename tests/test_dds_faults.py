@@ -235,16 +235,23 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     runs = list(zip(starts.tolist(), ends.tolist()))
     assert ends[k] - starts[k] >= 1 and ends[k] <= len(tq) - 1000, runs
     assert np.count_nonzero(tq[ends[k]:, 2]) >= 0.9 * (len(tq) - ends[k]), runs
+    # The bridge gave up on it at the first of those ticks (tick T), and took it back.
+    bridge_log = (tmp_path / 'chain_bridge.log').read_text()
+    gave_up = [int(t) for t in re.findall(r'tick (\d+): no torque from vertex 2 within', bridge_log)]
+    assert gave_up and starts[k] <= gave_up[0] < ends[k] and 'vertex 2 answers again' in bridge_log, (gave_up, runs)
     # Its neighbours computed those ticks with dtheta_2 = 0, and say so, and when it is back. (Not "once":
     # while the new process joins, a reading can reach it before its angle writer knows a neighbour,
     # which then waits for that angle once more. Not "both": the new process can send its first angle
     # to one neighbour within that neighbour's 0.5 s wait, which then never takes it for silent; a
     # run here had v03 so, with v01 waiting.)
-    # Unless the old process died after it had sent that tick's angle and the new one answered the very
-    # next tick (the bridge missed only that one torque): then the neighbours never lacked an angle, and
-    # their logs are rightly silent (a fresh-clone CI run of 2026-12-17: both empty, one zero torque).
+    # Unless the old process died after it had sent tick T's angle and the new one was up to answer the
+    # next reading, T + 1: then the neighbours never lacked an angle, and their logs are rightly silent.
+    # The bridge then missed T's torque, and T + 1's too where it came after the others' (having given
+    # the vertex up, the bridge did not wait for it at T + 1): one zero torque in a fresh-clone CI run
+    # of 2026-12-17, two in one of 2026-12-23 (both logs empty: the new process answered within the 1 s
+    # timeout and the neighbours' 0.5 s wait after the kill).
     logs = {nb: (tmp_path / f'chain_{nb}.log').read_text() for nb in ('v01', 'v03')}
-    back_next_tick = ends[k] - starts[k] == 1 and not any(logs.values())
+    back_next_tick = ends[k] - gave_up[0] <= 2 and not any(logs.values())
     assert back_next_tick or any('no angle from neighbour 2 within 0.5 s' in t and 'neighbour 2 answers again' in t
                                  for t in logs.values()), (logs, runs)
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])

@@ -203,9 +203,11 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
             time.sleep(2.0)
             held['pid'] = pid = launcher.pids()['/chain/recorder']
             os.kill(pid, signal.SIGSTOP)
+            held['stop_ns'] = time.time_ns()            # the clock of the senders' source timestamps
             try:
                 time.sleep(PAUSE_S)
             finally:
+                held['cont_ns'] = time.time_ns()
                 os.kill(pid, signal.SIGCONT)
                 held['done'] = True
         threading.Thread(target=go, daemon=True).start()
@@ -226,16 +228,24 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
     assert all(v['lost'] <= 0.01 * pause_ticks for v in rec['topics'].values()), \
         {t: v['lost'] for t, v in rec['topics'].items() if v['lost']}
     assert rec['missing_vs_ticks'] <= 0.01 * pause_ticks, rec['missing_by_topic']
-    if clock == 'lockstep':          # it waited for the stopped recorder, and did not give up
-        # It never went on more than RECORDER_LAG_TICKS ahead (without the wait: ~1000 ticks in the
-        # pause). How long it waited is not checked: in a fresh-clone CI (2026-12-22) the bridge stood
-        # still for 2 s of the pause, every vertex's torque late at one tick (a stall of the machine: no
-        # vertex logged a neighbour timeout), and then waited only the last 0.33 s.
+    got = read_recording(tmp_path / 'held.mcap')
+    assert got.complete
+    if clock == 'lockstep':          # it kept behind the stopped recorder, and did not give up on it
+        # It never went on more than RECORDER_LAG_TICKS ahead: the bridge published at most that many
+        # states while the recorder was stopped (their source timestamps; without the wait, ~1000 ticks
+        # in the pause). Whether the bridge waited (recorder_waits.ticks) is not checked: a reader
+        # stopped while it holds its SHM port's lock holds every sender to it, and the run then stands
+        # still by itself (README, Recordings). A fresh-clone CI (2026-12-22) had the bridge still for 2
+        # s of the pause and then wait the last 0.33 s; one of 2026-12-23, still for the whole pause
+        # (no wait, never more than 23 ticks ahead, nothing lost); the joined-recorder test of test_live
+        # saw it twice in ~14 runs.
         from sim_bridge.bridge_node import RECORDER_LAG_TICKS
         w = out['recorder_waits']
-        assert w['ticks'] >= 1 and w['max_ahead_ticks'] <= RECORDER_LAG_TICKS and not w['gave_up'], w
-        assert w['seconds'] > 0, w
-    assert read_recording(tmp_path / 'held.mcap').complete
+        assert w['max_ahead_ticks'] <= RECORDER_LAG_TICKS and not w['gave_up'], w
+        sent = [m.publish_time_ns for m in got.messages if m.topic == '/chain/state']
+        assert sent and min(sent) > 0, (len(sent), min(sent, default=None))       # stamped by the bridge
+        in_pause = sum(held['stop_ns'] < t < held['cont_ns'] for t in sent)
+        assert in_pause <= RECORDER_LAG_TICKS + 1, (in_pause, w)
     assert_no_leftovers(list(out['pids'].values()))
 
 

@@ -63,6 +63,7 @@ from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import (DEFAULT_PORT_QUEUE, RECORDER_HEALTH_CHECK_MS, env_count, listening_ports,
                                         remove_stale_ports, shallow_ports, single_host, use_profile)
 from oddchain_nodes.node_main import use_rt_priority
+from sim_bridge.recorder_pace import RECORDER_WAIT_S
 from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import (EVENTS_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC,
                                latched_qos, progress_qos)
@@ -74,8 +75,15 @@ TICKED_TYPES = ('oddchain_msgs/msg/ChainState', 'oddchain_msgs/msg/EncoderReadin
 IMAGE_PREFIX = '/camera/image'
 #: [s] how often a recorder says how far it has got (RECORDER_PROGRESS_TOPIC).
 PROGRESS_S = 0.02
-#: [s] the longest a stopping recorder waits for the bridge to acknowledge that it leaves.
-LEAVING_ACK_S = 1.0
+#: [s] the longest a stopping recorder waits for the bridge to acknowledge that it leaves: as long as
+#: a lockstep run waits for a recorder that gets no further. A bridge can be held up that long by
+#: another recorder: a reader stopped (SIGSTOP, Ctrl-Z) while it holds its SHM port's lock holds every
+#: sender to that port (README, Recordings), and a bridge stuck so holds its participant's send lock,
+#: which its acknowledgements need too (Fast DDS's sendSync; read in its source, not traced). With
+#: 1 s, a recorder that left during another's 2.5 s stop was found gone by the bridge, as if killed:
+#: its word not read (CI, 2026-12-23; most likely it had exited, its SHM buffers with it, before the
+#: bridge's stuck listening thread got to the word).
+LEAVING_ACK_S = RECORDER_WAIT_S
 
 
 def find_msg(pkg: str, name: str) -> Path:
