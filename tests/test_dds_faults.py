@@ -248,7 +248,7 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     # next reading, T + 1: then the neighbours never lacked an angle, and their logs are rightly silent.
     # The bridge then missed T's torque, and T + 1's too where it came after the others' (having given
     # the vertex up, the bridge did not wait for it at T + 1): one zero torque in a fresh-clone CI run
-    # of 2026-12-17, two in one of 2026-12-23 (both logs empty: the new process answered within the 1 s
+    # of 2026-12-17, two in one of 2026-12-22 (both logs empty: the new process answered within the 1 s
     # timeout and the neighbours' 0.5 s wait after the kill).
     logs = {nb: (tmp_path / f'chain_{nb}.log').read_text() for nb in ('v01', 'v03')}
     back_next_tick = ends[k] - gave_up[0] <= 2 and not any(logs.values())

@@ -420,7 +420,7 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
     # port's lock holds every sender to that port (README, Recordings).
     assert w['max_ahead_ticks'] <= RECORDER_LAG_TICKS, w
     # The one that left is not among the gone: it waits up to recorder_node.LEAVING_ACK_S for the bridge to
-    # take its word (with 1 s, in a CI run of 2026-12-23 that stood still by itself during the stop, the
+    # take its word (with 1 s, in a CI run of 2026-12-22 that stood still by itself during the stop, the
     # bridge found it gone as well).
     assert w['gone'] == [name['killed']] and w['gave_up_on'] == [] and not w['gave_up'], w
     assert f"the recorder {name['killed']} is gone" in log.read_text()

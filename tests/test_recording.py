@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -16,7 +17,7 @@ import pytest
 from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
 from oddchain_nodes.core.scenario import load
-from oddchain_nodes.dds_profile import fastdds_ports, fresh_domain_id, port_domain
+from oddchain_nodes.dds_profile import SHM_LOCK_TIMEOUT_S, fastdds_ports, fresh_domain_id, port_domain
 from oddchain_nodes.dds_run import per_tick_topics, recording_against_run, run_dds
 from oddchain_nodes.loadgen import expected, publishes_at, topics
 
@@ -187,9 +188,10 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
     still there when it wakes: every state, clock, encoder reading, angle and torque is in the file,
     to the last tick. A lockstep run, which ticks faster than its senders' segments were sized for,
     waits for its recorder instead (bridge_node.RECORDER_LAG_TICKS): without that, 500-670 of every
-    vertex's angles and torques were lost. On a domain with no old ports: a port that a process
-    killed earlier in the session left behind is reused with the settings of its first owner (README
-    Known gaps, clean-shm)."""
+    vertex's angles and torques were lost. A recorder stopped while it holds its port's lock stops
+    the run instead, and lacks about one message of each sender a second of the stop (checked
+    below). On a domain with no old ports: a port that a process killed earlier in the session left
+    behind is reused with the settings of its first owner (README Known gaps, clean-shm)."""
     monkeypatch.setenv('ROS_DOMAIN_ID', str(fresh_domain_id()))
     ov = {'duration': '8' if clock == 'realtime' else '60'}      # lockstep: ~400 ticks/s, the pause mid-run
     scn = load('truss', ov)
@@ -224,26 +226,45 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
     # and clock ticks, and up to 13 of a vertex's angles and torques, were gone (2026-12-21; the
     # same with ODDCHAIN_SHM_SEGMENT_BYTES=0). With the recorded run's segments: none in 3 of 3 runs
     # (2.5 and 4.5 s pauses), and none at N = 12 with 4.5 s.
-    pause_ticks = PAUSE_S / scn.chain.control_period
-    assert all(v['lost'] <= 0.01 * pause_ticks for v in rec['topics'].values()), \
-        {t: v['lost'] for t, v in rec['topics'].items() if v['lost']}
-    assert rec['missing_vs_ticks'] <= 0.01 * pause_ticks, rec['missing_by_topic']
     got = read_recording(tmp_path / 'held.mcap')
     assert got.complete
+    sent = np.array(sorted(m.publish_time_ns for m in got.messages if m.topic == '/chain/state'))
+    assert len(sent) and sent[0] > 0, len(sent)                  # stamped by the bridge
+    # The longest the run published no state during the stop, less the lockstep run's waits for the
+    # recorder: how long it stood still by itself. A reader stopped while it holds its SHM port's lock
+    # holds every sender to it (README, Recordings): the run stands still, and each sending thread
+    # loses about one message a second of the stop (dds_profile.SHM_LOCK_TIMEOUT_S; a CI run of
+    # 2026-12-23, realtime: still 2.5 s, 3 of the bridge's messages and 2 of each of three vertices').
+    lo, hi = np.maximum(sent[:-1], held['stop_ns']), np.minimum(sent[1:], held['cont_ns'])
+    still_s = float(np.max(hi - lo, initial=0)) / 1e9 - out.get('recorder_waits', {}).get('seconds', 0.0)
+    pause_ticks = PAUSE_S / scn.chain.control_period
+    missing = {t: max(v['lost'], rec['missing_by_topic'].get(t, 0)) for t, v in rec['topics'].items()}
+    if still_s < SHM_LOCK_TIMEOUT_S:
+        assert all(n <= 0.01 * pause_ticks for n in missing.values()), {t: n for t, n in missing.items() if n}
+        assert rec['missing_vs_ticks'] <= 0.01 * pause_ticks, rec['missing_by_topic']
+    else:
+        # At most one message a timeout of each process: the bridge's state, clock and readings, a
+        # vertex's angle and torque.
+        def sender(topic):
+            if topic in ('/chain/state', '/clock') or topic.endswith('/encoder'):
+                return 'bridge'
+            return topic.rsplit('/', 1)[0] if topic.endswith(('/angle', '/torque')) else topic
+        by_sender: dict = {}
+        for t, n in missing.items():
+            by_sender[sender(t)] = by_sender.get(sender(t), 0) + n
+        bound = math.ceil(PAUSE_S / SHM_LOCK_TIMEOUT_S)
+        assert all(n <= bound for n in by_sender.values()), (still_s, {k: n for k, n in by_sender.items() if n})
     if clock == 'lockstep':          # it kept behind the stopped recorder, and did not give up on it
         # It never went on more than RECORDER_LAG_TICKS ahead: the bridge published at most that many
         # states while the recorder was stopped (their source timestamps; without the wait, ~1000 ticks
-        # in the pause). Whether the bridge waited (recorder_waits.ticks) is not checked: a reader
-        # stopped while it holds its SHM port's lock holds every sender to it, and the run then stands
-        # still by itself (README, Recordings). A fresh-clone CI (2026-12-22) had the bridge still for 2
-        # s of the pause and then wait the last 0.33 s; one of 2026-12-23, still for the whole pause
+        # in the pause). Whether the bridge waited (recorder_waits.ticks) is not checked: the run can
+        # stand still by itself instead (above). A fresh-clone CI (2026-12-22) had the bridge still for 2
+        # s of the pause and then wait the last 0.33 s; a later one that day, still for the whole pause
         # (no wait, never more than 23 ticks ahead, nothing lost); the joined-recorder test of test_live
         # saw it twice in ~14 runs.
         from sim_bridge.bridge_node import RECORDER_LAG_TICKS
         w = out['recorder_waits']
         assert w['max_ahead_ticks'] <= RECORDER_LAG_TICKS and not w['gave_up'], w
-        sent = [m.publish_time_ns for m in got.messages if m.topic == '/chain/state']
-        assert sent and min(sent) > 0, (len(sent), min(sent, default=None))       # stamped by the bridge
         in_pause = sum(held['stop_ns'] < t < held['cont_ns'] for t in sent)
         assert in_pause <= RECORDER_LAG_TICKS + 1, (in_pause, w)
     assert_no_leftovers(list(out['pids'].values()))

@@ -306,6 +306,16 @@ def remove_stale_profiles(directory: Path | None = None, dry_run: bool = False) 
 #: it takes the port for dead, and an idle recorder's listener wakes every 1.7 s.
 #: ``$ODDCHAIN_RECORDER_SHM_HEALTH_MS`` sets another value (0: Fast DDS's default).
 RECORDER_HEALTH_CHECK_MS = 5000
+#: [s] how long a sender waits for the lock of a reader's SHM port before it gives the message up for
+#: that reader: Fast DDS builds its interprocess mutexes with a timeout (its third-party boost config:
+#: BOOST_INTERPROCESS_TIMEOUT_WHEN_LOCKING_DURATION_MS 1000; read in its source). A reader stopped
+#: while its listening thread holds that lock (README, Recordings) stops every sender's thread at its
+#: next message to it for 1 s, and the message is not delivered to it: each sending thread loses about
+#: one message a second of the stop (CI, 2026-12-23: a realtime run stood still 2.5 s; its stopped
+#: recorder lacked 3 of the bridge's messages and 2 of each of three vertices'). Reliable repair did
+#: not bring them back (most likely they had left the writers' histories, 10 states or 50 control
+#: messages, before the reader asked for them; not traced).
+SHM_LOCK_TIMEOUT_S = 1.0
 
 
 #: What one sample takes in its sender's SHM segment [bytes], whatever its size up to a few hundred

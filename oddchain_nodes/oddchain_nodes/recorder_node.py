@@ -81,7 +81,7 @@ PROGRESS_S = 0.02
 #: sender to that port (README, Recordings), and a bridge stuck so holds its participant's send lock,
 #: which its acknowledgements need too (Fast DDS's sendSync; read in its source, not traced). With
 #: 1 s, a recorder that left during another's 2.5 s stop was found gone by the bridge, as if killed:
-#: its word not read (CI, 2026-12-23; most likely it had exited, its SHM buffers with it, before the
+#: its word not read (CI, 2026-12-22; most likely it had exited, its SHM buffers with it, before the
 #: bridge's stuck listening thread got to the word).
 LEAVING_ACK_S = RECORDER_WAIT_S
 
