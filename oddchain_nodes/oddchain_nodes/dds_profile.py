@@ -314,7 +314,9 @@ RECORDER_HEALTH_CHECK_MS = 5000
 #: one message a second of the stop (CI, 2026-12-23: a realtime run stood still 2.5 s; its stopped
 #: recorder lacked 3 of the bridge's messages and 2 of each of three vertices'). Reliable repair did
 #: not bring them back (most likely they had left the writers' histories, 10 states or 50 control
-#: messages, before the reader asked for them; not traced).
+#: messages, before the reader asked for them; not traced). Lockstep runs that stood still got only
+#: 23-33 ticks ahead in a 2.5 s stop (~0.1 s a tick), and their stopped recorders lost nothing where
+#: that was checked strictly (3 runs): what held them is not found.
 SHM_LOCK_TIMEOUT_S = 1.0
 
 
