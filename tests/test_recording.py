@@ -18,8 +18,9 @@ from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_profile import SHM_LOCK_TIMEOUT_S, fastdds_ports, fresh_domain_id, port_domain
-from oddchain_nodes.dds_run import per_tick_topics, recording_against_run, run_dds
+from oddchain_nodes.dds_run import bridge_tick_topics, per_tick_topics, recording_against_run, run_dds
 from oddchain_nodes.loadgen import expected, publishes_at, topics
+from sim_bridge.topics import angle_topic, torque_topic, vertex_name
 
 pytestmark = pytest.mark.integration
 N = 4
@@ -233,8 +234,8 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
     # The longest the run published no state during the stop, less the lockstep run's waits for the
     # recorder: how long it stood still by itself. A reader stopped while it holds its SHM port's lock
     # holds every sender to it (README, Recordings): the run stands still, and each sending thread
-    # loses about one message a second of the stop (dds_profile.SHM_LOCK_TIMEOUT_S; a CI run of
-    # 2026-12-23, realtime: still 2.5 s, 3 of the bridge's messages and 2 of each of three vertices').
+    # loses about one message a second of the stop (dds_profile.SHM_LOCK_TIMEOUT_S, with the CI run
+    # that showed it).
     lo, hi = np.maximum(sent[:-1], held['stop_ns']), np.minimum(sent[1:], held['cont_ns'])
     still_s = float(np.max(hi - lo, initial=0)) / 1e9 - out.get('recorder_waits', {}).get('seconds', 0.0)
     pause_ticks = PAUSE_S / scn.chain.control_period
@@ -245,13 +246,11 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
     else:
         # At most one message a timeout of each process: the bridge's state, clock and readings, a
         # vertex's angle and torque.
-        def sender(topic):
-            if topic in ('/chain/state', '/clock') or topic.endswith('/encoder'):
-                return 'bridge'
-            return topic.rsplit('/', 1)[0] if topic.endswith(('/angle', '/torque')) else topic
+        owner = dict.fromkeys(bridge_tick_topics(scn), 'bridge')
+        owner.update({topic(i): vertex_name(i) for i in range(scn.chain.n_vertices) for topic in (angle_topic, torque_topic)})
         by_sender: dict = {}
         for t, n in missing.items():
-            by_sender[sender(t)] = by_sender.get(sender(t), 0) + n
+            by_sender[owner.get(t, t)] = by_sender.get(owner.get(t, t), 0) + n
         bound = math.ceil(PAUSE_S / SHM_LOCK_TIMEOUT_S)
         assert all(n <= bound for n in by_sender.values()), (still_s, {k: n for k, n in by_sender.items() if n})
     if clock == 'lockstep':          # it kept behind the stopped recorder, and did not give up on it
@@ -265,7 +264,7 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
         from sim_bridge.bridge_node import RECORDER_LAG_TICKS
         w = out['recorder_waits']
         assert w['max_ahead_ticks'] <= RECORDER_LAG_TICKS and not w['gave_up'], w
-        in_pause = sum(held['stop_ns'] < t < held['cont_ns'] for t in sent)
+        in_pause = np.count_nonzero((sent > held['stop_ns']) & (sent < held['cont_ns']))
         assert in_pause <= RECORDER_LAG_TICKS + 1, (in_pause, w)
     assert_no_leftovers(list(out['pids'].values()))
 
