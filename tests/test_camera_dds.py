@@ -21,7 +21,10 @@ def test_realtime_run_with_camera_tracker_keeps_up_and_matches_ground_truth(tmp_
     trk = run['tracker']
     seen = trk['frames_processed'] + trk['frames_dropped']
     assert seen >= 150                                        # 4 s at 50 fps, less start-up
-    assert trk['frames_processed'] >= 0.9 * seen, trk         # keeps up; the drops are counted
+    # keeps up; the drops are counted. The message names when they were lost (the gaps), which
+    # pytest's shortened repr of the whole dict leaves out.
+    assert trk['frames_processed'] >= 0.9 * seen, json.dumps({k: trk[k] for k in (
+        'frames_processed', 'frames_dropped', 'gaps', 'first_frame_seq', 'image_age_ms', 'processing_ms')})
     assert trk['image_age_growth_ms'] < 20.0, trk             # no growing queue
     got = read_recording(rec)
     states = {(m.stamp.sec, m.stamp.nanosec): m for _r, m in got.decoded('/chain/state')}

@@ -8,13 +8,21 @@ The calibration (metres per pixel, the table point at the image centre, size) is
 The image centre is put on the chain's centre in the first state unless ``origin_x``/``origin_y``
 are given.
 
-QoS of images: reliable, keep last ``IMAGE_DEPTH`` (8): a subscriber that falls further behind loses
-the oldest frames instead of queueing them (the tracker counts the frames it missed from the
-sequence numbers and reports how old the images it processed were); reliable because a 2 MB
-frame travels in many fragments, and best effort loses the whole frame with any one of them
-(measured, realtime truss with recorder on 2 cores: best effort depth 1 lost 105 of 180 frames;
-reliable depth 1 lost 72; depth 4 with the fast serializer below lost 1 to 30 from run to run;
-depth 8 lost 2 in each of 3 runs -- the whole emulation shares two cores and delivers in bursts).
+QoS of images: reliable, keep last ``IMAGE_DEPTH`` (24 frames, 480 ms at 50 fps): a subscriber that
+falls further behind loses the oldest frames instead of queueing them (the tracker counts the
+frames it missed from the sequence numbers and reports how old the images it processed were);
+reliable because a 2 MB frame travels in many fragments, and best effort loses the whole frame with
+any one of them (measured, realtime truss with recorder on 2 cores: best effort depth 1 lost 105 of
+180 frames; reliable depth 1 lost 72; depth 4 with the fast serializer below lost 1 to 30 from run
+to run; depth 8 lost 2 in each of 3 runs -- the whole emulation shares two cores and delivers in
+bursts). The depth is how long the tracker may be kept off the CPU without losing a frame: it
+needs ~1.5 ms of the 20 ms between frames, so it catches up at once. Depth 8 (160 ms) lost 26 of
+200 frames once in a slow ``make test`` (2026-12-23); a tracker stopped (SIGSTOP) for 0.3 s in a
+realtime truss (8 s, 400 frames) lost 7 at depth 8 and 0 (twice) at 24, for 0.6 s 20 at depth 8
+and 0 and 1 at 24 -- and once 30 in one gap, with images up to 1.2 s old (most likely the camera
+held by the stopped reader's SHM port lock, which a sender gives up after
+``dds_profile.SHM_LOCK_TIMEOUT_S``, whatever the depth; not traced). The 24 frames (48 MB) fit the
+camera's segment (``IMAGE_SEGMENT_BYTES``, 32 frames).
 
 SHM segment: Fast DDS sends a 2 MB frame as ~32 fragments, each held in the *writer's* shared-memory
 segment until the reader has taken it. The default 512 KiB segment holds a quarter of one frame
@@ -50,7 +58,7 @@ from .image_cdr import serialize_mono8
 
 IMAGE_TOPIC = '/camera/image_raw'
 CALIBRATION_TOPIC = '/camera/calibration'
-IMAGE_DEPTH = 8          # frames a subscriber may fall behind (160 ms at 50 fps) before frames are dropped
+IMAGE_DEPTH = 24         # frames a subscriber may fall behind (480 ms at 50 fps) before frames are dropped
 
 
 def image_qos() -> QoSProfile:

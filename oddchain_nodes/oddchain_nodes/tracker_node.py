@@ -1,7 +1,7 @@
 """The tracker: camera images -> marker positions in metres and hinge angles, knowing no ground truth.
 
 A thin shell around :class:`core.tracker.MarkerTracker`. Subscribes ``/camera/image_raw`` (the
-camera's ``image_qos``: reliable, keep last ``IMAGE_DEPTH`` = 8 frames, 160 ms at 50 fps: the queue
+camera's ``image_qos``: reliable, keep last ``IMAGE_DEPTH`` = 24 frames, 480 ms at 50 fps: the queue
 is bounded; a frame the tracker was too slow for is replaced by a newer one and counted as dropped,
 from the gaps in the camera's publication sequence numbers) and
 ``/camera/calibration``; publishes ``/chain/markers`` (``oddchain_msgs/TrackedMarkers``, the image's
