@@ -209,14 +209,18 @@ def remove_stale_ports(shm_dir: Path = SHM_DIR) -> dict:
     backlog and lost the rest (110-155 samples a topic, as in two CI runs). In scratch runs a port
     left by a killed process was made anew at its new owner's size; what differs was not found."""
     if not single_host():
-        return {'files': 0, 'ports': 0, 'segments': 0, 'bytes': 0, 'dry_run': False}
+        return _remove_files([], dry_run=False)
     return remove_stale_shm(shm_dir, ports_only=True, min_age_s=STALE_PORT_MIN_AGE_S)
 
 
 def remove_stale_shm(shm_dir: Path = SHM_DIR, dry_run: bool = False, ports_only: bool = False,
                      min_age_s: float = 0.0) -> dict:
     """Remove :func:`stale_shm_files` (or only list them); returns counts and bytes."""
-    stale = stale_shm_files(shm_dir, ports_only, min_age_s)
+    return _remove_files(stale_shm_files(shm_dir, ports_only, min_age_s), dry_run)
+
+
+def _remove_files(stale: list[Path], dry_run: bool) -> dict:
+    """Remove these Fast DDS SHM files (or only count them): files, ports, segments, bytes."""
     size = 0
     removed = 0
     for f in stale:
