@@ -188,7 +188,7 @@ def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_pat
     late = re.findall(r'no torque from vertex (\d+) within', bridge)
     assert late.count('1') == 1 and out['tick_timeouts'] == len(late), (late, out['tick_timeouts'])
     for v in set(late) - {'1'}:
-        assert f'vertex {v} answers again: rejoined' in bridge, bridge[-2000:]
+        assert re.search(rf'vertex {v} answers again at tick \d+: rejoined', bridge), bridge[-2000:]
     for nb in ('v00', 'v02'):
         text = (tmp_path / f'chain_{nb}.log').read_text()
         assert text.count('no angle from neighbour 1 within 0.5 s') == 1 and 'neighbour 1 answers again' not in text, \
@@ -200,6 +200,35 @@ def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_pat
     assert off < 700 and np.all(np.any(tq[off:, [2, 3]], axis=0)), off
     assert np.all(tq[-100:, 0] == 0), tq[-100:, 0]
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
+
+
+def _used_zero_angle(tau, dtheta, own, prev, nxt, missing, p):
+    """For each tick: whether a vertex's torque ``tau`` was computed with the angle of vertex ``missing``
+    taken as 0 (the paper's rule for a missing neighbour) rather than with its angle, and whether the
+    tick tells the two apart. The torque law acts on the encoders' quantised angles and the trajectory
+    holds the true ones: the two laws must differ by 10x more than that (~1e-5 N m in a truss run
+    here) for a tick to count; where both saturate alike, or dtheta of ``missing`` is near 0, it does not.
+    ``own``: the vertex; ``prev``/``nxt``: its neighbours (None: none on that side); ``p``: the run's
+    parameters (ko, tau_max, digital_stiffness: sim_bridge.torque_law)."""
+    def law(zero):
+        th = dtheta.copy()
+        if zero:
+            th[:, missing] = 0.0
+        a = th[:, prev] if prev is not None else 0.0
+        b = th[:, nxt] if nxt is not None else 0.0
+        raw = p['ko'] * (b - a) + p['digital_stiffness'] * th[:, own]
+        return np.clip(raw, -p['tau_max'], p['tau_max'])
+    real, zero = law(False), law(True)
+    return np.abs(tau - zero) < np.abs(tau - real), np.abs(real - zero) > 1e-4
+
+
+def _log_spans(text, start, end, n):
+    """Tick spans [a, b] from a log: ``start`` and ``end`` are regexes whose group 1 is a tick (an
+    end without its start is ignored; a start without an end runs to the last tick, ``n`` - 1)."""
+    starts = [int(t) for t in re.findall(start, text)]
+    ends = [int(t) for t in re.findall(end, text)]
+    assert len(ends) <= len(starts), text
+    return [(a, ends[i] if i < len(ends) else n - 1) for i, a in enumerate(starts)]
 
 
 def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
@@ -239,21 +268,38 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     bridge_log = (tmp_path / 'chain_bridge.log').read_text()
     gave_up = [int(t) for t in re.findall(r'tick (\d+): no torque from vertex 2 within', bridge_log)]
     assert gave_up and starts[k] <= gave_up[0] < ends[k] and 'vertex 2 answers again' in bridge_log, (gave_up, runs)
-    # Its neighbours computed those ticks with dtheta_2 = 0, and say so, and when it is back. (Not "once":
-    # while the new process joins, a reading can reach it before its angle writer knows a neighbour,
-    # which then waits for that angle once more. Not "both": the new process can send its first angle
-    # to one neighbour within that neighbour's 0.5 s wait, which then never takes it for silent; a
-    # run here had v03 so, with v01 waiting.)
-    # Unless the old process died after it had sent tick T's angle and the new one was up to answer the
-    # next reading, T + 1: then the neighbours never lacked an angle, and their logs are rightly silent.
-    # The bridge then missed T's torque, and T + 1's too where it came after the others' (having given
-    # the vertex up, the bridge did not wait for it at T + 1): one zero torque in a fresh-clone CI run
-    # of 2026-12-17, two in one of 2026-12-22 (both logs empty: the new process answered within the 1 s
-    # timeout and the neighbours' 0.5 s wait after the kill).
-    logs = {nb: (tmp_path / f'chain_{nb}.log').read_text() for nb in ('v01', 'v03')}
-    back_next_tick = ends[k] - gave_up[0] <= 2 and not any(logs.values())
-    assert back_next_tick or any('no angle from neighbour 2 within 0.5 s' in t and 'neighbour 2 answers again' in t
-                                 for t in logs.values()), (logs, runs)
+    # Its neighbours computed with dtheta_2 = 0 exactly the ticks their logs name, from "tick t: no
+    # angle from neighbour 2" to "neighbour 2 answers again (... used here from tick u on)", and with
+    # its angle at every other tick. Which angle a neighbour used is read from its torques
+    # (_used_zero_angle), at the ticks where the bridge applied them: not where it had given that
+    # neighbour up too ("tick t: no torque from vertex j" to "vertex j answers again at tick u"). It
+    # gives up the neighbours of a killed vertex where they are held up at the kill for about a second
+    # (2 of 4 respawn runs here, 2026-12-24: vertices 1, 2 and 3 at the same tick; most likely in
+    # sending to the dead process's SHM port, dds_profile.SHM_LOCK_TIMEOUT_S; not traced).
+    # Which neighbours waited cannot be told from the bridge's side: both (the old process died before
+    # it sent tick T's angle); one only (the new process sent its first angle to the other within that
+    # one's 0.5 s wait); or neither (the old process died after it had sent T's angle and the new one
+    # answered T + 1's reading in time: the bridge, having given the vertex up and not waiting for it,
+    # took it back only at the first of its torques that came before the others': one, two and eight
+    # zero torques in fresh-clone CI runs of 2026-12-17, -22 and -24, each with both neighbours' logs
+    # empty). A joining process's first angles reached its neighbours ~50 ticks after their own tick
+    # (most likely repaired after a heartbeat): so the log says from which tick on an angle is used.
+    p = scn.all_parameters()
+    dtheta = np.load(out['trajectory_npz'])['dtheta']
+    n = len(tq)
+    for nb, (own, prev, nxt) in (('v01', (1, 0, 2)), ('v03', (3, 2, None))):
+        log = (tmp_path / f'chain_{nb}.log').read_text()
+        used_zero, decided = _used_zero_angle(tq[:, own], dtheta, own, prev, nxt, 2, p)
+        for a, b in _log_spans(bridge_log, rf'tick (\d+): no torque from vertex {own} within',
+                               rf'vertex {own} answers again at tick (\d+)', n):
+            decided[a:b + 1] = False
+        expected = np.zeros(n, bool)
+        for a, b in _log_spans(log, r'tick (\d+): no angle from neighbour 2 within',
+                               r'neighbour 2 answers again \(its angle of tick \d+, used here from tick (\d+) on\)', n):
+            expected[a:b] = True
+            decided[b] = False       # that tick may have been computed before the angle came
+        wrong = np.flatnonzero(decided & (used_zero != expected))
+        assert wrong.size == 0, (nb, log, runs, wrong[:20].tolist())
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 

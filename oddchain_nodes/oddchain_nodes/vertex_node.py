@@ -175,7 +175,12 @@ class VertexNode(Node):
         self._nb_latest[j] = (int(msg.tick), float(msg.deviation), time.monotonic())
         if j in self._silent:
             self._silent.discard(j)
-            self.get_logger().info(f'neighbour {j} answers again (tick {int(msg.tick)})')
+            # Its angle can come late (a joining process's first samples are repaired after a
+            # heartbeat): say from which of our ticks on it counts again, not only the angle's tick.
+            here = self._pending[0] if self._pending is not None else (
+                None if self._done_tick is None else self._done_tick + 1)
+            at = '' if here is None else f', used here from tick {here} on'
+            self.get_logger().info(f'neighbour {j} answers again (its angle of tick {int(msg.tick)}{at})')
         if self.clock_mode == 'lockstep':
             book = self._nb_angles[j]
             book[int(msg.tick)] = float(msg.deviation)

@@ -214,7 +214,7 @@ class BridgeNode(Node):
         self.last_cmd[v] = now
         if v in self.absent:
             self.absent.discard(v)
-            self.get_logger().info(f'vertex {v} answers again: rejoined')
+            self.get_logger().info(f'vertex {v} answers again at tick {self.current_tick}: rejoined')
         if self.clock_mode == 'lockstep':
             if int(msg.tick) == self.current_tick:
                 self._tick_torques[v] = tau
