@@ -209,15 +209,16 @@ def _used_zero_angle(tau, dtheta, own, prev, nxt, missing, p):
     holds the true ones: the two laws must differ by 10x more than that (~1e-5 N m in a truss run
     here) for a tick to count; where both saturate alike, or dtheta of ``missing`` is near 0, it does not.
     ``own``: the vertex; ``prev``/``nxt``: its neighbours (None: none on that side); ``p``: the run's
-    parameters (ko, tau_max, digital_stiffness: sim_bridge.torque_law)."""
+    parameters (ko, tau_max, digital_stiffness)."""
+    from sim_bridge.torque_law import odd_torque
+    one = np.vectorize(lambda a, o, b: odd_torque(a, o, b, p['ko'], p['tau_max'], p['digital_stiffness'])[0])
+
     def law(zero):
         th = dtheta.copy()
         if zero:
             th[:, missing] = 0.0
-        a = th[:, prev] if prev is not None else 0.0
-        b = th[:, nxt] if nxt is not None else 0.0
-        raw = p['ko'] * (b - a) + p['digital_stiffness'] * th[:, own]
-        return np.clip(raw, -p['tau_max'], p['tau_max'])
+        side = [th[:, j] if j is not None else np.zeros(len(th)) for j in (prev, nxt)]
+        return one(side[0], th[:, own], side[1])
     real, zero = law(False), law(True)
     return np.abs(tau - zero) < np.abs(tau - real), np.abs(real - zero) > 1e-4
 
@@ -274,7 +275,7 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     # (_used_zero_angle), at the ticks where the bridge applied them: not where it had given that
     # neighbour up too ("tick t: no torque from vertex j" to "vertex j answers again at tick u"). It
     # gives up the neighbours of a killed vertex where they are held up at the kill for about a second
-    # (2 of 4 respawn runs here, 2026-12-24: vertices 1, 2 and 3 at the same tick; most likely in
+    # (2 of 10 respawn runs here, 2026-12-24: vertices 1, 2 and 3 at the same tick; most likely in
     # sending to the dead process's SHM port, dds_profile.SHM_LOCK_TIMEOUT_S; not traced).
     # Which neighbours waited cannot be told from the bridge's side: both (the old process died before
     # it sent tick T's angle); one only (the new process sent its first angle to the other within that
@@ -283,7 +284,7 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     # took it back only at the first of its torques that came before the others': one, two and eight
     # zero torques in fresh-clone CI runs of 2026-12-17, -22 and -24, each with both neighbours' logs
     # empty). A joining process's first angles reached its neighbours ~50 ticks after their own tick
-    # (most likely repaired after a heartbeat): so the log says from which tick on an angle is used.
+    # (5 of 6 runs here; most likely repaired after a heartbeat): so the log says from which tick on.
     p = scn.all_parameters()
     dtheta = np.load(out['trajectory_npz'])['dtheta']
     n = len(tq)
