@@ -224,8 +224,8 @@ def _used_zero_angle(tau, dtheta, own, prev, nxt, missing, p):
 
 
 def _log_spans(text, start, end, n):
-    """Tick spans [a, b] from a log: ``start`` and ``end`` are regexes whose group 1 is a tick (an
-    end without its start is ignored; a start without an end runs to the last tick, ``n`` - 1)."""
+    """Tick spans [a, b] from a log: ``start`` and ``end`` are regexes whose group 1 is a tick, paired
+    in order (each end follows its start; a last start without an end runs to the last tick, ``n`` - 1)."""
     starts = [int(t) for t in re.findall(start, text)]
     ends = [int(t) for t in re.findall(end, text)]
     assert len(ends) <= len(starts), text
@@ -267,8 +267,13 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     assert np.count_nonzero(tq[ends[k]:, 2]) >= 0.9 * (len(tq) - ends[k]), runs
     # The bridge gave up on it at the first of those ticks (tick T), and took it back.
     bridge_log = (tmp_path / 'chain_bridge.log').read_text()
-    gave_up = [int(t) for t in re.findall(r'tick (\d+): no torque from vertex 2 within', bridge_log)]
-    assert gave_up and starts[k] <= gave_up[0] < ends[k] and 'vertex 2 answers again' in bridge_log, (gave_up, runs)
+    n = len(tq)
+
+    def bridge_gave_up(v):
+        return _log_spans(bridge_log, rf'tick (\d+): no torque from vertex {v} within',
+                          rf'vertex {v} answers again at tick (\d+)', n)
+    gave_up = bridge_gave_up(2)
+    assert gave_up and starts[k] <= gave_up[0][0] < ends[k] and 'vertex 2 answers again' in bridge_log, (gave_up, runs)
     # Its neighbours computed with dtheta_2 = 0 exactly the ticks their logs name, from "tick t: no
     # angle from neighbour 2" to "neighbour 2 answers again (... used here from tick u on)", and with
     # its angle at every other tick. Which angle a neighbour used is read from its torques
@@ -287,12 +292,10 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     # (5 of 6 runs here; most likely repaired after a heartbeat): so the log says from which tick on.
     p = scn.all_parameters()
     dtheta = np.load(out['trajectory_npz'])['dtheta']
-    n = len(tq)
     for nb, (own, prev, nxt) in (('v01', (1, 0, 2)), ('v03', (3, 2, None))):
         log = (tmp_path / f'chain_{nb}.log').read_text()
         used_zero, decided = _used_zero_angle(tq[:, own], dtheta, own, prev, nxt, 2, p)
-        for a, b in _log_spans(bridge_log, rf'tick (\d+): no torque from vertex {own} within',
-                               rf'vertex {own} answers again at tick (\d+)', n):
+        for a, b in bridge_gave_up(own):
             decided[a:b + 1] = False
         expected = np.zeros(n, bool)
         for a, b in _log_spans(log, r'tick (\d+): no angle from neighbour 2 within',

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -248,9 +249,9 @@ def test_a_recorder_held_up_for_seconds_keeps_its_port_and_loses_nothing(tmp_pat
         # vertex's angle and torque.
         owner = dict.fromkeys(bridge_tick_topics(scn), 'bridge')
         owner.update({topic(i): vertex_name(i) for i in range(scn.chain.n_vertices) for topic in (angle_topic, torque_topic)})
-        by_sender: dict = {}
+        by_sender = Counter()
         for t, n in missing.items():
-            by_sender[owner.get(t, t)] = by_sender.get(owner.get(t, t), 0) + n
+            by_sender[owner.get(t, t)] += n
         bound = math.ceil(PAUSE_S / SHM_LOCK_TIMEOUT_S)
         assert all(n <= bound for n in by_sender.values()), (still_s, {k: n for k, n in by_sender.items() if n})
     if clock == 'lockstep':          # it kept behind the stopped recorder, and did not give up on it

@@ -175,8 +175,8 @@ class VertexNode(Node):
         self._nb_latest[j] = (int(msg.tick), float(msg.deviation), time.monotonic())
         if j in self._silent:
             self._silent.discard(j)
-            # Its angle can come late (a joining process's first samples are repaired after a
-            # heartbeat): say from which of our ticks on it counts again, not only the angle's tick.
+            # Its angle can come late (a joining process's first samples, most likely repaired after
+            # a heartbeat): say from which of our ticks on it counts again, not only the angle's tick.
             here = self._pending[0] if self._pending is not None else (
                 None if self._done_tick is None else self._done_tick + 1)
             at = '' if here is None else f', used here from tick {here} on'
