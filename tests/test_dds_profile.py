@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import pytest
 
@@ -154,7 +153,7 @@ def test_fastdds_builtin_transports_udpv4_does_not_keep_a_localhost_run_off_shar
     assert int(out.stdout.strip().splitlines()[-1]) >= 1, out.stdout
 
 
-def test_a_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch):
+def test_a_runs_senders_get_segments_that_hold_the_recorders_health_check_window(monkeypatch, tmp_path):
     """Every run's (a recorder can join one started without it), sized by what each sends: the bridge
     its state, clock and encoders in either clock (not the vertices' angles and torques as well)."""
     from oddchain_nodes.core.scenario import load
@@ -173,12 +172,12 @@ def test_a_runs_senders_get_segments_that_hold_the_recorders_health_check_window
     scn = load('truss', {})
     monkeypatch.delenv(SEGMENT_ENV, raising=False)
     for clock in ('realtime', 'lockstep'):
-        specs = [bridge_spec(scn, {}, clock, Path('/tmp/r.json'))] + vertex_specs(scn, clock)
+        specs = [bridge_spec(scn, {}, clock, tmp_path / 'r.json')] + vertex_specs(scn, clock)
         use_sender_segments(specs[0], specs[1:], scn)
         assert specs[0].env[SEGMENT_ENV] == str(segment_for(len(per_tick_topics(scn, 'realtime')), 0.01)) == str(4 << 20)
         assert [s.env[SEGMENT_ENV] for s in specs[1:]] == [str(segment_for(2, 0.01))] * 4 == [str(3 << 19)] * 4
     # a size the user set is every node's, the run's sizes are not put over it
-    specs = [bridge_spec(scn, {}, 'realtime', Path('/tmp/r.json'))]
+    specs = [bridge_spec(scn, {}, 'realtime', tmp_path / 'r.json')]
     monkeypatch.setenv(SEGMENT_ENV, '0')
     use_sender_segments(specs[0], [], scn)
     assert SEGMENT_ENV not in specs[0].env and env_count(SEGMENT_ENV) == 0

@@ -859,7 +859,7 @@ def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
         sat = ' '.join(_percent(g['kick+1']) for g in r['grid'])
         L.append(f"| {r['ko_nm_per_rad'] * 1e3:g} | {r['friction_coefficient']:g} | "
                  + ' | '.join(f"{-g['velocity_mean_m_s'] * 1e3:+.2f}" for g in r['grid'])
-                 + f" | {r['at_zero_tilt_m_s'] * 1e3:.2f} | {r['increasing_up_to_rad']:g} | {sat} |")
+                 + f" | {r['at_zero_tilt_m_s'] * 1e3:.2f} | {format(r['increasing_up_to_rad'], 'g') if r['increasing_up_to_rad'] > 0 else 'no'} | {sat} |")
     L += ['', 'Paper: no net motion at phi = 0, a walking speed toward the tilt that grows with phi, at '
           'ko = 8.46 mN m/rad. Ours: that gait appears only just above the onset of the stepping cycle '
           '(ko ~ 19 mN m/rad, 2.2x the paper\'s) and with a slippery foot (mu <= 0.2; a silicone foot would '
@@ -1149,8 +1149,10 @@ def main_args(args) -> int:
           f'{"yes" if wk["increasing_with_phi"] else "no"} (paper: yes)')
     for r in wk.get('window', {}).get('rows', []):
         print(f'walker window (ko = {r["ko_nm_per_rad"] * 1e3:g} mN m/rad, mu = {r["friction_coefficient"]:g}): '
-              f'|v| at phi = 0 <= {r["at_zero_tilt_m_s"] * 1e3:.3f} mm/s, speed toward the lean growing with phi '
-              f'up to {r["increasing_up_to_rad"]:g} rad (grid to {WALKER_WINDOW_TILT[-1]:g})')
+              f'|v| at phi = 0 <= {r["at_zero_tilt_m_s"] * 1e3:.3f} mm/s, speed toward the lean '
+              + (f'growing with phi up to {r["increasing_up_to_rad"]:g} rad' if r['increasing_up_to_rad'] > 0
+                 else 'not growing from phi = 0 to the next tilt')
+              + f' (grid to {WALKER_WINDOW_TILT[-1]:g})')
     st = wk.get('stability')
     if st:
         b, gp = st['base'], st.get('gamma_for_paper_onset')
