@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from oddchain_nodes.core.analysis import Trajectory, locomotion_observables
+from oddchain_nodes.core.analysis import REST_SWING_COUNTS, Trajectory, locomotion_observables
+
+COUNT = 2 * math.pi / 4096      # one count of the 12-bit encoder [rad]
 
 
 def _sliding_chain(v: float, amp: float, freq: float, duration: float = 30.0, dt: float = 0.01) -> Trajectory:
@@ -27,28 +29,52 @@ def test_a_slow_back_and_forth_stroke_is_not_net_motion():
     w = tr.window()
     naive = np.polyfit(tr.t[w], tr.positions[w].mean(axis=1)[:, 0], 1)[0]
     assert abs(naive) > 5e-4
-    assert abs(locomotion_observables(tr, (1.0, 0.0), 0.0, [0, 1, 2])['velocity_m_s']) < 1e-4
+    assert abs(locomotion_observables(tr, (1.0, 0.0), 0.0, [0, 1, 2], COUNT)['velocity_m_s']) < 1e-4
 
 
 def test_drift_under_a_stroke_is_measured():
-    v = locomotion_observables(_sliding_chain(v=2e-3, amp=0.05, freq=0.1), (1.0, 0.0), 0.0, [0, 1, 2])['velocity_m_s']
+    v = locomotion_observables(_sliding_chain(v=2e-3, amp=0.05, freq=0.1), (1.0, 0.0), 0.0, [0, 1, 2], COUNT)['velocity_m_s']
     assert abs(v - 2e-3) < 2e-4
     # No oscillation at all: the plain fit.
-    v = locomotion_observables(_sliding_chain(v=-1e-3, amp=0.0, freq=0.1), (1.0, 0.0), 0.0, [0, 1, 2])['velocity_m_s']
+    v = locomotion_observables(_sliding_chain(v=-1e-3, amp=0.0, freq=0.1), (1.0, 0.0), 0.0, [0, 1, 2], COUNT)['velocity_m_s']
     assert abs(v + 1e-3) < 1e-9
 
 
 def test_stroke_and_ground_slip_tell_stepping_in_place_from_sliding():
     # A swing of +-5 cm in place: a stroke of ~10 cm (5th-95th percentile of a sine: 2 x 0.988 amp).
-    obs = locomotion_observables(_sliding_chain(v=0.0, amp=0.05, freq=0.5), (1.0, 0.0), 0.0, [0, 1, 2])
+    obs = locomotion_observables(_sliding_chain(v=0.0, amp=0.05, freq=0.5), (1.0, 0.0), 0.0, [0, 1, 2], COUNT)
     assert abs(obs['com_stroke_m'] - 2 * 0.05 * math.sin(0.45 * math.pi)) < 2e-3
     # No vertex below the ground line (y = 0.05 > 0): nothing slid on the ground, however it moved.
     assert obs['ground_slip_m'] == 0.0
     # On the ground (ground line above the vertices), drifting 1 mm/s over the analysed 15 s, no swing:
     # 3 vertices x 15 mm of slip, no stroke.
-    obs = locomotion_observables(_sliding_chain(v=1e-3, amp=0.0, freq=0.5), (1.0, 0.0), 0.1, [0, 1, 2])
+    obs = locomotion_observables(_sliding_chain(v=1e-3, amp=0.0, freq=0.5), (1.0, 0.0), 0.1, [0, 1, 2], COUNT)
     assert obs['com_stroke_m'] < 1e-9
     assert abs(obs['ground_slip_m'] - 3 * 15e-3) < 1e-4
+
+
+def test_a_chain_whose_hinges_move_less_than_an_encoder_count_is_at_rest():
+    # A bending wave along three hinges, the last lagging: crawling, its frequency and direction found.
+    tr = _sliding_chain(v=0.0, amp=0.0, freq=0.5)
+    t = tr.t
+    bend = np.stack([np.sin(2 * math.pi * 0.25 * t - k) for k in range(3)], axis=1)
+    pos = tr.positions.copy()
+    pos[:, :, 1] = 0.05 + 0.01 * bend                    # the vertices swing across the chain with the bend
+
+    def obs(amp_rad):
+        return locomotion_observables(dataclasses.replace(tr, positions=pos, dtheta=amp_rad * bend),
+                                      (1.0, 0.0), 0.1, [0, 1, 2], COUNT)     # on the ground (y < 0.1)
+    moving = obs(10 * COUNT)
+    assert moving['gait'] == 'crawling' and moving['hinge_swing_rad'] == pytest.approx(2 * 0.988 * 10 * COUNT, rel=0.01)
+    assert moving['frequency_hz'] == pytest.approx(0.25, rel=0.02) and moving['shape_wave_direction'] == 1
+    # The same shape at +-0.9 counts (a swing of 1.8): a one-count dither at most, rest, with no
+    # frequency or wave; at +-1.1 counts it moves.
+    assert obs(1.1 * COUNT)['gait'] == 'crawling'
+    rest = obs(0.9 * COUNT)
+    assert rest['gait'] == 'at rest' and rest['hinge_swing_rad'] < REST_SWING_COUNTS * COUNT
+    assert rest['frequency_hz'] == 0.0 and rest['shape_wave_direction'] == 0
+    # A chain at rest still reports how it slid (nothing here) and its other observables.
+    assert rest['velocity_m_s'] == pytest.approx(0.0, abs=1e-12) and 'airborne_fraction' in rest
 
 
 def test_robust_growth_counts_a_build_up_not_a_late_spike():

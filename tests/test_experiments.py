@@ -10,6 +10,8 @@ neighbour of a deflected unit reacts after the kick (its time against the 50 ms 
 """
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from conftest import assert_no_leftovers, on_both_cores
@@ -146,3 +148,20 @@ def test_in_the_walker_window_only_waves_led_from_the_foot_walk_locally():
     foot, clamp = walker('0.019'), walker('-0.019')
     assert foot['com_stroke_m'] > 5e-3 and foot['velocity_m_s'] < -1e-4, foot      # strokes, walks toward the lean
     assert clamp['com_stroke_m'] < 1e-3 and abs(clamp['velocity_m_s']) < 1e-5, clamp   # at rest
+    assert clamp['gait'] == 'at rest' and foot['gait'] == 'crawling', (clamp, foot)
+
+
+def test_a_chain_that_does_not_move_is_reported_at_rest_locally():
+    """The walker at the paper's ko rests in its lean (README, Known gaps) and the crawler without
+    activity lies still: no hinge swings by more than a one-count dither, so the gait is "at rest",
+    with no frequency and no shape wave (an FFT of what is left finds 0.25 and 0.1 Hz). With activity
+    the crawler crawls."""
+    from oddchain_nodes.core.analysis import REST_SWING_COUNTS
+    count = 2 * math.pi / 4096
+    lean = run_local(load('walker', {'ko': '0.00846'})).summary
+    still = run_local(load('crawler', {'ko': '0'})).summary
+    for s in (lean, still):
+        assert s['gait'] == 'at rest' and s['frequency_hz'] == 0.0 and s['shape_wave_direction'] == 0, s
+        assert s['hinge_swing_rad'] <= REST_SWING_COUNTS * count, s
+    crawl = run_local(load('crawler', {})).summary
+    assert crawl['gait'] == 'crawling' and crawl['hinge_swing_rad'] > 100 * count, crawl

@@ -180,8 +180,16 @@ def wave_observables(tr: Trajectory, kick_vertex: int) -> dict:
 
 
 #: A gait is "bouncing" (paper Fig. 4c: both limbs leave the substrate) when no vertex touches the
-#: ground for more than this fraction of the analysed time; "crawling" otherwise.
+#: ground for more than this fraction of the analysed time; "crawling" otherwise; and "at rest" when no
+#: hinge angle swings by more than REST_SWING_COUNTS encoder counts (:func:`locomotion_observables`).
 BOUNCING_AIRBORNE_FRACTION = 0.5
+
+#: A chain is at rest when no hinge angle swings by more than this many encoder counts (5th to 95th
+#: percentile over the analysed window): +-1 count, the dither that the motors' feedback on quantised
+#: angles can keep up in a resting chain (the walker resting in its lean at ko = -19 mN m/rad swings
+#: by 0.68-1.04 counts at 0.69 Hz; its centre of mass by 0.02 mm). Runs that move swing by 4.6 counts
+#: and more (2026-12-24: the walker at ko = 16 mN m/rad, a 0.8 mm stroke; the crawler 440-770).
+REST_SWING_COUNTS = 2.0
 
 
 def phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[float, float]:
@@ -220,7 +228,8 @@ def locomotion_axis(slide_end: str, slide_direction, chain_direction) -> tuple[s
     return name, axis / np.linalg.norm(axis)
 
 
-def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices: list[int]) -> dict:
+def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices: list[int],
+                           encoder_count_rad: float) -> dict:
     """Locomotion over the analysed window (crawler, walker; paper Fig. 4).
 
     velocity: slope of a linear fit of the centre of mass along ``axis`` (unit vector) [m/s], and in
@@ -234,6 +243,14 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     to 95th percentile) [m]: a chain that steps forward and back by the same amount has a stroke and
     no velocity; ground_slip_m: the distance the vertices on the ground slid along ``axis``, summed
     over the window and the vertices [m]: net motion needs some slip (or a lift-off).
+    hinge_swing_rad: the largest swing of a hinge angle over the window (5th to 95th percentile)
+    [rad]. Up to REST_SWING_COUNTS x ``encoder_count_rad`` (one count: 2 pi / encoder_counts) the
+    robot's own encoders see at most a one-count dither: the gait is then "at rest", and
+    frequency_hz and shape_wave_direction are 0 (what an FFT finds in such a signal is a dither, a
+    decayed transient or round-off: 0.25 Hz for the walker resting in its lean at the paper's ko,
+    0.1 Hz for the passive crawler; shape_wave_phase_rad is still that FFT's). A trajectory from
+    tracked markers has the camera's noise in its angles (0.8 mm over a 75 mm arm, ~7 counts), so a
+    resting chain seen only by the camera is not found at rest.
     """
     w = tr.window()
     t = tr.t[w]
@@ -254,17 +271,20 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     out.update({'com_stroke_m': float(np.percentile(swing, 95) - np.percentile(swing, 5)),
                 'ground_slip_m': float(step[both].sum())})
     airborne = float(np.mean(~contact.any(axis=1)))
-    out.update({'airborne_fraction': airborne,
-                'gait': 'bouncing' if airborne > BOUNCING_AIRBORNE_FRACTION else 'crawling',
+    d = tr.dtheta[w]
+    swing_rad = float(np.max(np.percentile(d, 95, axis=0) - np.percentile(d, 5, axis=0))) if d.size else 0.0
+    at_rest = swing_rad <= REST_SWING_COUNTS * encoder_count_rad
+    out.update({'airborne_fraction': airborne, 'hinge_swing_rad': swing_rad,
+                'gait': 'at rest' if at_rest else 'bouncing' if airborne > BOUNCING_AIRBORNE_FRACTION else 'crawling',
                 'contact_fraction_per_vertex': [float(c) for c in contact.mean(axis=0)]})
     if len(free_vertices) >= 2:
         normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
         first, last = free_vertices[0], free_vertices[-1]
         y = tr.positions[w][:, [first, last]] @ normal
         f, lag = phase_lag(y[:, 0], y[:, 1], dt)
-        out.update({'frequency_hz': dominant_frequency(tr.dtheta[w, first], dt),
+        out.update({'frequency_hz': 0.0 if at_rest else dominant_frequency(tr.dtheta[w, first], dt),
                     'shape_wave_phase_rad': lag,
-                    'shape_wave_direction': 0 if abs(lag) < 0.1 or abs(lag) > math.pi - 0.1 else
+                    'shape_wave_direction': 0 if at_rest or abs(lag) < 0.1 or abs(lag) > math.pi - 0.1 else
                     (1 if lag < 0 else -1)})
     return out
 

@@ -7,6 +7,7 @@ travel (function call here, DDS messages there).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -186,14 +187,15 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
             out['changed_in_analysis_window'] = changed
         return out
     out = generic_observables(tr, tau_max_series(scn, tr.t), running_motors(scn, eng.has_hinge))
+    count = 2 * math.pi / int(scn.run['encoder_counts'])       # one encoder count [rad]: what the robot can see
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
         _, axis = locomotion_axis(scn.chain.slide_end, scn.chain.slide_direction, scn.chain.direction())
-        out.update(locomotion_observables(tr, axis, eng.ground_y, free))
+        out.update(locomotion_observables(tr, axis, eng.ground_y, free, count))
         out['ground_y_m'] = eng.ground_y
     if scn.analysis == 'digger':
-        loco = locomotion_observables(tr, scn.chain.direction(), eng.ground_y, free)
+        loco = locomotion_observables(tr, scn.chain.direction(), eng.ground_y, free, count)
         out.update({k: loco[k] for k in ('shape_wave_direction', 'shape_wave_phase_rad', 'frequency_hz') if k in loco})
         if bed is not None:
             out.update(digger_observables(bed))
