@@ -187,8 +187,9 @@ BOUNCING_AIRBORNE_FRACTION = 0.5
 #: A chain is at rest when no hinge angle swings by more than this many encoder counts (5th to 95th
 #: percentile over the analysed window): +-1 count, the dither that the motors' feedback on quantised
 #: angles can keep up in a resting chain (the walker resting in its lean at ko = -19 mN m/rad swings
-#: by 0.68-1.04 counts at 0.69 Hz; its centre of mass by 0.02 mm). Runs that move swing by 4.6 counts
-#: and more (2026-12-24: the walker at ko = 16 mN m/rad, a 0.8 mm stroke; the crawler 440-770).
+#: by 0.68-1.04 counts at 0.69 Hz; its centre of mass by 0.02 mm). In runs that move, the hinge that
+#: swings most swings by 11 counts and more (2026-12-24: the walker at ko = 16 mN m/rad, a 0.8 mm
+#: stroke, 11.3; the crawler 770).
 REST_SWING_COUNTS = 2.0
 
 
