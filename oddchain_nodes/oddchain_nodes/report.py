@@ -857,9 +857,10 @@ def _walker_window_markdown(wn: dict, stick_velocity: float) -> list[str]:
          '|---|---|' + '---|' * len(phis) + '---|---|---|']
     for r in wn['rows']:
         sat = ' '.join(_percent(g['kick+1']) for g in r['grid'])
+        up_to = r['increasing_up_to_rad']          # 0: the speed does not grow from phi = 0 on
         L.append(f"| {r['ko_nm_per_rad'] * 1e3:g} | {r['friction_coefficient']:g} | "
                  + ' | '.join(f"{-g['velocity_mean_m_s'] * 1e3:+.2f}" for g in r['grid'])
-                 + f" | {r['at_zero_tilt_m_s'] * 1e3:.2f} | {format(r['increasing_up_to_rad'], 'g') if r['increasing_up_to_rad'] > 0 else 'no'} | {sat} |")
+                 + f" | {r['at_zero_tilt_m_s'] * 1e3:.2f} | {f'{up_to:g}' if up_to > 0 else 'no'} | {sat} |")
     L += ['', 'Paper: no net motion at phi = 0, a walking speed toward the tilt that grows with phi, at '
           'ko = 8.46 mN m/rad. Ours: that gait appears only just above the onset of the stepping cycle '
           '(ko ~ 19 mN m/rad, 2.2x the paper\'s) and with a slippery foot (mu <= 0.2; a silicone foot would '
