@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from oddchain_nodes.core.analysis import REST_SWING_COUNTS, Trajectory, locomotion_observables
+from sim_bridge.encoder import counts_to_angle
 
-COUNT = 2 * math.pi / 4096      # one count of the 12-bit encoder [rad]
+COUNT = counts_to_angle(1)      # one count of the 12-bit encoder [rad]
 
 
 def _sliding_chain(v: float, amp: float, freq: float, duration: float = 30.0, dt: float = 0.01) -> Trajectory:

@@ -202,23 +202,22 @@ def test_a_dead_vertex_costs_a_lockstep_run_one_timeout_not_one_per_tick(tmp_pat
     assert_no_leftovers(list(out['pids'].values()) + [killed['pid']])
 
 
-def _used_zero_angle(tau, dtheta, own, prev, nxt, missing, p):
+def _used_zero_angle(tau, dtheta, own, missing, has_hinge, p):
     """For each tick: whether a vertex's torque ``tau`` was computed with the angle of vertex ``missing``
     taken as 0 (the paper's rule for a missing neighbour) rather than with its angle, and whether the
     tick tells the two apart. The torque law acts on the encoders' quantised angles and the trajectory
     holds the true ones: the two laws must differ by 10x more than that (~1e-5 N m in a truss run
     here) for a tick to count; where both saturate alike, or dtheta of ``missing`` is near 0, it does not.
-    ``own``: the vertex; ``prev``/``nxt``: its neighbours (None: none on that side); ``p``: the run's
-    parameters (ko, tau_max, digital_stiffness)."""
-    from sim_bridge.torque_law import odd_torque
-    one = np.vectorize(lambda a, o, b: odd_torque(a, o, b, p['ko'], p['tau_max'], p['digital_stiffness'])[0])
+    ``own``: the vertex; the law and its end rules are the local run's (``chain_torques`` over the
+    chain's ``has_hinge``); ``p``: the run's parameters (ko, tau_max, digital_stiffness)."""
+    from sim_bridge.torque_law import chain_torques
 
     def law(zero):
         th = dtheta.copy()
         if zero:
             th[:, missing] = 0.0
-        side = [th[:, j] if j is not None else np.zeros(len(th)) for j in (prev, nxt)]
-        return one(side[0], th[:, own], side[1])
+        return np.array([chain_torques(row, has_hinge, p['ko'], p['tau_max'], p['digital_stiffness'])[0][own]
+                         for row in th])
     real, zero = law(False), law(True)
     return np.abs(tau - zero) < np.abs(tau - real), np.abs(real - zero) > 1e-4
 
@@ -290,11 +289,13 @@ def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     # zero torques in fresh-clone CI runs of 2026-12-17, -22 and -24, each with both neighbours' logs
     # empty). A joining process's first angles reached its neighbours ~50 ticks after their own tick
     # (5 of 6 runs here; most likely repaired after a heartbeat): so the log says from which tick on.
+    from sim_bridge.physics import ChainEngine
     p = scn.all_parameters()
     dtheta = np.load(out['trajectory_npz'])['dtheta']
-    for nb, (own, prev, nxt) in (('v01', (1, 0, 2)), ('v03', (3, 2, None))):
+    has_hinge = ChainEngine(scn.chain).has_hinge
+    for nb, own in (('v01', 1), ('v03', 3)):
         log = (tmp_path / f'chain_{nb}.log').read_text()
-        used_zero, decided = _used_zero_angle(tq[:, own], dtheta, own, prev, nxt, 2, p)
+        used_zero, decided = _used_zero_angle(tq[:, own], dtheta, own, 2, has_hinge, p)
         for a, b in bridge_gave_up(own):
             decided[a:b + 1] = False
         expected = np.zeros(n, bool)

@@ -10,8 +10,6 @@ neighbour of a deflected unit reacts after the kick (its time against the 50 ms 
 """
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from conftest import assert_no_leftovers, on_both_cores
@@ -157,7 +155,8 @@ def test_a_chain_that_does_not_move_is_reported_at_rest_locally():
     with no frequency and no shape wave (an FFT of what is left finds 0.25 and 0.1 Hz). With activity
     the crawler crawls."""
     from oddchain_nodes.core.analysis import REST_SWING_COUNTS
-    count = 2 * math.pi / 4096
+    from sim_bridge.encoder import counts_to_angle
+    count = counts_to_angle(1)                # one count of the scenarios' 12-bit encoder [rad]
     lean = run_local(load('walker', {'ko': '0.00846'})).summary
     still = run_local(load('crawler', {'ko': '0'})).summary
     for s in (lean, still):

@@ -7,7 +7,6 @@ travel (function call here, DDS messages there).
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -187,7 +186,7 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
             out['changed_in_analysis_window'] = changed
         return out
     out = generic_observables(tr, tau_max_series(scn, tr.t), running_motors(scn, eng.has_hinge))
-    count = 2 * math.pi / int(scn.run['encoder_counts'])       # one encoder count [rad]: what the robot can see
+    count = counts_to_angle(1, int(scn.run['encoder_counts']))   # one encoder count [rad]: what the robot can see
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
