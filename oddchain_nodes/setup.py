@@ -18,7 +18,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'oddchain = oddchain_nodes.cli:main',
+            'oddchain = oddchain_nodes.cli:console_main',
             'vertex = oddchain_nodes.vertex_node:main',
         ],
     },

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import tempfile
@@ -135,11 +136,67 @@ def assert_no_leftovers(pids):
     assert not left, f'processes left behind: {left}'
 
 
+def reap(*procs) -> None:
+    """Kill (SIGKILL) and wait for the processes of ``procs`` (``subprocess.Popen``; None: not
+    started) that are still running: what a test that failed midway started, so none is left behind."""
+    for p in procs:
+        if p is not None and p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+#: Native frames worth showing in a failure's message (the whole of gdb's output goes to a file).
+_TELLING_FRAME = re.compile(r'^Thread |^#\d+ .* in (?!__futex|__GI___futex|start_thread|\?\?).*(eprosima|rcl|rmw|boost|sem_|mutex|flock|poll|recv|sleep)')
+
+
+def where_stuck(pid: int) -> str:
+    """Where a process that should have ended is stuck, and then ends it: every thread's native stack
+    (gdb, where this machine has it: the Fast DDS or rcl call each waits in), then SIGABRT, on which a
+    process started through tools/in-env (PYTHONFAULTHANDLER) writes its Python stacks to its stderr
+    and dies. Returns the telling lines of gdb's output and the file with the whole of it (in the
+    session's temp dir). Twice (2026-12-24) an ``oddchain record`` hung before making its file, past
+    its --timeout, saying nothing."""
+    import shutil
+    if shutil.which('gdb') is None:
+        text = 'no gdb on this machine: no native stacks'
+    else:
+        try:
+            text = subprocess.run(['gdb', '-nx', '-batch', '-p', str(pid), '-ex', 'thread apply all bt 30'],
+                                  capture_output=True, text=True, timeout=120).stdout
+        except subprocess.TimeoutExpired:
+            text = 'gdb did not attach within 120 s'
+    full = Path(tempfile.gettempdir()) / f'stuck-{pid}.gdb.txt'
+    full.write_text(text)
+    try:
+        import resource
+        resource.prlimit(pid, resource.RLIMIT_CORE, (0, 0))     # no core file where core dumps are on
+        os.kill(pid, signal.SIGABRT)
+    except ProcessLookupError:
+        pass
+    telling = [line for line in text.splitlines() if _TELLING_FRAME.search(line)]
+    return '\n'.join(line[:240] for line in telling[:300]) + f'\n(all of gdb\'s output: {full})'
+
+
 def oddchain(*args: str, timeout: float = 300, env: dict | None = None) -> subprocess.CompletedProcess:
-    """Run the ./oddchain CLI as a user would."""
+    """Run the ./oddchain CLI as a user would. Still running after ``timeout`` s, it fails the test
+    with where it was (:func:`where_stuck`: its native and Python stacks) and what it had said."""
     e = dict(os.environ)
     e.update(env or {})
-    return subprocess.run([str(ROOT / 'oddchain'), *args], capture_output=True, text=True, timeout=timeout, env=e)
+    p = subprocess.Popen([str(ROOT / 'oddchain'), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=e)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        stacks = where_stuck(p.pid)
+        try:
+            out, err = p.communicate(timeout=30)
+        except subprocess.TimeoutExpired:         # its children hold its pipes: what it said is lost
+            p.kill()
+            p.wait()
+            out, err = '', '(not read: the pipes stayed open after it was aborted)'
+        pytest.fail(f'oddchain {" ".join(args)} was still running after {timeout} s.\nIts stderr, with '
+                    f'its Python stacks after SIGABRT:\n{err[-8000:]}\nIts native stacks:\n{stacks}')
+    return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
 
 @pytest.fixture

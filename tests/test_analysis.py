@@ -78,6 +78,29 @@ def test_a_chain_whose_hinges_move_less_than_an_encoder_count_is_at_rest():
     assert rest['velocity_m_s'] == pytest.approx(0.0, abs=1e-12) and 'airborne_fraction' in rest
 
 
+def test_the_generic_analysis_gives_a_resting_chain_no_frequency():
+    """The centre of mass of a resting chain still has an FFT peak (here a transient decaying across the
+    chain and a one-count dither of the hinges): with the encoder's count the generic observables
+    call it at rest, with frequency 0, by the locomotion analysis's rule; a chain that moves keeps its
+    frequency."""
+    from oddchain_nodes.core.analysis import generic_observables
+    tr = _sliding_chain(v=0.0, amp=0.0, freq=0.5)
+    t = tr.t
+    pos = tr.positions.copy()
+    pos[:, :, 1] = 0.05 + 1e-4 * np.exp(-t / 20.0)[:, None]          # relaxing across the chain
+    dither = np.stack([np.sign(np.sin(2 * math.pi * 0.69 * t + k)) for k in range(3)], axis=1)
+    rest = dataclasses.replace(tr, positions=pos, dtheta=0.5 * COUNT * dither)
+    assert generic_observables(rest)['dominant_frequency_hz'] > 0          # what the FFT finds
+    obs = generic_observables(rest, encoder_count_rad=COUNT)
+    assert obs['at_rest'] and obs['dominant_frequency_hz'] == 0.0
+    assert obs['hinge_swing_rad'] == pytest.approx(COUNT)
+    bend = np.stack([np.sin(2 * math.pi * 0.25 * t - k) for k in range(3)], axis=1)
+    pos[:, :, 1] = 0.05 + 0.01 * bend
+    moving = generic_observables(dataclasses.replace(tr, positions=pos, dtheta=10 * COUNT * bend), encoder_count_rad=COUNT)
+    assert not moving['at_rest'] and moving['dominant_frequency_hz'] == pytest.approx(0.25, rel=0.02)
+    assert 'at_rest' not in generic_observables(rest)      # no count given: not judged
+
+
 def test_robust_growth_counts_a_build_up_not_a_late_spike():
     from oddchain_nodes.core.analysis import robust_growth
     n = 200

@@ -20,6 +20,36 @@ def test_every_subcommand_has_help():
         assert 'usage: oddchain ' + sub in r.stdout
 
 
+def test_a_process_that_crashes_writes_its_python_stack_to_its_stderr():
+    """tools/in-env (every command, node and test runs in it) sets PYTHONFAULTHANDLER: a process that
+    crashes (SIGSEGV here) writes where it was to stderr, a node's log under a launch. A CI run
+    (2026-12-24) had an `oddchain vertex 1` end with SIGSEGV and nothing on its stderr."""
+    import os
+    import subprocess
+    env = {k: v for k, v in os.environ.items() if k != 'PYTHONFAULTHANDLER'}
+    r = subprocess.run([str(ROOT / 'tools' / 'in-env'), 'python', '-c',
+                        'import ctypes\n\ndef crashes():\n    ctypes.string_at(0)\n\ncrashes()'],
+                       env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == -11 and 'Fatal Python error: Segmentation fault' in r.stderr, r.stderr
+    assert 'in crashes' in r.stderr, r.stderr
+
+
+@pytest.mark.integration
+def test_a_command_still_running_past_its_time_fails_its_test_with_where_it_was(tmp_path):
+    """conftest.oddchain: a command still running after its time (here an `oddchain record` given 6 s
+    that waits up to 60 s for a run, on the session's domain with none) fails the test with its Python
+    stacks (SIGABRT under PYTHONFAULTHANDLER) and, where this machine has gdb, each thread's native
+    stack (conftest.where_stuck). Two hung recorders said nothing of where they were (2026-12-24)."""
+    import shutil
+    with pytest.raises(pytest.fail.Exception) as failed:
+        oddchain('record', str(tmp_path / 'x.mcap'), '--timeout', '60', timeout=6)
+    said = str(failed.value)
+    assert 'was still running after 6 s' in said and 'Fatal Python error: Aborted' in said, said
+    assert 'in _spin_until' in said, said                     # where live.record waits for a run
+    if shutil.which('gdb'):
+        assert ' in rcl_wait () ' in said, said               # the same wait, natively
+
+
 def test_output_piped_into_a_reader_that_has_gone_ends_quietly_with_sigpipes_code(tmp_path):
     """`oddchain run ... --json | head -c 0`: the reader closed its end before the command printed. No
     BrokenPipeError traceback; exit 141 (128 + SIGPIPE), as a shell command killed by SIGPIPE."""

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, assert_no_leftovers, children, oddchain, wait_for
+from conftest import ROOT, assert_no_leftovers, children, oddchain, reap, wait_for
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_run import run_dds
@@ -237,9 +237,7 @@ def test_a_run_stopped_with_ctrl_c_keeps_its_ticks_and_exits_130(tmp_path):
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=30)
     finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+        reap(p)
     assert p.returncode == 130, err
     s = json.loads(out)
     assert s['interrupted'] == 'SIGINT' and 'of 60000 ticks' in s['error'], s.get('error')
@@ -255,7 +253,13 @@ from sim_bridge.topics import STATE_TOPIC, state_qos
 rclpy.init()
 node = rclpy.create_node('stopped_listener')
 last = [-1]
-node.create_subscription(ChainState, STATE_TOPIC, lambda m: last.__setitem__(0, max(last[0], m.tick)), state_qos())
+
+
+def got(m):
+    if last[0] < 0 and len(sys.argv) > 2:       # the first state: say so (a file named by argv[2])
+        open(sys.argv[2], 'w').write(str(m.tick))
+    last[0] = max(last[0], m.tick)
+node.create_subscription(ChainState, STATE_TOPIC, got, state_qos())
 try:
     rclpy.spin(node)
 except BaseException:
@@ -294,6 +298,37 @@ def test_a_subscriber_a_moment_behind_still_gets_the_last_state(tmp_path):
     assert 'unacknowledged_topics' not in out, out['unacknowledged_topics']
     assert int(marker.read_text()) == out['ticks'] == 200
     assert_no_leftovers(out['pids'].values())
+
+
+def test_a_run_stopped_while_its_bridge_waits_for_acknowledgements_keeps_every_tick(tmp_path):
+    """Ctrl-C as a run ends, while its bridge waits for a stopped subscriber to acknowledge the last
+    state: the run's result is there, with every tick. The bridge writes it before that wait
+    (``bridge_node.end_run``). It used to write it after, and the wait (up to 5 s) went on through the
+    SIGINT: the launcher killed the bridge 2 s after the SIGINT with nothing written (this test, before
+    the change). A Ctrl-C test lost its result that way in a `make test` of 2026-12-24, its bridge
+    waiting for readers that were stopping too."""
+    work, first = tmp_path / 'work', tmp_path / 'first_state'
+    listener = subprocess.Popen([sys.executable, '-c', STOPPED_LISTENER, str(tmp_path / 'last_tick'), str(first)])
+    run = None
+    try:
+        # a lockstep truss of 8 s takes 2-4 s of ticking here, after a start-up of a few seconds
+        run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '8', '--json',
+                                '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_for(first.is_file, 120, what="the listener's first state")
+        os.kill(listener.pid, signal.SIGSTOP)
+        log = work / 'logs' / 'chain_bridge.log'
+        wait_for(lambda: 'tick loop ended' in log.read_text(), 120, what='the last tick')
+        time.sleep(0.5)                           # the bridge waits for the listener's acknowledgement now
+        nodes = children(run.pid)
+        run.send_signal(signal.SIGINT)
+        out, err = run.communicate(timeout=30)
+    finally:
+        reap(run, listener)
+    assert run.returncode == 130, err
+    s = json.loads(out)
+    assert s['interrupted'] == 'SIGINT' and s['ticks'] == 800, s.get('error')
+    assert 'snapping' in s and not s.get('error'), s.get('error')
+    assert_no_leftovers(nodes)
 
 
 def test_a_chain_whose_dynamics_are_singular_is_refused_before_any_process_starts(tmp_path):

@@ -9,6 +9,7 @@ import sys
 import textwrap
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -86,15 +87,18 @@ from sim_bridge.topics import control_qos, torque_topic
 rclpy.init()
 node = rclpy.create_node('rogue')
 pub = node.create_publisher(TorqueCommand, torque_topic(1), control_qos('lockstep'))
+print('up', time.time(), flush=True)
 sent = 0
 try:
-    while True:
+    while rclpy.ok():                 # until the stop's SIGINT shuts rclpy down
         if pub.get_subscription_count() >= 1:
+            if not sent:
+                print('matched the bridge', time.time(), flush=True)
             for v, tau in ((1, 1.0), (1, math.nan), (9, 1e-3)):
                 pub.publish(TorqueCommand(vertex=v, torque=tau, tick=0))
             sent += 3
             if sent % 150 == 0:
-                print('sent', sent, flush=True)
+                print('sent', sent, time.time(), flush=True)
         time.sleep(0.02)
 except KeyboardInterrupt:
     pass
@@ -102,16 +106,23 @@ except KeyboardInterrupt:
 
 
 def test_rogue_torques_are_clamped_or_dropped():
-    """A node that is not vertex 1 publishes on its torque topic: too large, NaN, a wrong index."""
-    scn = load('truss', {'duration': '3.0'})
+    """A node that is not vertex 1 publishes on its torque topic: too large, NaN, a wrong index.
+
+    The bridge waits for its vertices before it ticks, not for the rogue, which starts with them. A
+    run of 3 s (0.7-1.0 s of ticking here, the rogue up ~1 s before it) once ended in a make test
+    (2026-12-24) before any of the rogue's torques had reached the bridge (all counts 0), so the run
+    lasts 10 s (~1.8 s of ticking here). The rogue's log says when it found the bridge's reader."""
+    scn = load('truss', {'duration': '10.0'})
     rogue = NodeSpec('/rogue', [sys.executable, '-c', ROGUE], required=False)
-    out = run_dds(scn, {'duration': '3.0'}, clock='lockstep', extra_specs=[rogue], say=lambda s: None)
+    out = run_dds(scn, {'duration': '10.0'}, clock='lockstep', extra_specs=[rogue], say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     d = out['dropped']
-    assert d['clamped'] > 0 and d['non_finite'] > 0 and d['unknown_vertex'] > 0, d
+    logs = Path(out['log_dir'])
+    assert d['clamped'] > 0 and d['non_finite'] > 0 and d['unknown_vertex'] > 0, \
+        (d, (logs / 'rogue.log').read_text(), (logs / 'chain_bridge.log').read_text())
     tq = np.load(out['trajectory_npz'])['torques']
     assert np.all(np.isfinite(tq)) and np.max(np.abs(tq)) <= scn.chain.tau_max
-    assert out['ticks'] == 300
+    assert out['ticks'] == 1000
     assert_no_leftovers(out['pids'].values())
 
 
@@ -344,6 +355,128 @@ def test_a_node_that_crashes_at_start_up_is_started_once_more(tmp_path, crashes,
     assert (tmp_path / 'marker').read_text() == 'x' * crashes
     if code:                              # the second crash stops the launch and names the node
         assert launcher.failed_node == '/crashy'
+    assert_no_leftovers(launcher.pids().values())
+
+
+STUBBORN = """
+import signal, time, rclpy
+rclpy.init()
+node = rclpy.create_node('stubborn')
+for sig in (signal.SIGINT, signal.SIGTERM):     # a node whose teardown never ends (one held up by a dead port)
+    signal.signal(sig, signal.SIG_IGN)
+while True:
+    time.sleep(0.05)
+"""
+
+
+def test_a_launch_whose_node_died_kills_the_rest_after_1_s(tmp_path):
+    """A node of the launch dies: the launcher exits 3 within 2 s and names it (issue 2), also when
+    another node does not end after its SIGINT. That one gets SIGKILL after FAILED_STOP_GRACE_S
+    (1 s), not the 3 s grace and the SIGTERM of a stop the user asked for: a CI run (2026-12-24)
+    failed when a node held up by the killed vertex's SHM port took 2.95 s."""
+    from oddchain_nodes.launcher import Launcher
+    specs = [NodeSpec('/stubborn', [sys.executable, '-c', STUBBORN]),
+             NodeSpec('/victim', [sys.executable, '-c', STUBBORN.replace("'stubborn'", "'victim'")])]
+    launcher = Launcher(specs, tmp_path / 'logs', say=lambda s: None)
+    killed = {}
+
+    def kill_the_victim(launcher):
+        time.sleep(0.5)                 # the stubborn node has its signals ignored by now
+        killed['t'] = time.monotonic()
+        os.kill(launcher.pids()['/victim'], signal.SIGKILL)
+    assert launcher.run(on_ready=kill_the_victim, timeout=60) == 3
+    elapsed = time.monotonic() - killed['t']
+    assert launcher.failed_node == '/victim'
+    assert launcher.events == ['SIGKILL to /stubborn: still running 1.0 s after SIGINT'], launcher.events
+    assert elapsed < 2.0, elapsed
+    assert_no_leftovers(launcher.pids().values())
+
+
+BOSS_AFTER = """
+import os, sys, time, rclpy
+rclpy.init()
+node = rclpy.create_node('boss')
+while not all(os.path.exists(p) for p in sys.argv[1:]):     # the others are ready for their stop
+    time.sleep(0.02)
+"""
+
+
+SLOW_TO_END = """
+import signal, sys, time, rclpy
+rclpy.init()
+node = rclpy.create_node(sys.argv[1])
+signal.signal(signal.SIGTERM, signal.default_int_handler)  # the first signal of a stop before ready
+open(sys.argv[2] + '.up', 'w').close()                     # its signals are set: the boss may end
+try:
+    while True:
+        time.sleep(0.02)
+except KeyboardInterrupt:
+    open(sys.argv[2], 'w').write(repr(time.time()))      # when its signal came
+    time.sleep(0.5)                                        # a teardown that takes a while
+"""
+
+
+def test_a_stop_signals_each_stage_once_the_one_before_has_ended(tmp_path):
+    """NodeSpec.stop_stage: at the end of a launch the nodes of stage 1 (the tracker, the recorder
+    at 2) get their signal only once those of stage 0 have ended, so that they still read what the
+    others publish until then. The main node's clean exit ends the launch, as the bridge's does
+    (also when it comes before the launcher has seen the whole graph: a short run)."""
+    from oddchain_nodes.launcher import Launcher
+
+    def node(name, stage):
+        return NodeSpec(f'/{name}', [sys.executable, '-c', SLOW_TO_END, name, str(tmp_path / name)], stop_stage=stage)
+    specs = [node('reader', 1), node('writer', 0), node('last', 2),
+             NodeSpec('/boss', [sys.executable, '-c', BOSS_AFTER,
+                                *(str(tmp_path / f'{n}.up') for n in ('reader', 'writer', 'last'))], main=True)]
+    launcher = Launcher(specs, tmp_path / 'logs', say=lambda s: None)
+    assert launcher.run(timeout=60) == 0 and launcher.events == [], launcher.events
+    t = {n: float((tmp_path / n).read_text()) for n in ('writer', 'reader', 'last')}
+    assert t['reader'] - t['writer'] >= 0.5, t          # after the writer's 0.5 s teardown, not with it
+    assert t['last'] - t['reader'] >= 0.5, t
+    assert_no_leftovers(launcher.pids().values())
+
+
+STUCK = """
+import signal, sys, time, rclpy
+from oddchain_nodes.launcher import stacks_on_signal
+if sys.argv[1] == 'ours':
+    stacks_on_signal()
+rclpy.init()
+node = rclpy.create_node(sys.argv[2])
+signal.signal(signal.SIGINT, signal.SIG_IGN)      # its stop never ends (rclpy takes SIGTERM: SIGKILL ends it)
+open(sys.argv[3], 'w').close()                    # its signals are set: the boss may end
+
+
+def held_up_in_its_stop():
+    while True:
+        time.sleep(0.05)
+
+
+held_up_in_its_stop()
+"""
+
+
+def test_a_node_still_running_a_grace_after_the_stop_writes_its_stacks_to_its_log_before_its_sigterm(tmp_path):
+    """A node that takes launcher.STACKS_SIGNAL (launcher.stacks_on_signal: every node of ours and the
+    recorder) and is still running STOP_GRACE_S after the SIGINT of a stop gets that signal before its
+    SIGTERM, and its log shows where it was. A process without the handler gets none (the signal's
+    default action would kill it), only the SIGTERM."""
+    from oddchain_nodes.launcher import Launcher
+    ready, up = tmp_path / 'ready', [str(tmp_path / 'stuck.up'), str(tmp_path / 'plain.up')]
+    specs = [NodeSpec('/stuck', [sys.executable, '-c', STUCK, 'ours', 'stuck', up[0]]),
+             NodeSpec('/plain', [sys.executable, '-c', STUCK, 'plain', 'plain', up[1]]),
+             NodeSpec('/boss', [sys.executable, '-c', BOSS_AFTER, str(ready), *up], main=True)]
+    launcher = Launcher(specs, tmp_path / 'logs', say=lambda s: None)
+    assert launcher.run(timeout=60, on_ready=lambda _l: ready.touch()) == 0
+    assert launcher.ready_time is not None          # a stop after the graph was complete: SIGINT first
+    ev = [re.sub(r'running [0-9.]+ s', 'running T s', e) for e in launcher.events]
+    assert ev == ["SIGUSR1 to /stuck: its threads' stacks are in its log",
+                  'SIGTERM to /stuck: still running T s after SIGINT', 'SIGTERM to /plain: still running T s after SIGINT',
+                  'SIGKILL to /stuck: still running T s after SIGINT', 'SIGKILL to /plain: still running T s after SIGINT'], \
+        launcher.events
+    log = (tmp_path / 'logs' / 'stuck.log').read_text()
+    assert 'most recent call first' in log and 'in held_up_in_its_stop' in log, log
+    assert 'held_up_in_its_stop' not in (tmp_path / 'logs' / 'plain.log').read_text()
     assert_no_leftovers(launcher.pids().values())
 
 

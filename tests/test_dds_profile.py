@@ -25,11 +25,18 @@ def test_single_host_profile_sizes_shm_and_keeps_udp_on_loopback():
     assert root.find(f'{NS}data_reader').findtext(f'.//{NS}kind') == 'OFF'
 
 
-def test_without_transports_only_the_reader_settings_remain():
+def _rtps_elements(root) -> list[str]:
+    return [e.tag.replace(NS, '') for e in root.find(f'{NS}participant/{NS}rtps')]
+
+
+def test_without_transports_only_the_reader_settings_and_type_propagation_remain():
     root = ET.fromstring(profile_xml(port_queue_capacity=65536, reader_data_sharing=False, transports=False))
-    assert root.find(f'{NS}transport_descriptors') is None and root.find(f'{NS}participant') is None
+    assert root.find(f'{NS}transport_descriptors') is None and _rtps_elements(root) == ['propertiesPolicy']
     assert root.find(f'{NS}data_reader') is not None
-    assert ET.fromstring(profile_xml()).find(f'{NS}participant') is None      # nothing asked: Fast DDS defaults
+    bare = ET.fromstring(profile_xml())                                       # nothing asked: Fast DDS's,
+    assert _rtps_elements(bare) == ['propertiesPolicy'] and len(bare) == 1     # but for type propagation
+    prop = bare.find(f'.//{NS}property')
+    assert (prop.findtext(f'{NS}name'), prop.findtext(f'{NS}value')) == ('fastdds.type_propagation', 'disabled')
 
 
 def test_the_announcement_period_is_set_with_or_without_transports(monkeypatch):
@@ -84,9 +91,12 @@ def test_a_runs_processes_announce_themselves_often_at_first_and_fast_dds_reads_
     monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')          # use_profile sets it: monkeypatch puts it back
     monkeypatch.delenv('ODDCHAIN_DDS_ANNOUNCEMENT_S', raising=False)
     monkeypatch.setenv(INITIAL_ANNOUNCEMENTS_ENV, '0')
-    assert use_profile(with_run=True) == ''                          # Fast DDS's: nothing to set
+    first = f'.//{NS}initialAnnouncements'
+    assert ET.parse(use_profile(with_run=True)).getroot().find(first) is None     # Fast DDS's
     monkeypatch.delenv(INITIAL_ANNOUNCEMENTS_ENV)
-    assert use_profile() == ''                                       # a joiner: nothing to set
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
+    assert ET.parse(use_profile()).getroot().find(first) is None                  # a joiner: Fast DDS's
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
     path = use_profile(with_run=True)
     assert ET.parse(path).getroot().find(f'.//{NS}initialAnnouncements/{NS}count').text == '30'
     env = dict(os.environ, FASTDDS_DEFAULT_PROFILES_FILE=path)
@@ -134,6 +144,29 @@ def test_writers_off_the_one_host_profile_get_a_short_heartbeat_and_fast_dds_rea
                           'from std_msgs.msg import String; n.create_publisher(String, "hb_probe", 10)'],
                          env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and 'XMLPARSER' not in out.stderr and 'Error' not in out.stderr, out.stderr
+
+
+def test_a_recorders_writers_get_a_short_heartbeat_on_one_host_too(monkeypatch, tmp_path):
+    """A recorder's profile has RECORDER_HEARTBEAT_S (its leaving word is acknowledged at the next
+    heartbeat) where the other one-host processes keep Fast DDS's 3 s; the environment's period wins."""
+    from oddchain_nodes.dds_profile import HEARTBEAT_ENV, RECORDER_HEARTBEAT_S
+    from oddchain_nodes.recorder_node import use_recorder_profile
+
+    def heartbeat_ns(path):
+        return ET.parse(path).getroot().findtext(f'{NS}data_writer/{NS}times/{NS}heartbeat_period/{NS}nanosec')
+    monkeypatch.setattr('tempfile.tempdir', str(tmp_path))
+    monkeypatch.delenv(HEARTBEAT_ENV, raising=False)
+    monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
+    monkeypatch.delenv('FASTDDS_BUILTIN_TRANSPORTS', raising=False)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    assert single_host() and RECORDER_HEARTBEAT_S == 0.1
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
+    assert heartbeat_ns(use_recorder_profile()) == '100000000'
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
+    assert ET.parse(use_profile(with_run=True)).getroot().find(f'{NS}data_writer') is None     # a node: Fast DDS's
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '')
+    monkeypatch.setenv(HEARTBEAT_ENV, '0.5')
+    assert heartbeat_ns(use_recorder_profile()) == '500000000'
 
 
 def test_fastdds_builtin_transports_udpv4_does_not_keep_a_localhost_run_off_shared_memory(tmp_path):
@@ -362,3 +395,62 @@ def test_profile_files_of_processes_that_are_gone_are_stale(tmp_path):
     assert remove_stale_profiles(tmp_path, dry_run=True) == 1 and os.path.exists(path)
     assert remove_stale_profiles(tmp_path) == 1
     assert sorted(tmp_path.iterdir()) == [other]
+
+
+
+def test_a_profile_of_ours_from_another_process_is_replaced_the_users_and_this_ones_are_kept(monkeypatch, tmp_path):
+    """use_profile: FASTDDS_DEFAULT_PROFILES_FILE set by the user, or by this process, is kept (''); one
+    of ours that another process wrote (a launcher's, inherited by a node it started again) is not
+    the user's, and this process writes its own."""
+    from oddchain_nodes.dds_profile import PROFILE_PREFIX
+    monkeypatch.setattr('tempfile.tempdir', str(tmp_path))
+    users = tmp_path / 'mine.xml'
+    users.write_text(profile_xml())
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', str(users))
+    assert use_profile() == '' and os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == str(users)
+    parents = tmp_path / f'{PROFILE_PREFIX}1-abc_12.xml'            # pid 1: not this process
+    parents.write_text(profile_xml())
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', str(parents))
+    own = use_profile()
+    assert own and own != str(parents) and os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == own
+    assert use_profile() == '' and os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == own     # its own: kept
+
+_PAIR = '''
+import os, sys, time
+if sys.argv[1] == 'ours':
+    from oddchain_nodes.dds_profile import use_profile
+    use_profile()
+import rclpy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node(f'pair_{sys.argv[1]}')
+heard = set()
+pub = node.create_publisher(String, '/oddchain_test/pair', 10)
+node.create_subscription(String, '/oddchain_test/pair', lambda m: heard.add(m.data), 10)
+t0 = time.monotonic()
+while time.monotonic() - t0 < 20 and (heard - {sys.argv[1]}) == set():
+    rclpy.spin_once(node, timeout_sec=0.02)
+    pub.publish(String(data=sys.argv[1]))
+for _ in range(25):                                   # the other one may still be waiting for us
+    rclpy.spin_once(node, timeout_sec=0.02)
+    pub.publish(String(data=sys.argv[1]))
+threads = sorted({open(f'/proc/self/task/{t}/comm').read().strip() for t in os.listdir('/proc/self/task')})
+print(sorted(heard - {sys.argv[1]}), ' '.join(threads), flush=True)
+'''
+
+
+@pytest.mark.integration
+def test_our_participants_have_no_type_lookup_threads_and_still_talk_to_fast_dds_defaults(tmp_path):
+    """dds_profile.TYPE_PROPAGATION: a participant on our profile has none of Fast DDS's TypeLookup
+    threads (dds.tls.*, which crashed processes here), one with Fast DDS's defaults has them, and the
+    two hear each other (a node of one's own in plain rclpy, matched by type name)."""
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != 'FASTDDS_DEFAULT_PROFILES_FILE'}
+    procs = {who: subprocess.Popen([sys.executable, '-c', _PAIR, who], stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True, env=env) for who in ('ours', 'plain')}
+    said = {who: p.communicate(timeout=120) for who, p in procs.items()}
+    assert all(p.returncode == 0 for p in procs.values()), said
+    (ours, ours_threads), (plain, plain_threads) = (said[w][0].rsplit(']', 1) for w in ('ours', 'plain'))
+    assert "'plain'" in ours and "'ours'" in plain, said                 # each heard the other
+    assert 'dds.tls' not in ours_threads and 'dds.tls.replies' in plain_threads, said

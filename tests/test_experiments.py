@@ -152,8 +152,9 @@ def test_in_the_walker_window_only_waves_led_from_the_foot_walk_locally():
 def test_a_chain_that_does_not_move_is_reported_at_rest_locally():
     """The walker at the paper's ko rests in its lean (README, Known gaps) and the crawler without
     activity lies still: no hinge swings by more than a one-count dither, so the gait is "at rest",
-    with no frequency and no shape wave (an FFT of what is left finds 0.25 and 0.1 Hz). With activity
-    the crawler crawls."""
+    with no frequency and no shape wave (an FFT of what is left finds 0.25 and 0.1 Hz), and the
+    generic observables say so too (``at_rest``, no dominant frequency: the centre of mass's FFT reads
+    0.26 and 2.3 Hz). With activity the crawler crawls."""
     from oddchain_nodes.core.analysis import REST_SWING_COUNTS
     from sim_bridge.encoder import counts_to_angle
     count = counts_to_angle(1)                # one count of the scenarios' 12-bit encoder [rad]
@@ -162,5 +163,7 @@ def test_a_chain_that_does_not_move_is_reported_at_rest_locally():
     for s in (lean, still):
         assert s['gait'] == 'at rest' and s['frequency_hz'] == 0.0 and s['shape_wave_direction'] == 0, s
         assert s['hinge_swing_rad'] <= REST_SWING_COUNTS * count, s
+        assert s['at_rest'] and s['dominant_frequency_hz'] == 0.0, s
     crawl = run_local(load('crawler', {})).summary
     assert crawl['gait'] == 'crawling' and crawl['hinge_swing_rad'] > 100 * count, crawl
+    assert not crawl['at_rest'] and crawl['dominant_frequency_hz'] > 0, crawl

@@ -10,11 +10,12 @@ import signal
 import subprocess
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import ROOT, assert_no_leftovers, children, oddchain, wait_for
+from conftest import ROOT, assert_no_leftovers, children, oddchain, reap, wait_for, where_stuck
 from oddchain_nodes.core.introspect import message_to_dict, parse_value, rate_stats, to_yaml_block
 
 
@@ -29,9 +30,7 @@ def running(work, *run_args):
         wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
         yield run, log, children(run.pid)
     finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
+        reap(run)
 
 
 def interrupt(run) -> dict:
@@ -106,13 +105,16 @@ def test_an_attached_recording_whose_run_ended_long_after_its_last_message_says_
 def test_with_no_run_each_command_says_so_in_one_line_and_exits_1(tmp_path):
     for args, says in ((['kick', '1', '--dy', '0.003', '--timeout', '0.5'], 'no bridge serves /chain/kick'),
                        (['node', 'list', '--timeout', '0.5'], 'no node on ROS_DOMAIN_ID='),
-                       (['topic', 'echo', '/chain/state', '--timeout', '0.5'], 'no publisher of /chain/state'),
+                       (['topic', 'echo', '/chain/state', '--timeout', '0.5'],
+                        'no publisher of /chain/state on ROS_DOMAIN_ID='),
                        (['param', 'get', '/chain/v01', 'ko', '--timeout', '0.5'], 'node /chain/v01 has no parameter services'),
                        (['record', str(tmp_path / 'none.mcap'), '--timeout', '0.5'], 'no run on ROS_DOMAIN_ID='),
                        (['viz', '--timeout', '0.5'], 'no run on ROS_DOMAIN_ID=')):
         r = oddchain(*args, timeout=60)
         assert r.returncode == 1, (args, r.stderr)
         assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+        if says.startswith('no publisher'):
+            assert 'within 0.5 s (nodes: ' in r.stderr and '; published now: ' in r.stderr, r.stderr
     # the usage errors side by side: each is refused before it starts DDS
     bad = (['kick', '-1'], ['topic', 'hz', '/x', '--window', '0'], ['topic', 'echo', '/x', '--count', '-2'],
            ['node', 'list', '--timeout', '0'], ['kick', '1', '--mode', 'push'], ['record', 'out.txt'],
@@ -183,7 +185,7 @@ def test_a_running_emulation_is_listed_echoed_measured_reset_and_kicked_from_out
         assert r.returncode == 1 and 'vertex = 9 is not allowed: must be in [0, 3]' in r.stderr, r.stderr
         time.sleep(1.0)                  # a second of the run with vertex 1's motor off
         s = interrupt(run)
-    assert s['kicks'] == 1 and s['interrupted'] == 'SIGINT'
+    assert s.get('kicks') == 1 and s['interrupted'] == 'SIGINT', s          # no 'kicks': no result from the bridge
     tq = np.load(work / 'result.json.npz')['torques']
     on = np.flatnonzero(tq[:, 1])
     assert on.size > 50, 'vertex 1 commanded before its ko was set to 0'
@@ -314,7 +316,9 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
         r = oddchain('param', 'set', '/chain/bridge', 'ko', '0.009', '--timeout', '20', timeout=120)
         assert r.returncode == 0, r.stderr
         wait_for(lambda: 'live set at t =' in log.read_text(), 30, what='the bridge to apply the live set')
-        rec = oddchain('record', str(mcap), '--json', '--timeout', '20', timeout=300)
+        # 150 s: the run takes 13-35 s here with the recorder; one still going then is stuck, and the
+        # failure says where (conftest.where_stuck; it once hung before making its file: 2026-12-24)
+        rec = oddchain('record', str(mcap), '--json', '--timeout', '20', timeout=150)
         out, err = run.communicate(timeout=300)
     assert run.returncode == 0, err
     assert rec.returncode == 0, rec.stderr
@@ -342,6 +346,49 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
     assert_no_leftovers(nodes)
 
 
+def _recorder_files(tmp_path, names) -> tuple[dict, dict]:
+    """Each recorder's MCAP file and stderr file, by name."""
+    return {k: tmp_path / f'{k}.mcap' for k in names}, {k: tmp_path / f'{k}.err' for k in names}
+
+
+def _states_in(mcap) -> int:
+    """The states in a recording being written: 0 before its first chunk with some."""
+    from oddchain_nodes.core.mcap_io import RecordingError, read_recording
+    try:
+        return read_recording(mcap).count('/chain/state')
+    except (FileNotFoundError, RecordingError):            # not yet, or only its first bytes
+        return 0
+
+
+def _start_recorders(mcaps, errs, **extra_args) -> dict:
+    """An ``oddchain record --json`` per name (``extra_args[name]``: more arguments), its stderr to
+    ``errs[name]``; with PYTHONFAULTHANDLER, so that one stuck can be asked for its stacks
+    (:func:`_wait_recording`)."""
+    env = {**os.environ, 'PYTHONFAULTHANDLER': '1'}
+    return {k: subprocess.Popen([str(ROOT / 'oddchain'), 'record', str(mcaps[k]), '--json', '--timeout', '20',
+                                 *extra_args.get(k, [])], stdout=subprocess.PIPE, stderr=errs[k].open('w'), text=True,
+                                env=env) for k in mcaps}
+
+
+def _wait_recording(condition, procs, errs) -> None:
+    """Wait up to 60 s for ``condition`` (the recorders recording); else abort those still running,
+    so that their stderr shows where each was, with their native stacks (``where_stuck``; once, a
+    recorder made no file in 60 s, past its --timeout of 20 s, and said nothing: 2026-12-24)."""
+    try:
+        wait_for(condition, 60, interval=0.2, what='the recorders to record')
+    except BaseException:
+        native = {k: where_stuck(p.pid) for k, p in procs.items() if p.poll() is None}
+        time.sleep(1.0)
+        raise AssertionError({k: (errs[k].read_text()[-4000:], native.get(k)) for k in procs}) from None
+
+
+def _pid_of(pids, module: str) -> int:
+    """The one of ``pids`` whose command line runs ``module``."""
+    found = [p for p in pids if module.encode() in Path(f'/proc/{p}/cmdline').read_bytes()]
+    assert len(found) == 1, (module, found)
+    return found[0]
+
+
 @pytest.mark.integration
 def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_up_and_not_one_that_left_or_was_killed(tmp_path):
     """Three ``oddchain record`` join a lockstep truss: one is stopped (SIGSTOP) for 2.5 s mid-run and
@@ -352,30 +399,22 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
     one is found gone (its process): neither is waited for, and the run gives up on no recorder (had
     the word been lost, or the process not been checked, the run would have waited 5 s for it and
     given it up)."""
-    from oddchain_nodes.core.mcap_io import RecordingError, read_recording
+    from oddchain_nodes.core.mcap_io import read_recording
     from oddchain_nodes.dds_profile import shallow_ports
     from oddchain_nodes.recorder_node import PORT_QUEUE_DEFAULT
     from sim_bridge.bridge_node import RECORDER_LAG_TICKS
     names = ('held', 'left', 'killed')
-    work, mcaps, errs = tmp_path / 'work', {k: tmp_path / f'{k}.mcap' for k in names}, {k: tmp_path / f'{k}.err' for k in names}
-
-    def states(name):
-        try:
-            return read_recording(mcaps[name]).count('/chain/state')
-        except (FileNotFoundError, RecordingError):            # not yet, or only its first bytes
-            return 0
+    work, (mcaps, errs) = tmp_path / 'work', _recorder_files(tmp_path, names)
     # 80 s: the three recorders slow the run (150 s took 51 s of wall-clock time here, the pause
     # began 5.3 s in: 2026-12-22), against the ~5 s the recorders' joining takes and the 4.5 s the
     # pause and the kill after it need; the run's wall-clock time is checked against them below.
     with running(work, 'truss', '--duration', '80') as (run, log, nodes):
         t_first = time.monotonic()                    # about when tick 0 was done
-        procs = {k: subprocess.Popen([str(ROOT / 'oddchain'), 'record', str(mcaps[k]), '--json', '--timeout', '20',
-                                      *(['--duration', '2'] if k == 'left' else [])],
-                                     stdout=subprocess.PIPE, stderr=errs[k].open('w'), text=True) for k in names}
+        procs = _start_recorders(mcaps, errs, left=['--duration', '2'])
         held = procs['held']
         try:
             # recording the states: the first chunk with some (1 s of messages) is in each file
-            wait_for(lambda: states('held') and states('killed'), 60, interval=0.2, what='the recorders to record')
+            _wait_recording(lambda: _states_in(mcaps['held']) and _states_in(mcaps['killed']), procs, errs)
             time.sleep(0.5)
             paused_at = time.monotonic() - t_first
             os.kill(held.pid, signal.SIGSTOP)
@@ -391,10 +430,7 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
             outs = {k: procs[k].communicate(timeout=300)[0] for k in ('held', 'left')}
             out, err = run.communicate(timeout=300)
         finally:
-            for p in procs.values():
-                if p.poll() is None:
-                    p.kill()
-                    p.wait()
+            reap(*procs.values())
     assert run.returncode == 0, err
     assert [procs[k].returncode for k in names] == [0, 0, -signal.SIGKILL], [errs[k].read_text()[-2000:] for k in names]
     s = json.loads(out)
@@ -419,11 +455,48 @@ def test_a_lockstep_run_keeps_behind_a_recorder_that_joined_it_while_it_is_held_
     # run's own held-up recorder test saw once in CI: a reader stopped at the moment it holds its SHM
     # port's lock holds every sender to that port (README, Recordings).
     assert w['max_ahead_ticks'] <= RECORDER_LAG_TICKS, w
-    # The one that left is not among the gone: it waits up to recorder_node.LEAVING_ACK_S for the bridge to
-    # take its word (with 1 s, in a CI run of 2026-12-22 that stood still by itself during the stop, the
-    # bridge found it gone as well).
+    # The one that left is not among the gone (its leaving word once lost in a bridge that stood still
+    # during the stop: topics.leaving_qos; the test below holds the bridge up to check it).
     assert w['gone'] == [name['killed']] and w['gave_up_on'] == [] and not w['gave_up'], w
     assert f"the recorder {name['killed']} is gone" in log.read_text()
+    assert_no_leftovers(nodes + [p.pid for p in procs.values()])
+
+
+@pytest.mark.integration
+def test_a_recorder_that_leaves_while_the_bridge_is_held_up_is_not_taken_for_gone(tmp_path):
+    """The bridge is stopped (SIGSTOP) for 1.5 s; meanwhile one of two ``oddchain record`` that joined a
+    lockstep truss is Ctrl-C'd and says that it leaves, and the other goes on saying how far it has got
+    (50 times a second). When the bridge goes on, the leaving word is read and acknowledged: the run
+    does not find the recorder gone. Why the word has a topic of its own (on the progress topic this
+    test lost it in 2 of 3 runs): topics.leaving_qos; why it is acknowledged in time:
+    dds_profile.RECORDER_HEARTBEAT_S."""
+    names = ('leaves', 'stays')
+    work, (mcaps, errs) = tmp_path / 'work', _recorder_files(tmp_path, names)
+    with running(work, 'truss', '--duration', '40') as (run, log, nodes):
+        procs = _start_recorders(mcaps, errs)
+        bridge = _pid_of(nodes, 'sim_bridge.bridge_node')
+        try:
+            _wait_recording(lambda: all(_states_in(f) for f in mcaps.values()), procs, errs)
+            os.kill(bridge, signal.SIGSTOP)
+            try:
+                procs['leaves'].send_signal(signal.SIGINT)
+                time.sleep(1.5)
+            finally:
+                os.kill(bridge, signal.SIGCONT)
+            outs = {k: procs[k].communicate(timeout=300)[0] for k in names}
+            out, err = run.communicate(timeout=300)
+        finally:
+            reap(*procs.values())
+    assert run.returncode == 0, err
+    assert [procs[k].returncode for k in names] == [0, 0], [errs[k].read_text()[-2000:] for k in names]
+    left, stayed = json.loads(outs['leaves']), json.loads(outs['stays'])
+    assert left['stopped_because'] == 'interrupted' and stayed['stopped_because'] == 'run ended', (left, stayed)
+    w = json.loads(out)['recorder_waits']
+    name = {k: f'/oddchain/record_{procs[k].pid}' for k in names}
+    assert sorted(w['recorders']) == sorted(name.values()), w
+    assert w['gone'] == [] and w['gave_up_on'] == [], w
+    assert 'is gone' not in log.read_text()
+    assert left['leaving_acknowledged'] is True and stayed['leaving_acknowledged'] is True, (left, stayed)
     assert_no_leftovers(nodes + [p.pid for p in procs.values()])
 
 
@@ -472,14 +545,6 @@ def _assert_as_local(work, name: str, **overrides) -> None:
     assert dth.shape == local.shape and np.max(np.abs(dth - local)) < 1e-9
 
 
-def _reap(*procs) -> None:
-    """Kill the processes of ``procs`` (None: not started) that a failed test left running."""
-    for p in procs:
-        if p is not None and p.poll() is None:
-            p.kill()
-            p.wait()
-
-
 def _start_waiting_run(work, *run_args):
     """``oddchain run RUN_ARGS --json --work-dir WORK`` whose launched nodes are up (tick 0 waits for
     the external vertices): (the process, its node pids)."""
@@ -512,7 +577,7 @@ def test_a_vertex_left_out_of_the_launch_runs_from_another_terminal_and_the_run_
         out, err = run.communicate(timeout=300)
         v_out, v_err = vx.communicate(timeout=60)
     finally:
-        _reap(run, locals().get('vx'))
+        reap(run, locals().get('vx'))
     assert run.returncode == 0, err
     assert 'tick 0 waits (at most 300 s) for the external vertices /chain/v02' in err, err
     assert vx.returncode == 0, v_err
@@ -536,7 +601,7 @@ def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
         out, err = run.communicate(timeout=300)
         o_out, o_err = own.communicate(timeout=60)
     finally:
-        _reap(run, own)
+        reap(run, own)
     assert run.returncode == 0, err
     assert own.returncode == 0, o_err
     s = json.loads(out)
@@ -560,7 +625,7 @@ def test_an_external_vertex_can_have_its_own_gain_a_defect_in_the_chain(tmp_path
         out, err = run.communicate(timeout=300)
         _v_out, v_err = vx.communicate(timeout=60)
     finally:
-        _reap(run, locals().get('vx'))
+        reap(run, locals().get('vx'))
     assert run.returncode == 0 and vx.returncode == 0, (err, v_err)
     assert 'with ko=0 for it alone' in v_err, v_err
     tq = np.load(work / 'result.json.npz')['torques']

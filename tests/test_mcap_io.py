@@ -131,7 +131,7 @@ def test_local_run_recording_analyses_like_the_run(tmp_path):
     assert a.returncode == 0, a.stderr
     res = json.loads(a.stdout)
     assert res['source'].startswith('ground truth') and res['complete']
-    assert res['snapping'] == run['snapping'] is True
+    assert res['snapping'] == run['snapping'] is True and not res['at_rest']
     # The file holds the states after each tick (t = dt..T), the run's summary the states before
     # (t = 0..T-dt): the same signal, one sample apart.
     assert res['snap_frequency_hz'] == pytest.approx(run['snap_frequency_hz'], rel=0.02)
@@ -142,6 +142,23 @@ def test_local_run_recording_analyses_like_the_run(tmp_path):
     from oddchain_nodes.core.mcap_io import read_recording
     from oddchain_nodes.core.recording_analysis import analyze
     assert analyze(read_recording(path))['_locomotion_axis'][0] == 'the chain'
+
+
+def test_a_recording_of_a_chain_at_rest_has_no_dominant_frequency(tmp_path):
+    """A truss below its onset (ko/B = 0.1) rests polarised: analysed from its recording it is at rest
+    (no hinge swings by more than 2 encoder counts, the encoder's count from the recorded
+    parameters), with no dominant frequency; the snapping truss of the test above is not at rest."""
+    import json
+    path = tmp_path / 'resting.mcap'
+    r = oddchain('run', 'truss', '--transport', 'local', '--duration', '6', '--set', 'ko=0.002', '--json',
+                 '--record', str(path))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)['snapping'] is False
+    from oddchain_nodes.core.mcap_io import read_recording
+    from oddchain_nodes.core.recording_analysis import analyze
+    res = analyze(read_recording(path))
+    assert res['at_rest'] and res['dominant_frequency_hz'] == 0.0, res
+    assert res['frequency_source'].startswith('none: the chain is at rest'), res['frequency_source']
 
 
 @pytest.mark.parametrize('scenario, overrides, keys', [

@@ -69,11 +69,16 @@ def test_a_recorder_that_leaves_is_not_waited_for_again():
     p, _ = pace(expected=['/chain/recorder'])
     p.heard('/chain/recorder', 100)
     p.heard('/oddchain/record_7', 90)
-    p.heard('/oddchain/record_7', 95, leaving=True)
+    p.leaves('/oddchain/record_7')
     p.heard('/oddchain/record_7', 96)               # a word that was on its way: ignored
     assert p.slowest() == ('/chain/recorder', 100)
     p.keep_behind(300, spin=pytest.fail, warn=pytest.fail)
     assert p.summary()['gave_up'] is False and p.left == ['/oddchain/record_7']
+    # one whose leaving word is the first taken (its progress came later, or not at all) is heard of
+    p.leaves('/oddchain/record_8')
+    p.heard('/oddchain/record_8', 50)
+    assert p.slowest() == ('/chain/recorder', 100) and p.left == ['/oddchain/record_7', '/oddchain/record_8']
+    assert p.summary()['recorders'] == ['/chain/recorder', '/oddchain/record_7', '/oddchain/record_8']
 
 
 def test_a_recorder_that_gets_no_further_is_given_up_after_wait_s_and_the_others_are_still_waited_for():

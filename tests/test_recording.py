@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, wait_for
+from conftest import ROOT, assert_no_leftovers, oddchain, pid_alive, reap, wait_for
 from oddchain_nodes.core.mcap_io import read_recording
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_profile import SHM_LOCK_TIMEOUT_S, fastdds_ports, fresh_domain_id, port_domain
@@ -38,14 +38,6 @@ def _recorder(tmp_path, out, *extra, log):
     tops = ','.join(f'{t}={ty}' for t, ty in topics(N).items())
     return _start('oddchain_nodes.recorder_node', f'output:={out}', f'topics:=[{tops}]',
                   f'stats_path:={tmp_path / "stats.json"}', *extra, log=log)
-
-
-def _kill_if_running(*procs: subprocess.Popen) -> None:
-    """After a failed check: end the processes this test started, so none is left behind."""
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
 
 
 def _msg_fields(m) -> dict:
@@ -78,7 +70,7 @@ def test_recorded_run_decodes_with_rosbags_and_equals_what_was_published(tmp_pat
             rec.send_signal(signal.SIGINT)
             assert rec.wait(timeout=20) == 0
         finally:
-            _kill_if_running(rec, gen)
+            reap(rec, gen)
     published = json.loads((tmp_path / 'lg.json').read_text())['published']
     stats = json.loads((tmp_path / 'stats.json').read_text())
     assert stats['lost'] == 0
@@ -109,7 +101,7 @@ def test_sigkill_loses_at_most_the_last_chunk(tmp_path):
             rec.wait(timeout=10)
             assert gen.wait(timeout=60) == 0
         finally:
-            _kill_if_running(rec, gen)
+            reap(rec, gen)
     assert not pid_alive(rec.pid)
     got = read_recording(out)
     assert not got.complete
@@ -310,9 +302,7 @@ def _replayed(tmp_path, recording, contents, tops, rate: float):
             rec.send_signal(signal.SIGINT)
             assert rec.wait(timeout=20) == 0
         finally:
-            if rec.poll() is None:
-                rec.kill()
-                rec.wait()
+            reap(rec)
     assert_no_leftovers([rec.pid])
     return read_recording(out)
 
@@ -345,7 +335,7 @@ def test_recorder_listens_on_a_deep_shared_memory_port(tmp_path):
                 try:
                     codes[who] = p.wait(timeout=20)
                 finally:
-                    _kill_if_running(p)
+                    reap(p)
             wait_for(lambda: not _listening_ports(domain), 20, what=f'the {who} to close its ports')
     assert sizes['recorder'] > 20 * sizes['default'], sizes
     # Signalled while it was still starting (its ports had just appeared), the recorder still stops
@@ -370,9 +360,7 @@ def test_a_replay_recorded_by_oddchain_record_holds_the_same_messages_and_its_ru
         rp = oddchain('replay', str(first), '--wait', '60', '--json', timeout=180)
         out, err = rec.communicate(timeout=60)
     finally:
-        if rec.poll() is None:
-            rec.kill()
-            rec.wait()
+        reap(rec)
     assert rp.returncode == 0, rp.stderr
     assert rec.returncode == 0, err
     st = json.loads(out)

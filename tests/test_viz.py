@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import ROOT, assert_no_leftovers, children, oddchain, wait_for
+from conftest import ROOT, assert_no_leftovers, children, oddchain, reap, wait_for
 from oddchain_nodes.core.chain_markers import (BLUE, DARK, GREY, LINE_LIST, LINE_STRIP, RED, SPHERE_LIST, Scene,
                                                chain_markers, scene_from_metadata, torque_colour)
 
@@ -169,10 +169,7 @@ def test_the_viz_node_draws_a_realtime_run_and_the_runs_recorder_records_it(tmp_
         v_out, v_err = viz.communicate(timeout=120)
         out, err = run.communicate(timeout=120)
     finally:
-        for p in (viz, run):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait()
+        reap(viz, run)
     assert run.returncode == 0, err
     assert viz.returncode == 0, v_err
     summary = json.loads(v_out)

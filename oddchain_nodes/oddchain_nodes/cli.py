@@ -620,5 +620,16 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, old_term)
 
 
+def console_main() -> int:
+    """The ``oddchain`` command (setup.py's entry point): :func:`main`, then the quick exit of our
+    processes (``launcher.end_process``). The interpreter's last garbage collection took 0.17-0.21 s
+    of every command (numba's dispatchers, the modules); 0.03-0.05 s is left of it for a local run,
+    ~0.12 s for a command that joined a run (2026-12-24)."""
+    from .launcher import end_process
+    rc = main()
+    end_process()
+    return rc
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    sys.exit(console_main())

@@ -54,6 +54,7 @@ import os
 import re
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 #: Fast DDS's default SHM segment size [bytes].
@@ -66,6 +67,16 @@ RUN_PUBLISHING_PROCESSES = 24
 RUN_SEGMENT_BYTES = RUN_PUBLISHING_PROCESSES * DEFAULT_SEGMENT_BYTES
 #: The camera's segment: 32 frames of 2 Mpx (camera_node explains the size).
 IMAGE_SEGMENT_BYTES = 64 * 1024 * 1024
+
+#: Fast DDS's XTypes type propagation in every profile of ours (the participant property
+#: ``fastdds.type_propagation``): 'disabled'. The participant then has no TypeLookup service threads
+#: (``dds.tls.replies``, ``dds.tls.request``) and announces no type information; its endpoints match
+#: others by type name, as ROS 2 types are named alike in every process, and a participant with Fast
+#: DDS's defaults (a node of one's own in plain rclpy) still matches ours (tested). Those threads
+#: crashed processes here: 3 of the 7 segfaults and protection faults of our processes in dmesg on
+#: 2026-12-24 were in ``dds.tls.replies`` (``TypeLookupManager::notify_callbacks`` +115 and +211,
+#: ``pthread_mutex_lock``), as on 2026-12-13 (README, Known gaps).
+TYPE_PROPAGATION = 'disabled'
 
 _HEAD = ('<?xml version="1.0" encoding="UTF-8" ?>\n'
          '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n')
@@ -436,10 +447,23 @@ FASTDDS_HEARTBEAT_S = 3.0
 HEARTBEAT_ENV = 'ODDCHAIN_DDS_HEARTBEAT_S'
 
 
-def heartbeat_period() -> float:
+#: The heartbeat period [s] of a recorder's reliable writers (its progress, its leaving word, its ready
+#: message), on one host too. A reliable reader acknowledges a sample only when a heartbeat asks, so
+#: a stopping recorder waited for the next one for the bridge's acknowledgement that it leaves
+#: (``recorder_node.LEAVING_ACK_S``). Measured (2026-12-24, lockstep truss, an ``oddchain record``
+#: Ctrl-C'd, scratch): with Fast DDS's 3 s the acknowledgement came after 0.32-0.69 s (4 runs), and
+#: with the bridge stopped 1.5 s at the Ctrl-C after 4.5-4.6 s (2 runs) or not within 5 s (2 of 4);
+#: with 0.1 s after 0.106-0.108 s (5) and 1.19-1.31 s (5).
+RECORDER_HEARTBEAT_S = 0.1
+
+
+def heartbeat_period(default: float | None = None) -> float:
     """The reliable writers' heartbeat period [s] of this process (0: Fast DDS's default): that of
-    ``$ODDCHAIN_DDS_HEARTBEAT_S``, else MULTIHOST_HEARTBEAT_S where not :func:`single_host`, else 0."""
-    return env_period(HEARTBEAT_ENV, 0.0 if single_host() else MULTIHOST_HEARTBEAT_S)
+    ``$ODDCHAIN_DDS_HEARTBEAT_S``, else ``default`` where given, else MULTIHOST_HEARTBEAT_S where
+    not :func:`single_host`, else 0."""
+    if default is None:
+        default = 0.0 if single_host() else MULTIHOST_HEARTBEAT_S
+    return env_period(HEARTBEAT_ENV, default)
 
 
 def _duration(seconds: float) -> str:
@@ -495,8 +519,9 @@ def initial_announcements() -> tuple[int, float]:
 def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
                 transports: bool = True, announcement_s: float = 0.0, health_check_ms: int = 0,
                 initial_announcements: tuple[int, float] = (0, 0.0), heartbeat_s: float = 0.0) -> str:
-    """The profiles document: a default participant with a sized SHM transport (where ``transports``
-    and a size or ``health_check_ms`` is set; ``health_check_ms``: the SHM ports' health-check timeout,
+    """The profiles document: a default participant without type propagation (:data:`TYPE_PROPAGATION`),
+    with a sized SHM transport (where ``transports`` and a size or ``health_check_ms`` is set;
+    ``health_check_ms``: the SHM ports' health-check timeout,
     :data:`RECORDER_HEALTH_CHECK_MS`), its announcement period (``announcement_s`` > 0; 0: Fast
     DDS's default) and its first announcements (``initial_announcements``: count and period [s],
     :data:`INITIAL_ANNOUNCEMENTS`; count 0: Fast DDS's default); default writers with a heartbeat
@@ -537,9 +562,10 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
         rtps += ('    <userTransports><transport_id>oddchain_shm</transport_id>'
                  '<transport_id>oddchain_udp_lo</transport_id></userTransports>\n'
                  '    <useBuiltinTransports>false</useBuiltinTransports>\n')
-    if rtps:
-        body += ('  <participant profile_name="oddchain_participant" is_default_profile="true"><rtps>\n'
-                 f'{rtps}  </rtps></participant>\n')
+    rtps += ('    <propertiesPolicy><properties><property><name>fastdds.type_propagation</name>'
+             f'<value>{TYPE_PROPAGATION}</value></property></properties></propertiesPolicy>\n')
+    body += ('  <participant profile_name="oddchain_participant" is_default_profile="true"><rtps>\n'
+             f'{rtps}  </rtps></participant>\n')
     if heartbeat_s:
         body += ('  <data_writer profile_name="oddchain_writer" is_default_profile="true">\n'
                  f'    <times><heartbeat_period>{_duration(heartbeat_s)}</heartbeat_period></times>\n'
@@ -552,27 +578,55 @@ def profile_xml(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
 
 
 def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_data_sharing: bool = True,
-                health_check_ms: int = 0, with_run: bool = False) -> str:
+                health_check_ms: int = 0, with_run: bool = False, heartbeat_s: float | None = None) -> str:
     """Write the profile (with the announcement period of :func:`announcement_period` and the writers'
-    heartbeat period of :func:`heartbeat_period`) and set
+    heartbeat period ``heartbeat_s``, default :func:`heartbeat_period`) and set
     ``FASTDDS_DEFAULT_PROFILES_FILE`` (call before ``rclpy.init``). Every node process of ours calls
     it (``node_main.run_node`` for those that need nothing else). ``with_run``: a process the launcher
     starts with a run (its nodes, recorder, camera), which announces itself as
     :func:`initial_announcements` says; a process that joins a running run gains nothing by it.
 
     Returns the file's path, or '' where a profiles file is already set (by the user, or by this
-    process for a node with its own sizes) or where there is nothing to set."""
-    if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE'):
+    process for a node with its own sizes). A profile of ours that another process wrote (inherited
+    from the launcher, or from ``oddchain vertex``, which made its own participant first) is not the
+    user's: this process writes its own."""
+    if _profile_set_here_or_by_user():
         return ''
     xml = profile_xml(port_queue_capacity, segment_bytes, reader_data_sharing, transports=single_host(),
                       announcement_s=announcement_period(), health_check_ms=health_check_ms,
                       initial_announcements=initial_announcements() if with_run else (0, 0.0),
-                      heartbeat_s=heartbeat_period())
-    if xml == profile_xml():                  # nothing to set: Fast DDS's defaults, no file
-        return ''
+                      heartbeat_s=heartbeat_period() if heartbeat_s is None else heartbeat_s)
     fd, path = tempfile.mkstemp(prefix=f'{PROFILE_PREFIX}{os.getpid()}-', suffix='.xml')
     with os.fdopen(fd, 'w') as fh:
         fh.write(xml)
     os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
     atexit.register(lambda: os.path.exists(path) and os.unlink(path))
     return path
+
+
+@contextmanager
+def profile_for_the_block():
+    """:func:`use_profile` (a joiner's) for the participant made in the block, with
+    ``FASTDDS_DEFAULT_PROFILES_FILE`` put back as it was after it: for code that runs in its caller's
+    process (the launcher, which a test or a script may run in its own), so that the caller's
+    environment is left as it was. Fast DDS reads the file when the process's first participant is
+    created."""
+    before = os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE')
+    use_profile()
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+        else:
+            os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = before
+
+
+def _profile_set_here_or_by_user() -> bool:
+    """Whether ``FASTDDS_DEFAULT_PROFILES_FILE`` names a file of the user's or one this process wrote
+    (not one of ours by another process: its pid in the name, :data:`PROFILE_PREFIX`)."""
+    path = os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE')
+    if not path:
+        return False
+    ours = _PROFILE_NAME.fullmatch(Path(path).name)
+    return ours is None or int(ours.group(1)) == os.getpid()

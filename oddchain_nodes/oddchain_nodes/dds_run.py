@@ -169,6 +169,12 @@ def recording_against_run(recording: dict[str, Any], run_ticks: int | None, per_
                         'receiving before the run ended')
 
 
+#: The order in which a run's nodes stop (``launcher.NodeSpec.stop_stage``): the bridge, vertices and
+#: camera first, then the tracker (its queue of frames worked off meanwhile), the recorder last.
+TRACKER_STOP_STAGE = 1
+RECORDER_STOP_STAGE = 2
+
+
 def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
                   options: dict[str, Any] | None = None) -> NodeSpec:
     """The recorder node: every chain topic of the scenario from the start, the rest discovered;
@@ -192,7 +198,7 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
     for k in ('compression', 'chunk_seconds'):
         if k in opts:
             cmd += ['-p', f'{k}:={opts[k]}']
-    return NodeSpec(RUN_RECORDER_NODE, cmd)
+    return NodeSpec(RUN_RECORDER_NODE, cmd, stop_stage=RECORDER_STOP_STAGE)
 
 
 def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
@@ -207,7 +213,7 @@ def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
            '-p', f'noise:={float(r["camera_noise"])!r}', '-p', f'seed:={int(r["seed"])}']
     trk = [PY, '-m', 'oddchain_nodes.tracker_node', '--ros-args', '-p', f'n_markers:={scn.chain.n_vertices}',
            '-p', f'stats_path:={work / TRACKER_STATS}']
-    return [NodeSpec('/camera/camera', cam), NodeSpec('/camera/tracker', trk)]
+    return [NodeSpec('/camera/camera', cam), NodeSpec('/camera/tracker', trk, stop_stage=TRACKER_STOP_STAGE)]
 
 
 def run_metadata(scn: Scenario, overrides: dict[str, Any], clock: str, external: Sequence[int] = ()) -> dict[str, Any]:
@@ -363,7 +369,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         elif not result.is_file():
             bridge_log = log_dir / 'chain_bridge.log'
             ticked = bridge_log.is_file() and 'first tick done' in bridge_log.read_text(errors='replace')
-            out['error'] = (f'{launcher.interrupted_by}: the bridge wrote no result after its first tick (see {bridge_log})'
+            killed = [e for e in launcher.events if e.startswith(f'SIGKILL to {bridge.name}:')]
+            out['error'] = (f'{launcher.interrupted_by}: the bridge wrote no result after its first tick '
+                            f'({killed[0] + "; " if killed else ""}see {bridge_log})'
                             if ticked else f'{launcher.interrupted_by}: interrupted before the first tick')
     elif rc != 0:
         last = launcher.last_log_line(launcher.failed_node)      # how the node that failed said why

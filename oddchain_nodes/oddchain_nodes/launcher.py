@@ -5,8 +5,23 @@
   launcher itself is killed with SIGKILL: no process outlives the launcher.
 * ``ready`` means the DDS graph shows every node (queried through a private rclpy context).
 * SIGINT/SIGTERM received by the launcher (also while it waits for the graph) are forwarded to
-  every node; after a grace period the rest get SIGTERM, then SIGKILL. ``run`` then returns
-  128 + the signal, and ``interrupted_by`` names it.
+  every node; after a grace period the rest get SIGTERM, then SIGKILL (each named in ``events``
+  with how long it had been running since the first signal). Before its SIGTERM, a node that takes
+  ``STACKS_SIGNAL`` (:func:`stacks_on_signal`: our nodes and recorder) gets it and writes every
+  thread's stack to its log, so that a node stuck in its stop shows where. ``run`` then returns
+  128 + the signal, and ``interrupted_by`` names it. A node of ours ends ~0.25 s after a SIGINT
+  here, a recorder ~0.5 s (:func:`end_process`); the bridge and the recorder write their files first. After a node
+  died, the rest get SIGKILL 1 s after the SIGINT (``FAILED_STOP_GRACE_S``), as after any failure
+  that names a node.
+* Otherwise a launch that was ready (or whose main node finished) stops in stages
+  (``NodeSpec.stop_stage``): a run's tracker gets its signal once the bridge, the vertices and the
+  camera have ended, its recorder once the tracker has: each still reads what the others publish
+  until they end. Measured (2026-12-24, realtime truss runs of 4 s with ``--record``, from the
+  bridge's exit to the launcher's return, alternating with a stop of every node at once): 0.65-0.71 s
+  against 0.48-0.50 s; with the camera 1.38-1.59 s against 0.80-1.09 s. Before :func:`end_process`
+  (nodes ending in ~0.7 s) the recording held all 200 of the tracker's markers in 9 of 9 camera
+  runs against 8 of 9 stopped at once (one held 183: its recorder had ended while the tracker
+  still worked off its queue).
 * A node that exits while it should be running either is respawned (``respawn=True``), is let go
   (``required=False``: noted in ``events``, the others go on), or stops the whole group; the
   launcher then returns a non-zero exit code and names the node.
@@ -36,8 +51,67 @@ from pathlib import Path
 from typing import Callable, Optional
 
 PR_SET_PDEATHSIG = 1
+#: [s] how long a node has to end after the first signal of a stop before SIGTERM (then SIGKILL 1 s
+#: later). Measured on an idle machine (2026-12-24, a realtime truss stopped with Ctrl-C): every node
+#: ended 0.71-0.76 s after the SIGINT, 0.97-1.05 s with a recorder, against a grace of 1 s, which a
+#: loaded machine overran (SIGTERM changes nothing for an rclpy node that took the SIGINT, so what
+#: it had left of its exit was killed 1 s later). Since :func:`end_process`: 0.24-0.27 s, the
+#: recorder 0.53 s.
+STOP_GRACE_S = 3.0
+#: [s] the grace of a stop after a node of the run died (a failed launch), then SIGKILL at once: the
+#: launcher is to exit within 2 s of the death (issue 2). The others then often cannot end in time:
+#: a process killed while it held the lock of its own SHM port holds up every process that sends to
+#: it for ``dds_profile.SHM_LOCK_TIMEOUT_S`` (1 s) a message, and a DDS participant's teardown sends
+#: it its goodbyes. Measured (2026-12-24, a lockstep truss, /chain/v02 killed with SIGKILL, 40 runs):
+#: the others ended 0.2-0.6 s after it in 38, the bridge 2.32 s after it in one and /chain/v03 2.01 s
+#: in another. The bridge has written its result by then (~20 ms after its tick loop ended).
+FAILED_STOP_GRACE_S = 1.0
 #: Signals of a crash (not of a deliberate kill: SIGKILL, SIGTERM and SIGINT are never restarted).
 CRASH_SIGNALS = frozenset({signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGFPE, signal.SIGILL})
+
+
+def end_process() -> None:
+    """The last step of a process of ours (a node, once its node is destroyed and rclpy shut down; the
+    ``oddchain`` command, :func:`cli.console_main`): where rclpy is loaded, destroy its default
+    context now (a node's DDS participant leaves: it tells the others and removes its shared-memory
+    files); then leave every object there is to the exit as it is (``gc.freeze``). The interpreter's
+    last garbage collection walks the whole heap (numba's dispatchers, a bridge's recorded run), and
+    that was most of the time a process took to end: a realtime truss's five nodes ended 0.62-0.65 s
+    after a SIGINT, 0.24-0.27 s with this, a recorder 0.53 s instead of ~1.0 s (2026-12-24; /dev/shm as
+    clean after; a command's figures at :func:`cli.console_main`). Our files are written and closed before this point.
+    rclpy is not imported here: a local command must not load it for this."""
+    import gc
+    rclpy = sys.modules.get('rclpy')
+    if rclpy is not None:
+        try:
+            rclpy.get_default_context().destroy()
+        except Exception as exc:   # it runs in a finally: the process's own error, if any, is the one to see
+            print(f'{Path(sys.argv[0]).stem}: the rclpy context was left to the exit ({type(exc).__name__}: {exc})',
+                  file=sys.stderr, flush=True)
+    gc.freeze()
+
+
+#: The signal on which a process of ours writes every thread's Python stack to stderr (its log) and
+#: goes on (:func:`stacks_on_signal`): the launcher sends it to a node still running a grace after
+#: the SIGINT of a stop. A CI run (2026-12-24) had a realtime bridge write no result after a Ctrl-C,
+#: its log ending at its last kick, and nothing said where it was.
+STACKS_SIGNAL = signal.SIGUSR1
+
+
+def stacks_on_signal() -> None:
+    """Write every thread's stack to stderr on STACKS_SIGNAL (``faulthandler``), in a node's process."""
+    import faulthandler
+    faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
+
+
+def catches(pid: int, sig: int) -> bool:
+    """Whether process ``pid`` has a handler for ``sig`` (its SigCgt mask in /proc); False if gone."""
+    try:
+        with open(f'/proc/{pid}/status') as f:
+            mask = next(line.split()[1] for line in f if line.startswith('SigCgt:'))
+    except (OSError, StopIteration):
+        return False
+    return bool(int(mask, 16) >> (sig - 1) & 1)
 
 
 def _die_with_parent() -> None:          # runs in the child between fork and exec
@@ -55,6 +129,7 @@ class NodeSpec:
     main: bool = False             # its clean exit ends the launch successfully
     required: bool = True          # False: its exit is recorded (events) and the launch goes on
     env: dict[str, str] = field(default_factory=dict)
+    stop_stage: int = 0            # a stop signals the stages in turn, each once the one before has ended
 
 
 class Interrupted(KeyboardInterrupt):
@@ -140,25 +215,50 @@ class Launcher:
     def pids(self) -> dict[str, int]:
         return {name: pr.popen.pid for name, pr in self.procs.items()}
 
-    def _signal_all(self, sig: int) -> None:
-        for pr in self.procs.values():
-            if pr.popen.poll() is None:
-                try:
-                    os.killpg(pr.popen.pid, sig)
-                except ProcessLookupError:
-                    pass
-
-    def stop(self, grace: float = 1.0) -> None:
+    def stop(self, grace: float = STOP_GRACE_S) -> None:
         """SIGINT everyone, then SIGTERM, then SIGKILL; reap every process. Stopped during start-up
         (before every node was on the graph), SIGTERM first: a process still importing ends quietly
         with it (Python's default action; a SIGINT there wrote a KeyboardInterrupt traceback into each
-        node's log), and one that has started rclpy takes it as it takes SIGINT."""
+        node's log), and one that has started rclpy takes it as it takes SIGINT. A failed launch
+        (``failed_node``: a node died, or never came onto the graph): SIGKILL right after
+        ``FAILED_STOP_GRACE_S`` instead.
+
+        Otherwise a launch that was ready, or whose main node finished, stops by ``stop_stage``:
+        each stage is signalled once every node of the stages before has ended (each with its own
+        ladder), so that what those publish until they end still has its readers: the tracker works
+        off its queue of frames while the camera ends, and the recorder, last, gets the tracker's
+        last markers (measured: the module's note). A failed launch and one stopped during start-up
+        stop all at once."""
         first = signal.SIGINT if self.ready_time is not None else signal.SIGTERM
-        for sig, wait in ((first, grace), (signal.SIGTERM, 1.0), (signal.SIGKILL, 1.0)):
-            self._signal_all(sig)
-            deadline = time.monotonic() + wait
-            while time.monotonic() < deadline and any(pr.popen.poll() is None for pr in self.procs.values()):
-                time.sleep(0.02)
+        failed = bool(self.failed_node)
+        staged = self.ready_time is not None or any(pr.spec.main and pr.popen.poll() == 0
+                                                    for pr in self.procs.values())
+        ladder = (((first, FAILED_STOP_GRACE_S), (signal.SIGKILL, 1.0)) if failed else
+                  ((first, grace), (signal.SIGTERM, 1.0), (signal.SIGKILL, 1.0)))
+        procs = list(self.procs.items())
+        stages = ([procs] if failed or not staged else
+                  [[(n, pr) for n, pr in procs if pr.spec.stop_stage == k]
+                   for k in sorted({pr.spec.stop_stage for _n, pr in procs})])
+        for stage in stages:
+            t0 = time.monotonic()
+            for sig, wait in ladder:
+                running = [(name, pr) for name, pr in stage if pr.popen.poll() is None]
+                if not running:
+                    break
+                for name, pr in running:
+                    if sig == signal.SIGTERM and sig != first and catches(pr.popen.pid, STACKS_SIGNAL):
+                        os.kill(pr.popen.pid, STACKS_SIGNAL)          # where it is stuck, into its log
+                        self.events.append(f'{STACKS_SIGNAL.name} to {name}: its threads\' stacks are in its log')
+                    if sig != first:      # who did not end by now gets the next signal: said in events
+                        self.events.append(f'{signal.Signals(sig).name} to {name}: still running '
+                                           f'{time.monotonic() - t0:.1f} s after {first.name}')
+                    try:
+                        os.killpg(pr.popen.pid, sig)
+                    except ProcessLookupError:
+                        pass
+                deadline = time.monotonic() + wait
+                while time.monotonic() < deadline and any(pr.popen.poll() is None for _n, pr in running):
+                    time.sleep(0.02)
         for pr in self.procs.values():
             try:
                 pr.popen.wait(timeout=1.0)
@@ -176,11 +276,14 @@ class Launcher:
         """
         import rclpy
         from rclpy.context import Context
+
+        from .dds_profile import profile_for_the_block
         ctx = Context()
         rclpy.init(context=ctx, args=['--ros-args', '--disable-rosout-logs', '--log-level', 'error'])
         try:
-            node = rclpy.create_node('oddchain_launcher', context=ctx, enable_rosout=False,
-                                     start_parameter_services=False)
+            with profile_for_the_block():             # the caller's environment left as it was
+                node = rclpy.create_node('oddchain_launcher', context=ctx, enable_rosout=False,
+                                         start_parameter_services=False)
             want = {s.name for s in self.specs}
             deadline = time.monotonic() + self.graph_timeout
             while True:
@@ -255,7 +358,7 @@ class Launcher:
             if on_start:
                 on_start(self)
             if not self.wait_for_graph(on_poll) and self._signal is None:
-                return 0
+                return 0                      # the main node is done (before the graph poll saw everyone)
             if self._signal is None:
                 self.ready_time = time.monotonic()
                 self.say(f'[launcher] ready: {len(self.specs)} nodes on the DDS graph')

@@ -86,8 +86,13 @@ def _spin_until(node, cond, timeout: float) -> bool:
     return True
 
 
+def _qualified(name: str, namespace: str) -> str:
+    """A node's fully qualified name, e.g. /chain/v01."""
+    return f'{namespace.rstrip("/")}/{name}'
+
+
 def _own(node) -> str:
-    return f'{node.get_namespace().rstrip("/")}/{node.get_name()}'
+    return _qualified(node.get_name(), node.get_namespace())
 
 
 def _topics(node) -> dict[str, str]:
@@ -96,17 +101,24 @@ def _topics(node) -> dict[str, str]:
 
 
 def _wait_topic(node, topic: str, timeout: float) -> str:
-    """The type of ``topic`` once a publisher of it is on the graph."""
+    """The type of ``topic`` once a publisher of it is on the graph. The error names the nodes on the graph
+    as well as the published topics: whether the publisher's node was found at all (once, in a CI run of
+    2026-12-24, a command found none of the bridge's topics in 20 s, while another started with it did)."""
     if not _spin_until(node, lambda: topic in _topics(node) and node.count_publishers(topic) > 0, timeout):
-        others = sorted(t for t in _topics(node) if node.count_publishers(t) > 0)
+        own = _own(node)
+        others = sorted(t for t in _topics(node)
+                        if any(_qualified(i.node_name, i.node_namespace) != own
+                               for i in node.get_publishers_info_by_topic(t)))
+        nodes = sorted(_others(node))
         raise LiveError(f'no publisher of {topic} on ROS_DOMAIN_ID={_domain()} within {timeout:g} s '
-                        f'(published now: {", ".join(others) if others else "nothing: is a run going on?"})')
+                        f'(nodes: {", ".join(nodes) if nodes else "none"}; '
+                        f'published now: {", ".join(others) if others else "nothing: is a run going on?"})')
     return _topics(node)[topic]
 
 
 def _others(node) -> set[str]:
     """The fully qualified names of the nodes on the graph, this command's own left out."""
-    names = {f'{ns.rstrip("/")}/{n}' for n, ns in node.get_node_names_and_namespaces()}
+    names = {_qualified(n, ns) for n, ns in node.get_node_names_and_namespaces()}
     return names - {_own(node)}
 
 
@@ -536,7 +548,9 @@ def vertex(index: int, timeout: float, say=print, overrides: dict | None = None)
     import rclpy
 
     from .core.scenario import load
+    from .dds_profile import use_profile
     from .dds_run import vertex_specs
+    use_profile()                                      # the vertex started below writes its own
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     try:
         node = rclpy.create_node(f'vertex_{os.getpid()}_info', namespace='/oddchain', start_parameter_services=False)

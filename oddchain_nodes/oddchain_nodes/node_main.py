@@ -30,6 +30,8 @@ from rclpy.executors import ExternalShutdownException
 
 from sim_bridge.controller import ControllerError
 
+from .launcher import end_process, stacks_on_signal
+
 
 def wait_for_subscribers(pubs: list, timeout: float, settle: float = 0.3) -> int:
     """Wait until every publisher has a matched subscriber (at most ``timeout`` s), then ``settle`` s.
@@ -69,19 +71,29 @@ class Departure:
         return self.seen is not None and now - self.seen >= self.seconds
 
 
-def wait_for_acks(pubs: list, timeout: float) -> list[str]:
+#: [s] how long one look of :func:`wait_for_acks` blocks: a signal is acted on between looks.
+ACK_LOOK_S = 0.1
+
+
+def wait_for_acks(pubs: list, timeout: float, stop: Callable[[], bool] | None = None) -> list[str]:
     """Wait (at most ``timeout`` s in all) until every matched reader has acknowledged the samples of
     each publisher; returns the topics whose samples are not all acknowledged. A writer's samples die
     with its process, so a process that ends right after its last publish must wait for this. Best-effort
-    writers count as acknowledged."""
+    writers count as acknowledged.
+
+    It looks every ``ACK_LOOK_S``: a wait of Fast DDS's blocks in C, where Python raises no
+    KeyboardInterrupt, so a Ctrl-C during one long wait came only when it ended (up to ``timeout``).
+    ``stop()`` true (e.g. the context is down) ends the wait too; the topics not yet acknowledged are
+    returned."""
     from rclpy.duration import Duration
     deadline = time.monotonic() + timeout
-    unacked = []
-    for p in pubs:
-        left = max(0.0, deadline - time.monotonic())
-        if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-            unacked.append(p.topic_name)
-    return unacked
+    left = list(pubs)
+    while left:
+        look = min(ACK_LOOK_S, max(0.0, deadline - time.monotonic()))
+        left = [p for p in left if not p.wait_for_all_acked(Duration(nanoseconds=int(look * 1e9)))]
+        if time.monotonic() >= deadline or (stop is not None and stop()):
+            break
+    return [p.topic_name for p in left]
 
 
 def use_rt_priority() -> int:
@@ -101,6 +113,7 @@ def use_rt_priority() -> int:
 def run_node(factory: Callable[[], object], body: Optional[Callable[[object], None]] = None,
              on_exit: Optional[Callable[[object], None]] = None, args=None) -> None:
     from .dds_profile import SEGMENT_ENV, env_count, use_profile
+    stacks_on_signal()
     use_rt_priority()
     try:                       # a segment (a recorded run's bridge and vertices), an announcement period
         use_profile(segment_bytes=env_count(SEGMENT_ENV), with_run=True)   # asked for; a node that set its own sizes keeps them
@@ -137,3 +150,4 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
                 on_exit(node)
             node.destroy_node()
         rclpy.try_shutdown()
+        end_process()             # the quick exit (launcher.end_process)

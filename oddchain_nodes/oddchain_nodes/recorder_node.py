@@ -32,8 +32,9 @@ its subscriptions and, for each ready one, takes every queued message in a tight
   the command between rounds whether to stop (Ctrl-C, ``--duration``, the bridge gone at the run's
   end), and the tick check compares ``/chain/state`` with the ticks from its first recorded one.
 * Pace: every recorder says how far it has got (``RecorderProgress`` on
-  ``/oddchain/recorder_progress``, every ``PROGRESS_S``) and that it leaves as it stops (waiting up to
-  ``LEAVING_ACK_S`` for the bridge's acknowledgement); a lockstep bridge keeps within
+  ``/oddchain/recorder_progress``, every ``PROGRESS_S``) and, as it stops, that it leaves (on
+  ``/oddchain/recorder_leaving``, waiting up to ``LEAVING_ACK_S`` for the bridge's acknowledgement;
+  ``leaving_acknowledged`` and ``leaving_ack_wait_s`` in the stats); a lockstep bridge keeps within
   RECORDER_LAG_TICKS of the slowest (``sim_bridge.recorder_pace``), the run's own or one that joined.
 * SIGINT / SIGTERM (also during start-up): stop taking new topics, drain what is queued for ``drain_s``, write the stats
   (metadata record + ``stats_path`` JSON), the summary and the footer, exit 0. SIGKILL: the file
@@ -60,13 +61,15 @@ from std_msgs.msg import Empty
 
 from oddchain_msgs.msg import RecorderProgress
 from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
-from oddchain_nodes.dds_profile import (DEFAULT_PORT_QUEUE, RECORDER_HEALTH_CHECK_MS, env_count, listening_ports,
-                                        remove_stale_ports, shallow_ports, single_host, use_profile)
+from oddchain_nodes.dds_profile import (DEFAULT_PORT_QUEUE, RECORDER_HEALTH_CHECK_MS, RECORDER_HEARTBEAT_S, env_count,
+                                        heartbeat_period, listening_ports, remove_stale_ports, shallow_ports,
+                                        single_host, use_profile)
+from oddchain_nodes.launcher import end_process, stacks_on_signal
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.recorder_pace import RECORDER_WAIT_S
 from sim_bridge.ros_params import declare_number
-from sim_bridge.topics import (EVENTS_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC, STATE_TOPIC,
-                               latched_qos, progress_qos)
+from sim_bridge.topics import (EVENTS_TOPIC, RECORDER_LEAVING_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
+                               STATE_TOPIC, latched_qos, leaving_qos, progress_qos)
 
 DEFAULT_PREFIXES = ['/chain', '/clock', '/parameter_events', '/camera/calibration']
 #: The per-tick messages, which carry the bridge's tick.
@@ -79,10 +82,9 @@ PROGRESS_S = 0.02
 #: a lockstep run waits for a recorder that gets no further. A bridge can be held up that long by
 #: another recorder: a reader stopped (SIGSTOP, Ctrl-Z) while it holds its SHM port's lock holds every
 #: sender to that port (README, Recordings), and a bridge stuck so holds its participant's send lock,
-#: which its acknowledgements need too (Fast DDS's sendSync; read in its source, not traced). With
-#: 1 s, a recorder that left during another's 2.5 s stop was found gone by the bridge, as if killed:
-#: its word not read (CI, 2026-12-22; most likely it had exited, its SHM buffers with it, before the
-#: bridge's stuck listening thread got to the word).
+#: which its acknowledgements need too (Fast DDS's sendSync; read in its source, not traced).
+#: Acknowledged means in the bridge's reader, not yet taken (``topics.leaving_qos`` keeps it there),
+#: and it comes with the recorder's next heartbeat (``dds_profile.RECORDER_HEARTBEAT_S``).
 LEAVING_ACK_S = RECORDER_WAIT_S
 
 
@@ -145,6 +147,7 @@ class RecorderNode(Node):
         # It tells a lockstep bridge how far it has got, and that it leaves (sim_bridge.recorder_pace):
         # the run keeps behind it, whether it is the run's own or joined it.
         self._progress_pub = self.create_publisher(RecorderProgress, RECORDER_PROGRESS_TOPIC, progress_qos())
+        self._leaving_pub = self.create_publisher(RecorderProgress, RECORDER_LEAVING_TOPIC, leaving_qos())
         self._progress_at = 0.0
         self._me = dict(recorder=self.get_fully_qualified_name(), host=socket.gethostname(), pid=os.getpid())
 
@@ -252,16 +255,16 @@ class RecorderNode(Node):
             self._progress_at = now
             self._progress_pub.publish(self._progress(tick))
 
-    def _progress(self, tick: int, leaving: bool = False):
-        return RecorderProgress(tick=tick, leaving=leaving, **self._me)
+    def _progress(self, tick: int):
+        return RecorderProgress(tick=tick, **self._me)
 
     def say_leaving(self, timeout: float = LEAVING_ACK_S) -> bool:
         """Tell the bridge that this recorder stops (it no longer waits for it), and wait at most
         ``timeout`` for the acknowledgement; True when acknowledged (or no bridge listens)."""
         from rclpy.duration import Duration
         tick = self.state_tick('last')
-        self._progress_pub.publish(self._progress(-1 if tick is None else tick, leaving=True))
-        return self._progress_pub.wait_for_all_acked(Duration(seconds=timeout))
+        self._leaving_pub.publish(self._progress(-1 if tick is None else tick))
+        return self._leaving_pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def _check_ready(self) -> None:
         if all(self.subs[t].get_publisher_count() >= 1 for t in self._given):
@@ -319,11 +322,17 @@ class RecorderNode(Node):
 
     def close(self) -> dict:
         """Say that it leaves (:meth:`say_leaving`), then write the stats and the file's end."""
+        acked, t0 = False, time.monotonic()
         try:
-            self.say_leaving()
+            acked = self.say_leaving()
         except Exception as exc:      # a context a signal shut down: the file matters more
             self.get_logger().warning(f'could not say that it leaves: {type(exc).__name__}: {exc}')
-        stats = self.rec.close({**self.tick_check(), 'shm_listen_ports': self.shm_ports, **self.extra_stats})
+        else:
+            if not acked:
+                self.get_logger().warning(f'the bridge did not acknowledge within {LEAVING_ACK_S:g} s that this '
+                                          'recorder leaves (a lockstep run may take it for gone)')
+        stats = self.rec.close({**self.tick_check(), 'shm_listen_ports': self.shm_ports, 'leaving_acknowledged': acked,
+                                'leaving_ack_wait_s': round(time.monotonic() - t0, 3), **self.extra_stats})
         if self.stats_path:
             tmp = Path(self.stats_path).with_suffix('.tmp')
             tmp.write_text(json.dumps(stats, indent=1))
@@ -352,18 +361,22 @@ def recorder_port_queue() -> int:
 def use_recorder_profile(segment_bytes: int = 0) -> str:
     """The recorder's DDS profile (before ``rclpy.init``): readers without data sharing, a deep SHM
     port (``$ODDCHAIN_RECORDER_PORT_QUEUE``) with a long health check (``$ODDCHAIN_RECORDER_SHM_HEALTH_MS``,
-    ``dds_profile.RECORDER_HEALTH_CHECK_MS``: a recorder held up for a few seconds keeps its port)."""
+    ``dds_profile.RECORDER_HEALTH_CHECK_MS``: a recorder held up for a few seconds keeps its port),
+    writers with a short heartbeat (``dds_profile.RECORDER_HEARTBEAT_S``: the bridge acknowledges its
+    leaving word within ~0.1 s)."""
     try:
         queue = recorder_port_queue()
         health = env_count('ODDCHAIN_RECORDER_SHM_HEALTH_MS', RECORDER_HEALTH_CHECK_MS)
+        heartbeat = heartbeat_period(RECORDER_HEARTBEAT_S)
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
     remove_stale_ports()              # not a port a killed process left, with its small queue
     return use_profile(port_queue_capacity=queue, reader_data_sharing=False, segment_bytes=segment_bytes,
-                       health_check_ms=health, with_run=True)
+                       health_check_ms=health, with_run=True, heartbeat_s=heartbeat)
 
 
 def main(args=None) -> None:
+    stacks_on_signal()
     use_recorder_profile()
     use_rt_priority()                     # a run with rt_priority: keep up with the FIFO control loop
     # The handler goes in before rclpy starts: a signal during start-up (a launch stopped at once)
@@ -389,6 +402,7 @@ def main(args=None) -> None:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+        end_process()
 
 
 if __name__ == '__main__':

@@ -312,7 +312,7 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
     events (the state carries over, as on the real truss), each hold analysed on its own second
     half. Local transport. Finished branches are kept in OUT/protocol.jsonl (resumable)."""
     from .core.analysis import Trajectory, generic_observables, truss_observables
-    from .core.local_run import run_local, running_motors, tau_max_series
+    from .core.local_run import encoder_count_rad, run_local, running_motors, tau_max_series
     from .core.scenario import SCHEDULE_SET_KEYS, ScheduleEvent, load
     if param not in SCHEDULE_SET_KEYS:
         raise ParameterError(f'--param {param} is not allowed with --protocol: one of {SCHEDULE_SET_KEYS}')
@@ -347,13 +347,14 @@ def protocol(scenario: str, param: str, values: list[float], out_dir: Path, base
         b = scn.chain.mean_b + scn.chain.digital_stiffness
         motors = running_motors(scn, res.has_hinge)
         bound = tau_max_series(scn, tr.t)
+        count = encoder_count_rad(scn)
         branch_rows = []
         for k, v in enumerate(seq):
             s = (tr.t >= k * hold - 1e-9) & (tr.t < (k + 1) * hold - 1e-9)
             seg = Trajectory(tr.t[s], tr.positions[s], tr.dtheta[s], tr.torques[s], tr.chain_direction, tr.source)
             ko = v if param == 'ko' else scn.chain.ko
             obs = truss_observables(seg, b, scn.chain.mean_gamma, ko) if scn.analysis == 'truss' \
-                else generic_observables(seg, bound[s], motors)
+                else generic_observables(seg, bound[s], motors, count)
             branch_rows.append({'branch': name, param: v, 't_start_s': k * hold, **obs})
         with open(log, 'a') as fh:
             fh.write(json.dumps({'branch': name, 'scenario': scenario, 'param': param, 'rows': branch_rows}) + '\n')

@@ -42,12 +42,12 @@ Parameters: scenario (name or path), overrides_file (JSON of --set values), cloc
 run_info_file, start_timeout, wait_for_recorder, wait_for_camera, state_listeners (tick 0 waits for that many extra
 /chain/state subscribers), spin (``waitset``: the torque subscriptions are taken from the bridge's
 own wait set, :mod:`oddchain_nodes.take_loop`; ``executor``: spin_once of a SingleThreadedExecutor,
-the naive design). At the end the bridge waits until every matched reader has acknowledged its
-last reliable samples (state and clock, and, when the run is recorded, the readings of the vertices
-still there; at most ``FLUSH_TIMEOUT_S``): a writer's samples die with its process, and a recorder a
-moment behind used to miss the last state (a loaded machine, 1 run in ~20). Then it writes
-``result_path`` (JSON; topics still unacknowledged in ``unacknowledged_topics``) and
-``result_path``.npz (the recorded trajectory), and exits 0.
+the naive design). At the end the bridge writes ``result_path`` (JSON) and ``result_path``.npz (the
+recorded trajectory). Then, unless a signal stopped the run, it waits until every matched reader has
+acknowledged its last reliable samples (state and clock, and, when the run is recorded, the readings
+of the vertices still there; at most ``FLUSH_TIMEOUT_S``): a writer's samples die with its process,
+and a recorder a moment behind used to miss the last state (a loaded machine, 1 run in ~20). Topics
+still unacknowledged then go into the JSON (``unacknowledged_topics``), and it exits 0 (``end_run``).
 """
 from __future__ import annotations
 
@@ -76,9 +76,10 @@ from sim_bridge.progress import ProgressFile
 from sim_bridge.recorder_pace import RECORDER_LAG_TICKS, RECORDER_WAIT_S, RecorderPace, process_alive
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.stamps import seconds, time_msg
-from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
-                               RUN_INFO_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, angle_topic, control_qos, encoder_topic,
-                               events_qos, latched_qos, progress_qos, state_qos, torque_topic, vertex_name)
+from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_LEAVING_TOPIC, RECORDER_PROGRESS_TOPIC,
+                               RECORDER_READY_TOPIC, RUN_INFO_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, angle_topic,
+                               control_qos, encoder_topic, events_qos, latched_qos, leaving_qos, progress_qos, state_qos,
+                               torque_topic, vertex_name)
 
 
 #: [s] the longest the bridge waits after its last tick for its last samples to be acknowledged.
@@ -101,6 +102,7 @@ class BridgeNode(Node):
         overrides = json.loads(Path(ov_file).read_text()) if ov_file else {}
         self.clock_mode = self.declare_parameter('clock', 'lockstep').value
         self.result_path = self.declare_parameter('result_path', '').value
+        self.interrupted = False           # the tick loop was stopped by a signal (run())
         self.start_timeout = declare_number(self, 'start_timeout', 60.0)
         # With a recorder, tick 0 waits until it too has subscribed to every topic (nothing unrecorded).
         self.wait_for_recorder = bool(self.declare_parameter('wait_for_recorder', False).value)
@@ -145,7 +147,9 @@ class BridgeNode(Node):
             self._recorder_at: dict[str, tuple[str, int]] = {}      # name -> (host, pid)
             self._progress_sub = self.create_subscription(
                 RecorderProgress, RECORDER_PROGRESS_TOPIC, self._on_recorder_progress, progress_qos())
-            self._hot.append(self._progress_sub)
+            self._leaving_sub = self.create_subscription(
+                RecorderProgress, RECORDER_LEAVING_TOPIC, self._on_recorder_leaving, leaving_qos())
+            self._hot += [self._progress_sub, self._leaving_sub]
         self.create_service(Kick, KICK_SERVICE, self._on_kick)
         # Changes made from outside while the run goes on (kicks; ko, tau_max, digital_stiffness, strain
         # set on this node's parameters): applied as a scheduled event would be, published on
@@ -437,6 +441,7 @@ class BridgeNode(Node):
                 self.get_logger().info(f'stopped by a signal during the tick loop ({type(exc).__name__}: '
                                        f'{str(exc).splitlines()[0] if str(exc) else ""})')
             error = f'interrupted after {self.loop.engine.tick} of {self.loop.n_ticks} ticks'
+            self.interrupted = True
         finally:
             if take is not None:
                 try:
@@ -506,7 +511,10 @@ class BridgeNode(Node):
 
     def _on_recorder_progress(self, m) -> None:
         self._recorder_at[m.recorder] = (m.host, m.pid)
-        self._pace.heard(m.recorder, m.tick, m.leaving)
+        self._pace.heard(m.recorder, m.tick)
+
+    def _on_recorder_leaving(self, m) -> None:
+        self._pace.leaves(m.recorder)
 
     def _recorder_alive(self, name: str) -> bool:
         """False only for a recorder on this host whose process is gone (one on another host, or one
@@ -601,37 +609,59 @@ class BridgeNode(Node):
         pubs = [self._state_pub, self._clock_pub, self._events_pub]
         if self.wait_for_recorder or (self._pace is not None and self._pace.recorders):
             pubs += [p for i, p in self._enc_pub.items() if i not in self.absent]
-        unacked = wait_for_acks(pubs, timeout)
+        unacked = wait_for_acks(pubs, timeout, stop=lambda: not self.context.ok())     # a signal: stop waiting
         if unacked:
-            self.get_logger().warning(f'after {timeout:g} s, the last samples on {", ".join(unacked)} are not '
+            why = 'stopped by a signal' if not self.context.ok() else f'after {timeout:g} s'
+            self.get_logger().warning(f'{why}, the last samples on {", ".join(unacked)} are not '
                                       'acknowledged by every subscriber')
         return unacked
 
-    def write_result(self, summary: dict) -> None:
+    def write_result(self, summary: dict, trajectory: bool = True) -> None:
+        """The run's summary (``result_path``, replaced atomically) and, with ``trajectory``, its ticks
+        (``result_path.npz``: t, positions, dtheta, torques)."""
         if not self.result_path:
             return
         path = Path(self.result_path)
-        rec = self.loop.rec
-        np.savez(str(path) + '.npz', t=np.array(rec.t), positions=np.array(rec.positions),
-                 dtheta=np.array(rec.dtheta), torques=np.array(rec.torques))
+        if trajectory:
+            rec = self.loop.rec
+            np.savez(str(path) + '.npz', t=np.array(rec.t), positions=np.array(rec.positions),
+                     dtheta=np.array(rec.dtheta), torques=np.array(rec.torques))
         tmp = path.with_suffix('.tmp')
         tmp.write_text(json.dumps(summary, indent=1))
         tmp.replace(path)
 
 
+def end_run(node: 'BridgeNode', summary: dict) -> None:
+    """After the tick loop: write the result at once, then, for a run that ended by itself, wait for
+    the last samples to be acknowledged (:meth:`BridgeNode.flush_published`) and write the summary again
+    with the topics that were not.
+
+    The result comes first so that nothing stops the bridge between its last tick and the file. A run
+    stopped by a signal does not wait for acknowledgements: it is stopping, and the launcher kills
+    what has not ended soon after its SIGINT (``launcher.STOP_GRACE_S``; after a node died 1 s,
+    ``FAILED_STOP_GRACE_S``). Whether a signal stopped it is the tick loop's to say
+    (``node.interrupted``), not the context's: rclpy shuts the context down from a thread of its own,
+    which can come after the main thread's KeyboardInterrupt. A Ctrl-C test's bridge found the
+    context still up, waited for the acknowledgements of readers that were stopping too, and was
+    killed before it wrote anything (2026-12-24: its log ended at "tick loop ended")."""
+    node.write_result(summary)
+    if node.interrupted:
+        return
+    try:
+        if not node.context.ok():        # a signal after the last tick: the run is stopping
+            return
+        unacked = node.flush_published()
+    except RCLError as exc:              # the context went down during the wait (a signal)
+        unacked = [f'not checked: {exc}'.splitlines()[0]]
+    if unacked:
+        summary['unacknowledged_topics'] = unacked
+        node.write_result(summary, trajectory=False)
+
+
 def _run_and_write(node: 'BridgeNode') -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    summary = node.run(executor)
-    try:
-        if node.context.ok():        # after a signal rclpy has shut the context down: the run is stopping
-            unacked = node.flush_published()
-            if unacked:
-                summary['unacknowledged_topics'] = unacked
-    except RCLError as exc:          # the context went down during the wait (a signal): keep the result
-        summary['unacknowledged_topics'] = [f'not checked: {exc}'.splitlines()[0]]
-    finally:
-        node.write_result(summary)
+    end_run(node, node.run(executor))
 
 
 def main(args=None) -> None:

@@ -10,9 +10,10 @@ How the pieces fit:
 * Every recorder of ours (``recorder_node.RecorderNode``: the run's own, ``run --record``, and one
   that joined the run, ``oddchain record``) publishes ``oddchain_msgs/RecorderProgress`` on
   ``topics.RECORDER_PROGRESS_TOPIC`` about 50 times a second: its name and the tick of the last
-  ``/chain/state`` it has taken; and ``leaving`` once as it stops (reliably, acknowledged before
-  it exits).
-* The bridge hands each message to :meth:`RecorderPace.heard` and calls :meth:`RecorderPace.keep_behind`
+  ``/chain/state`` it has taken; and once, as it stops, that it leaves, on
+  ``topics.RECORDER_LEAVING_TOPIC`` (reliable, kept until taken, acknowledged before it exits).
+* The bridge hands each progress word to :meth:`RecorderPace.heard`, each leaving word to
+  :meth:`RecorderPace.leaves`, and calls :meth:`RecorderPace.keep_behind`
   before every lockstep tick, which spins the node (``spin``) until the slowest recorder has taken
   the state of tick ``n - lag_ticks``.
 * The run's own recorder is ``expected`` from the start (at tick -1), so the run waits for it even
@@ -67,19 +68,30 @@ class RecorderPace:
         self.seconds = 0.0
         self.max_ahead = 0
 
-    def heard(self, name: str, tick: int, leaving: bool = False) -> None:
-        """A recorder's word: it has taken the state of ``tick`` (``leaving``: and it stops)."""
-        if name in self.gave_up_on or name in self.left or name in self.gone:
-            return
-        if name not in self.recorders:
-            self.recorders.append(name)
-        if leaving:
-            self.at.pop(name, None)
-            self.left.append(name)
+    def heard(self, name: str, tick: int) -> None:
+        """A recorder's word: it has taken the state of ``tick``."""
+        if self._done_with(name):
             return
         entry = self.at.setdefault(name, [tick, self.clock()])
         if tick > entry[0]:
             entry[0], entry[1] = tick, self.clock()
+
+    def leaves(self, name: str) -> None:
+        """A recorder's last word: it stops, and is not waited for again (a progress word of it still
+        on its way is ignored)."""
+        if self._done_with(name):
+            return
+        self.at.pop(name, None)
+        self.left.append(name)
+
+    def _done_with(self, name: str) -> bool:
+        """Whether ``name`` is done with (it left, is gone or was given up); one not heard of before is
+        added to ``recorders``."""
+        if name in self.gave_up_on or name in self.left or name in self.gone:
+            return True
+        if name not in self.recorders:
+            self.recorders.append(name)
+        return False
 
     def slowest(self) -> tuple[str, int] | None:
         """The recorder furthest behind, and its tick; None: no recorder to wait for."""

@@ -41,9 +41,12 @@ RECORDER_READY_TOPIC = '/oddchain/recorder_ready'
 RUN_RECORDER_NODE = '/chain/recorder'
 #: Every recorder of ours (the run's own, ``run --record``, and one that joins, ``oddchain record``)
 #: says here (oddchain_msgs/RecorderProgress: its name, the tick of the last state it has taken)
-#: about 50 times a second, and that it leaves as it stops; a lockstep bridge keeps within
-#: ``recorder_pace.RECORDER_LAG_TICKS`` of the slowest. Outside the recorded prefixes.
+#: about 50 times a second; a lockstep bridge keeps within ``recorder_pace.RECORDER_LAG_TICKS`` of
+#: the slowest. Outside the recorded prefixes.
 RECORDER_PROGRESS_TOPIC = '/oddchain/recorder_progress'
+#: A recorder says here once, as it stops, that it leaves (the same message: its name and last tick);
+#: the bridge no longer waits for it. Why a topic of its own: ``leaving_qos``.
+RECORDER_LEAVING_TOPIC = '/oddchain/recorder_leaving'
 KICK_SERVICE = f'{NAMESPACE}/kick'
 #: The changes made to a run from outside (kicks, the bridge's parameters set live), as the bridge
 #: applied them (oddchain_msgs/RunEvent): recorded, so that a recording's analysis knows of them.
@@ -75,9 +78,21 @@ def events_qos() -> QoSProfile:
 
 
 def progress_qos() -> QoSProfile:
-    """Reliable, keep last 10: the newest of each recorder counts, but a recorder's last word (that it
-    leaves) must arrive, and not be pushed out of the reader's history by another recorder's."""
+    """Reliable, keep last 10: only the newest word of each recorder counts, and the next comes 20 ms
+    later. The 10 are every recorder's together (a keyless topic has one history), so a reader that
+    takes nothing for a while keeps only the last 10 words of any recorder: a word that must arrive
+    has its own topic (``leaving_qos``)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def leaving_qos() -> QoSProfile:
+    """Reliable, keep all: every recorder's one leaving word stays in the bridge's reader until it is
+    taken, however long the bridge is held up. Depth 10 on the progress topic lost it: a bridge held
+    up 1.5 s (SIGSTOP) while one recorder left and another went on lost the word in 2 of 3 runs, and
+    took the one that left for killed (test_live; CI 2026-12-22 and 2026-12-24, where a send held the
+    bridge during a recorder's stop)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=0,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 

@@ -123,22 +123,33 @@ def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: flo
     }
 
 
-def generic_observables(tr: Trajectory, tau_max=None, motors=None) -> dict:
+def generic_observables(tr: Trajectory, tau_max=None, motors=None, encoder_count_rad=None) -> dict:
     """Centre-of-mass displacement, rms hinge angle and dominant frequency (analysis window), the
     largest torque; with ``tau_max`` [N m] (one value, or one per tick where a schedule changes it)
     also ``saturated_fraction``: the share of (tick, motor) pairs of the analysis window whose torque
     is at the saturation (|tau| >= tau_max), over ``motors`` (the vertices whose motors run; default
-    all), as the paper says its walker's and digger's motors are saturated during their strokes."""
+    all), as the paper says its walker's and digger's motors are saturated during their strokes.
+
+    With ``encoder_count_rad`` (one count [rad]) also ``at_rest``: no hinge swings by more than
+    REST_SWING_COUNTS counts (:func:`hinge_swing`, the locomotion analysis's rule). A chain at rest
+    has ``dominant_frequency_hz`` 0: the FFT's peak of a resting chain is a decayed transient or a
+    dither (2026-12-24, local 40 s runs: 0.26 Hz for the walker resting in its lean at the paper's
+    ko, its hinges swinging by 0.21 counts; 2.3 Hz for the crawler at ko = 0, 20 s)."""
     w = tr.window()
     com = tr.positions[:, :, :].mean(axis=1)
     dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 0.0
     normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
+    swing = hinge_swing(tr.dtheta[w])
+    at_rest = is_at_rest(swing, encoder_count_rad)
     out = {
         'com_displacement_m': [float(c) for c in (com[-1] - com[0])] if len(com) else [0.0, 0.0],
         'dtheta_rms_rad': float(np.sqrt(np.mean(tr.dtheta[w] ** 2))) if len(tr.t) else 0.0,
-        'dominant_frequency_hz': dominant_frequency(com[w] @ normal, dt) if dt > 0 else 0.0,
-        'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if len(tr.t) else 0.0,
+        'dominant_frequency_hz': dominant_frequency(com[w] @ normal, dt) if dt > 0 and not at_rest else 0.0,
+        'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if tr.torques.size else 0.0,
+        'hinge_swing_rad': swing,
     }
+    if encoder_count_rad is not None:
+        out['at_rest'] = bool(at_rest)
     if tau_max is not None and len(tr.t):
         cols = list(range(tr.torques.shape[1])) if motors is None else list(motors)
         tq = np.abs(tr.torques[w][:, cols])
@@ -191,6 +202,19 @@ BOUNCING_AIRBORNE_FRACTION = 0.5
 #: swings most swings by 11 counts and more (2026-12-24: the walker at ko = 16 mN m/rad, a 0.8 mm
 #: stroke, 11.3; the crawler 770).
 REST_SWING_COUNTS = 2.0
+
+
+def hinge_swing(dtheta: np.ndarray) -> float:
+    """The largest swing of a hinge angle [rad]: 5th to 95th percentile, over the samples (rows) of
+    ``dtheta``, the hinge that swings most (0 for no samples)."""
+    d = np.asarray(dtheta, float)
+    return float(np.max(np.percentile(d, 95, axis=0) - np.percentile(d, 5, axis=0))) if d.size else 0.0
+
+
+def is_at_rest(swing_rad: float, encoder_count_rad: float | None) -> bool:
+    """A chain whose largest hinge swing (:func:`hinge_swing`) is at most REST_SWING_COUNTS encoder
+    counts of ``encoder_count_rad`` [rad] is at rest; never without a count."""
+    return encoder_count_rad is not None and swing_rad <= REST_SWING_COUNTS * encoder_count_rad
 
 
 def phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[float, float]:
@@ -272,9 +296,8 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     out.update({'com_stroke_m': float(np.percentile(swing, 95) - np.percentile(swing, 5)),
                 'ground_slip_m': float(step[both].sum())})
     airborne = float(np.mean(~contact.any(axis=1)))
-    d = tr.dtheta[w]
-    swing_rad = float(np.max(np.percentile(d, 95, axis=0) - np.percentile(d, 5, axis=0))) if d.size else 0.0
-    at_rest = swing_rad <= REST_SWING_COUNTS * encoder_count_rad
+    swing_rad = hinge_swing(tr.dtheta[w])
+    at_rest = is_at_rest(swing_rad, encoder_count_rad)
     out.update({'airborne_fraction': airborne, 'hinge_swing_rad': swing_rad,
                 'gait': 'at rest' if at_rest else 'bouncing' if airborne > BOUNCING_AIRBORNE_FRACTION else 'crawling',
                 'contact_fraction_per_vertex': [float(c) for c in contact.mean(axis=0)]})

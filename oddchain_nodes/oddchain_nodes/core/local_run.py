@@ -162,6 +162,11 @@ def running_motors(scn: Scenario, has_hinge) -> list[int]:
     return [i for i, h in enumerate(has_hinge) if h and i not in scn.run['disabled_vertices']]
 
 
+def encoder_count_rad(scn: Scenario) -> float:
+    """One count of the scenario's encoders [rad]: the least angle the robot can see."""
+    return counts_to_angle(1, int(scn.run['encoder_counts']))
+
+
 def kick_vertex(scn: Scenario, eng: ChainEngine) -> int:
     """The vertex ``initial_kick`` moves: ``kick_vertex``, or for -1 the free vertex in the middle of the
     chain (-1 if none is free)."""
@@ -185,8 +190,8 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
         if changed:
             out['changed_in_analysis_window'] = changed
         return out
-    out = generic_observables(tr, tau_max_series(scn, tr.t), running_motors(scn, eng.has_hinge))
-    count = counts_to_angle(1, int(scn.run['encoder_counts']))   # one encoder count [rad]: what the robot can see
+    count = encoder_count_rad(scn)
+    out = generic_observables(tr, tau_max_series(scn, tr.t), running_motors(scn, eng.has_hinge), count)
     if scn.analysis == 'wave':
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):

@@ -31,10 +31,11 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics.params import rest_direction
 
-from .analysis import (TRANSIENT_FRACTION, Trajectory, changed_in_window, dominant_frequency, locomotion_axis,
-                       truss_observables, turning_angles, value_in_force)
+from .analysis import (REST_SWING_COUNTS, TRANSIENT_FRACTION, Trajectory, changed_in_window, generic_observables,
+                       locomotion_axis, truss_observables, turning_angles, value_in_force)
 from .mcap_io import RecordingContents
 
 STATE_TOPIC = '/chain/state'
@@ -269,13 +270,13 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
     meta = contents.run_metadata()
     params = meta.get('parameters', {})
     w = tr.window()
-    dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 0.0
     n = tr.positions.shape[1]
     l0 = float(params.get('arm_length', np.linalg.norm(tr.positions[0, 1] - tr.positions[0, 0]) if n > 1 else 0))
     body = (n - 1) * l0
-    normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])
     com = tr.positions.mean(axis=1)
-    f = dominant_frequency(com[w] @ normal, dt) if dt > 0 else 0.0
+    count = counts_to_angle(1, int(params['encoder_counts'])) if params.get('encoder_counts') else None
+    generic = generic_observables(tr, encoder_count_rad=count)     # a run's figures, its rest rule included
+    f = generic['dominant_frequency_hz']
     modes = shape_modes(tr, max(1, min(n_modes, n - 2)))     # no more modes than interior vertices
     a1 = modes[w, 0]
     a1_changes = int(np.sum(np.diff(np.sign(a1[np.abs(a1) > 0.2])) != 0))
@@ -288,8 +289,11 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         'scenario': meta.get('scenario', ''), 'frames': int(len(tr.t) - tr.filled_frames),
         'duration_s': float(tr.t[-1] - tr.t[0]) if len(tr.t) else 0.0,
         'analysis_window_s': [float(tw[0]), float(tw[-1])] if len(tw) else [0.0, 0.0],
-        'dominant_frequency_hz': f,
-        'frequency_source': 'FFT of the centre-of-mass displacement across the chain (Hann window)',
+        **generic,
+        'frequency_source': (f'none: the chain is at rest (no hinge swings by more than {REST_SWING_COUNTS:g} encoder counts)'
+                             if generic.get('at_rest') else
+                             'FFT of the centre-of-mass displacement across the chain (Hann window)'),
+        'at_rest': bool(generic.get('at_rest')),
         'mode_a1_sign_changes': a1_changes,
         'mode_rms': [float(np.sqrt(np.mean(modes[w, k] ** 2))) for k in range(modes.shape[1])],
         'a1_a2_correlation': (float(np.corrcoef(modes[w, 0], modes[w, 1])[0, 1])
@@ -297,8 +301,6 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         'velocity_m_per_s': v,
         'velocity_body_lengths_per_s': v / body if body > 0 else 0.0,
         'body_length_m': body,
-        'dtheta_rms_rad': float(np.sqrt(np.mean(tr.dtheta[w] ** 2))) if len(tw) else 0.0,
-        'max_abs_torque_nm': float(np.max(np.abs(tr.torques))) if tr.torques.size else 0.0,
     }
     events = recorded_events(contents)
     if params.get('analysis') == 'truss':      # labelled with the ko and B in force at the end, as a run's
