@@ -29,12 +29,76 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 from oddchain_nodes.dds_profile import fresh_domain_id  # noqa: E402 (pure: no rclpy)
+from native_stacks import gdb_stacks, telling_lines  # noqa: E402 (this dir is on sys.path)
 
 os.environ['ROS_DOMAIN_ID'] = str(fresh_domain_id(10, 159, start=10 + os.getpid() % 150))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:     # handled, not ignored: children get the default
     signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+#: A test still running this long after its setup began (setup, call and teardown) is ended by the
+#: session's watchdog (tests/watchdog.py), with every native stack of pytest and of what it started;
+#: make test's longest test takes ~80 s here. ``long`` tests (make test-long) get LONG_TEST_TIME_LIMIT_S.
+#: ODDCHAIN_TEST_TIME_LIMIT_S sets both (test_conftest's check of the watchdog itself).
+TEST_TIME_LIMIT_S = float(os.environ.get('ODDCHAIN_TEST_TIME_LIMIT_S', 600))
+LONG_TEST_TIME_LIMIT_S = float(os.environ.get('ODDCHAIN_TEST_TIME_LIMIT_S', 3600))
+
+
+def pytest_configure(config):
+    """Start the watchdog, with pytest's real stderr (not a test's captured one)."""
+    import sys
+    capture = config.pluginmanager.getplugin('capturemanager')
+    with capture.global_and_fixture_disabled():
+        config.oddchain_watchdog = subprocess.Popen([sys.executable, str(Path(__file__).with_name('watchdog.py'))],
+                                                    stdin=subprocess.PIPE, start_new_session=True)
+
+
+def pytest_unconfigure(config):
+    dog = getattr(config, 'oddchain_watchdog', None)
+    if dog is not None:
+        dog.stdin.close()                       # EOF: it ends
+        dog.wait(timeout=30)
+
+
+def _tell_watchdog(config, line: str) -> None:
+    dog = getattr(config, 'oddchain_watchdog', None)
+    if dog is not None and dog.poll() is None:
+        dog.stdin.write(line.encode() + b'\n')
+        dog.stdin.flush()
+
+
+def _watchdog_report(item) -> Path:
+    name = re.sub(r'[^A-Za-z0-9_.-]+', '_', item.nodeid)[-150:]
+    return item.config._tmp_path_factory.getbasetemp() / f'watchdog-{name}.txt'
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    limit = LONG_TEST_TIME_LIMIT_S if item.get_closest_marker('long') else TEST_TIME_LIMIT_S
+    _tell_watchdog(item.config, f'start {limit} {_watchdog_report(item)} {item.nodeid}')
+    try:
+        return (yield)
+    finally:
+        _tell_watchdog(item.config, 'end')
+
+
+_WATCHDOG_SAID = pytest.StashKey[bool]()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A test the watchdog stopped fails, whatever it did after, with the watchdog's report."""
+    rep = yield
+    path = _watchdog_report(item)
+    if path.is_file() and not item.stash.get(_WATCHDOG_SAID, False):    # in the phase it stopped
+        item.stash[_WATCHDOG_SAID] = True
+        rep.outcome = 'failed'
+        rep.sections.append(('watchdog: native stacks', path.read_text()[-30000:]))
+        if not rep.longrepr:
+            rep.longrepr = f'ran past its time limit; the watchdog killed the processes it had started ({path})'
+    return rep
 
 
 #: Environment that every process a test starts inherits and that decides how its DDS works: a test
@@ -145,10 +209,6 @@ def reap(*procs) -> None:
             p.wait()
 
 
-#: Native frames worth showing in a failure's message (the whole of gdb's output goes to a file).
-_TELLING_FRAME = re.compile(r'^Thread |^#\d+ .* in (?!__futex|__GI___futex|start_thread|\?\?).*(eprosima|rcl|rmw|boost|sem_|mutex|flock|poll|recv|sleep)')
-
-
 def where_stuck(pid: int) -> str:
     """Where a process that should have ended is stuck, and then ends it: every thread's native stack
     (gdb, where this machine has it: the Fast DDS or rcl call each waits in), then SIGABRT, on which a
@@ -156,25 +216,16 @@ def where_stuck(pid: int) -> str:
     and dies. Returns the telling lines of gdb's output and the file with the whole of it (in the
     session's temp dir). Twice (2026-12-24) an ``oddchain record`` hung before making its file, past
     its --timeout, saying nothing."""
-    import shutil
-    if shutil.which('gdb') is None:
-        text = 'no gdb on this machine: no native stacks'
-    else:
-        try:
-            text = subprocess.run(['gdb', '-nx', '-batch', '-p', str(pid), '-ex', 'thread apply all bt 30'],
-                                  capture_output=True, text=True, timeout=120).stdout
-        except subprocess.TimeoutExpired:
-            text = 'gdb did not attach within 120 s'
+    import resource
+    text = gdb_stacks(pid)
     full = Path(tempfile.gettempdir()) / f'stuck-{pid}.gdb.txt'
     full.write_text(text)
     try:
-        import resource
         resource.prlimit(pid, resource.RLIMIT_CORE, (0, 0))     # no core file where core dumps are on
         os.kill(pid, signal.SIGABRT)
     except ProcessLookupError:
         pass
-    telling = [line for line in text.splitlines() if _TELLING_FRAME.search(line)]
-    return '\n'.join(line[:240] for line in telling[:300]) + f'\n(all of gdb\'s output: {full})'
+    return telling_lines(text) + f'\n(all of gdb\'s output: {full})'
 
 
 def oddchain(*args: str, timeout: float = 300, env: dict | None = None) -> subprocess.CompletedProcess:

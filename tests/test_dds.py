@@ -71,8 +71,9 @@ def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_ru
     # repeated angles, and resent torques arrive after their tick (repeated). Nothing may change: the
     # same torques, no timeouts, no neighbour taken for silent. How many ticks go out again depends on
     # the machine's speed: 83 of 300 in a fresh-clone CI run of 2026-12-14, 11 and 24 of 300 on the
-    # faster machine of 2026-12-17, hence 1000 ticks.
-    overrides = {'duration': '10.0', 'tick_resend': '0.001'}
+    # faster machine of 2026-12-17, 25 of 1000 on the machine of 2026-12-24 (a make test of 774 s),
+    # hence 2000 ticks.
+    overrides = {'duration': '20.0', 'tick_resend': '0.001'}
     scn = load('truss', overrides)
     local = run_local(scn)
     shown = []
@@ -80,8 +81,8 @@ def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_ru
                   progress=lambda done, total: shown.append((done, total)))
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     # The bar of `oddchain run` over DDS: the bridge's tick as it went, up to the last (sim_bridge/progress.py).
-    assert len(shown) >= 2 and shown[-1] == (1000, 1000) and shown == sorted(set(shown)), shown
-    assert out['ticks'] == 1000 and out['tick_timeouts'] == 0 and out['tick_resends'] >= 30, \
+    assert len(shown) >= 2 and shown[-1] == (2000, 2000) and shown == sorted(set(shown)), shown
+    assert out['ticks'] == 2000 and out['tick_timeouts'] == 0 and out['tick_resends'] >= 30, \
         {k: out.get(k) for k in ('ticks', 'tick_timeouts', 'tick_resends', 'dropped')}
     # A vertex answers a resent reading before the next tick's, on the same writer, so its repeat reaches
     # the bridge before the tick after: counted as repeated (159-401 here), never as stale.
