@@ -59,7 +59,11 @@ def pytest_unconfigure(config):
     dog = getattr(config, 'oddchain_watchdog', None)
     if dog is not None:
         dog.stdin.close()                       # EOF: it ends
-        dog.wait(timeout=30)
+        try:
+            dog.wait(timeout=30)
+        except subprocess.TimeoutExpired:       # busy with gdb: its report is in its file
+            dog.kill()
+            dog.wait()
 
 
 def _tell_watchdog(config, line: str) -> None:

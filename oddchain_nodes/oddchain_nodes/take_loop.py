@@ -19,6 +19,17 @@ what bounded the lockstep tick rate (issue 7).
 Timers and clients are not in the wait set: a node that needs them (the bridge's parameter pushes)
 spins its executor for them itself. When the executor runs it may also take hot messages; both
 paths call the same callback.
+
+A signal guard condition (the loop's, an executor's) is never destroyed while rclpy's signal
+handlers are installed: :func:`keep_to_the_end`. rclpy's signal thread (rclpy 9.1.2,
+``signal_handler.cpp``) walks its list of registered guard conditions and triggers each, with no
+lock against their unregistering and destruction on the main thread. A loop closed at once on the
+SIGINT that woke it, as the bridge and the vertices did, could be destroyed under that walk: the
+thread then died in ``rcl_trigger_guard_condition`` / ``rcl_guard_condition_get_options`` (SIGSEGV;
+measured: 2 of 40 such processes, and 5 of 10 with 300 other guard conditions registered; two such
+crashes in dmesg on 2026-12-24, and a realtime bridge that wrote no result after a Ctrl-C in a CI
+run that day). ``rclpy.try_shutdown()`` at a node's end (``node_main.run_node``) uninstalls the
+handlers and joins that thread; what is kept goes with the process after it.
 """
 from __future__ import annotations
 
@@ -27,6 +38,17 @@ from contextlib import ExitStack
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerGuardCondition
+
+
+#: Objects that hold a signal guard condition, left alive until the process ends (:func:`keep_to_the_end`).
+_KEPT: list = []
+
+
+def keep_to_the_end(owner) -> None:
+    """Keep ``owner`` (a closed :class:`TakeLoop`'s guard condition, an executor) from being destroyed
+    until the process ends, so that its signal guard condition stays registered while rclpy's signal
+    thread may still walk the list (this module's note)."""
+    _KEPT.append(owner)
 
 
 class TakeLoop:
@@ -76,5 +98,6 @@ class TakeLoop:
         return n
 
     def close(self) -> None:
+        """Release the handles; the signal guard condition stays registered (:func:`keep_to_the_end`)."""
         self._stack.close()
-        self._sigint.destroy()
+        keep_to_the_end(self._sigint)

@@ -659,7 +659,9 @@ def end_run(node: 'BridgeNode', summary: dict) -> None:
 
 
 def _run_and_write(node: 'BridgeNode') -> None:
+    from oddchain_nodes.take_loop import keep_to_the_end
     executor = SingleThreadedExecutor()
+    keep_to_the_end(executor)              # its signal guard condition (oddchain_nodes.take_loop's note)
     executor.add_node(node)
     end_run(node, node.run(executor))
 
