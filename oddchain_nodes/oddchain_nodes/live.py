@@ -67,13 +67,14 @@ def _node(images: bool = False):
     import rclpy
 
     from .dds_profile import IMAGE_SEGMENT_BYTES, RUN_SEGMENT_BYTES, use_profile
+    from .take_loop import shut_down_rclpy
     use_profile(segment_bytes=RUN_SEGMENT_BYTES + IMAGE_SEGMENT_BYTES if images else 0)   # and any announcement period
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     try:
         node = rclpy.create_node(f'live_{os.getpid()}', namespace='/oddchain', start_parameter_services=False)
         yield node
     finally:
-        rclpy.try_shutdown()
+        shut_down_rclpy()                  # its signal handlers first: take_loop's note
 
 
 def _spin_until(node, cond, timeout: float) -> bool:
@@ -550,13 +551,14 @@ def vertex(index: int, timeout: float, say=print, overrides: dict | None = None)
     from .core.scenario import load
     from .dds_profile import use_profile
     from .dds_run import vertex_specs
+    from .take_loop import shut_down_rclpy
     use_profile()                                      # the vertex started below writes its own
     rclpy.init(args=['--ros-args', '--disable-rosout-logs'])
     try:
         node = rclpy.create_node(f'vertex_{os.getpid()}_info', namespace='/oddchain', start_parameter_services=False)
         meta = _RunInfo(node).wait(timeout)
     finally:
-        rclpy.try_shutdown()
+        shut_down_rclpy()
     if meta is None:
         raise LiveError(f'no run on ROS_DOMAIN_ID={_domain()} within {timeout:g} s (start it first: ./oddchain run '
                         f'NAME --external-vertices {index})')

@@ -31,6 +31,7 @@ from rclpy.executors import ExternalShutdownException
 from sim_bridge.controller import ControllerError
 
 from .launcher import end_process, stacks_on_signal
+from .take_loop import shut_down_rclpy
 
 
 def wait_for_subscribers(pubs: list, timeout: float, settle: float = 0.3) -> int:
@@ -127,7 +128,7 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
             node = factory()
         except (ValueError, InvalidParameterTypeException) as exc:    # a bad parameter: say which, no traceback
             print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)
-            rclpy.try_shutdown()
+            shut_down_rclpy()
             sys.exit(2)
         (body or rclpy.spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -149,5 +150,5 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
             if on_exit is not None:
                 on_exit(node)
             node.destroy_node()
-        rclpy.try_shutdown()
+        shut_down_rclpy()
         end_process()             # the quick exit (launcher.end_process)

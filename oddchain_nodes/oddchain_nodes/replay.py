@@ -82,6 +82,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     from sim_bridge.stamps import time_msg
 
     from .node_main import wait_for_acks, wait_for_subscribers
+    from .take_loop import shut_down_rclpy
     from .recorder_node import msg_class
     if not rate > 0:
         raise ValueError(f'--rate = {rate} is not allowed: > 0')
@@ -150,7 +151,7 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     except KeyboardInterrupt:
         say('oddchain replay: interrupted')
     finally:
-        rclpy.try_shutdown()
+        shut_down_rclpy()                  # its signal handlers first: take_loop's note
     wall = time.monotonic() - t_wall0
     return {'recording': str(path), 'messages_sent': sent, 'topics': len(used),
             'recording_span_s': schedule[-1][0], 'rate': rate, 'wall_time_s': wall, 'unacknowledged_topics': unacked}

@@ -28,8 +28,10 @@ SIGINT that woke it, as the bridge and the vertices did, could be destroyed unde
 thread then died in ``rcl_trigger_guard_condition`` / ``rcl_guard_condition_get_options`` (SIGSEGV;
 measured: 2 of 40 such processes, and 5 of 10 with 300 other guard conditions registered; two such
 crashes in dmesg on 2026-12-24, and a realtime bridge that wrote no result after a Ctrl-C in a CI
-run that day). ``rclpy.try_shutdown()`` at a node's end (``node_main.run_node``) uninstalls the
-handlers and joins that thread; what is kept goes with the process after it.
+run that day). A process of ours ends rclpy with :func:`shut_down_rclpy`, which uninstalls the
+handlers first (that joins the thread) and then shuts rclpy down: ``rclpy.try_shutdown()`` alone
+destroys the global executor's signal guard condition (``rclpy.spin``'s, a command's
+``spin_once``'s) before it uninstalls them. What is kept goes with the process after that.
 """
 from __future__ import annotations
 
@@ -49,6 +51,15 @@ def keep_to_the_end(owner) -> None:
     until the process ends, so that its signal guard condition stays registered while rclpy's signal
     thread may still walk the list (this module's note)."""
     _KEPT.append(owner)
+
+
+def shut_down_rclpy() -> None:
+    """``rclpy.try_shutdown()`` of the default context, rclpy's signal handlers uninstalled first
+    (this module's note); a signal that comes after is the default action's (SIGTERM ends the process)."""
+    import rclpy
+    from rclpy.signals import uninstall_signal_handlers
+    uninstall_signal_handlers()
+    rclpy.try_shutdown()
 
 
 class TakeLoop:
