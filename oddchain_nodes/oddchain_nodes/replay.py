@@ -82,8 +82,8 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
     from sim_bridge.stamps import time_msg
 
     from .node_main import wait_for_acks, wait_for_subscribers
-    from .take_loop import shut_down_rclpy
     from .recorder_node import msg_class
+    from .take_loop import shut_down_rclpy
     if not rate > 0:
         raise ValueError(f'--rate = {rate} is not allowed: > 0')
     if start < 0:
