@@ -21,6 +21,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,7 +30,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 from oddchain_nodes.dds_profile import fresh_domain_id  # noqa: E402 (pure: no rclpy)
-from native_stacks import gdb_stacks, telling_lines  # noqa: E402 (this dir is on sys.path)
+import native_stacks  # noqa: E402 (this dir is on sys.path)
+from native_stacks import abort_for_python_stacks, gdb_stacks, stat_fields, telling_lines  # noqa: E402
 
 os.environ['ROS_DOMAIN_ID'] = str(fresh_domain_id(10, 159, start=10 + os.getpid() % 150))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -48,7 +50,6 @@ LONG_TEST_TIME_LIMIT_S = float(os.environ.get('ODDCHAIN_TEST_TIME_LIMIT_S', 3600
 
 def pytest_configure(config):
     """Start the watchdog, with pytest's real stderr (not a test's captured one)."""
-    import sys
     capture = config.pluginmanager.getplugin('capturemanager')
     with capture.global_and_fixture_disabled():
         config.oddchain_watchdog = subprocess.Popen([sys.executable, str(Path(__file__).with_name('watchdog.py'))],
@@ -164,30 +165,16 @@ def pid_alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    try:                       # a zombie is dead for our purposes
-        with open(f'/proc/{pid}/stat') as fh:
-            return fh.read().split(')')[-1].split()[0] != 'Z'
-    except FileNotFoundError:
-        return False
+    f = stat_fields(pid)       # a zombie is dead for our purposes
+    return bool(f) and f[0] != 'Z'
 
 
-def _stat_fields(pid) -> list[str]:
-    """The fields of /proc/PID/stat after the command name (field 3 on), [] if there is no such process."""
-    try:
-        with open(f'/proc/{pid}/stat') as fh:
-            return fh.read().rsplit(')', 1)[1].split()
-    except (FileNotFoundError, ProcessLookupError, NotADirectoryError):
-        return []
-
-
-def children(pid: int) -> list[int]:
-    """The processes whose parent is ``pid`` (e.g. the nodes a launcher started)."""
-    return [int(d) for d in os.listdir('/proc') if d.isdigit() and _stat_fields(d)[1:2] == [str(pid)]]
+children = native_stacks.children     # the processes whose parent is a pid (the tests import it from here)
 
 
 def cpu_ticks(pid: int) -> int:
     """CPU time a process has used (user + system) [clock ticks, 1/100 s]; 0 if it is gone."""
-    f = _stat_fields(pid)
+    f = stat_fields(pid)
     return int(f[11]) + int(f[12]) if f else 0
 
 
@@ -220,15 +207,10 @@ def where_stuck(pid: int) -> str:
     and dies. Returns the telling lines of gdb's output and the file with the whole of it (in the
     session's temp dir). Twice (2026-12-24) an ``oddchain record`` hung before making its file, past
     its --timeout, saying nothing."""
-    import resource
     text = gdb_stacks(pid)
     full = Path(tempfile.gettempdir()) / f'stuck-{pid}.gdb.txt'
     full.write_text(text)
-    try:
-        resource.prlimit(pid, resource.RLIMIT_CORE, (0, 0))     # no core file where core dumps are on
-        os.kill(pid, signal.SIGABRT)
-    except ProcessLookupError:
-        pass
+    abort_for_python_stacks(pid)
     return telling_lines(text) + f'\n(all of gdb\'s output: {full})'
 
 

@@ -9,6 +9,7 @@ import sys
 import time
 
 from conftest import ROOT, children, wait_for
+from native_stacks import command_line
 
 TESTS = '''
 import subprocess, time
@@ -38,16 +39,8 @@ def _left_running() -> list[int]:
     """Processes of the inner session still running: its watchdog, its test's sleep (this session's own
     watchdog, a child of this process, aside)."""
     ours = set(children(os.getpid()))
-    left = []
-    for d in os.listdir('/proc'):
-        try:
-            with open(f'/proc/{d}/cmdline', 'rb') as fh:
-                cmd = fh.read().replace(b'\0', b' ').decode(errors='replace')
-        except (OSError, NotADirectoryError):
-            continue
-        if d.isdigit() and int(d) not in ours and ('tests/watchdog.py' in cmd or cmd.startswith('sleep 1000')):
-            left.append(int(d))
-    return left
+    return [int(d) for d in os.listdir('/proc') if d.isdigit() and int(d) not in ours
+            and ('tests/watchdog.py' in (cmd := command_line(d)) or cmd.startswith('sleep 1000'))]
 
 
 def test_a_test_past_its_time_fails_with_the_stacks_of_what_it_started_and_the_session_goes_on(tmp_path):

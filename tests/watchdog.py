@@ -22,46 +22,24 @@ after its start, the watchdog
 from __future__ import annotations
 
 import os
-import resource
 import select
 import signal
 import sys
 import time
 
-from native_stacks import gdb_stacks, telling_lines
+from native_stacks import abort_for_python_stacks, children, command_line, gdb_stacks, telling_lines
 
 GRACE_S = 60.0
 
 
-def _parents() -> dict[int, int]:
-    out = {}
-    for d in os.listdir('/proc'):
-        if d.isdigit():
-            try:
-                with open(f'/proc/{d}/stat') as fh:
-                    out[int(d)] = int(fh.read().rsplit(')', 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                pass
-    return out
-
-
 def descendants(pid: int) -> list[int]:
-    """The processes below ``pid`` in the process tree, parents before children."""
-    parents, out, todo = _parents(), [], [pid]
+    """The processes below ``pid`` in the process tree (this one aside), parents before children."""
+    out, todo = [], [pid]
     while todo:
-        p = todo.pop(0)
-        kids = sorted(c for c, pp in parents.items() if pp == p and c != os.getpid())
+        kids = sorted(c for c in children(todo.pop(0)) if c != os.getpid())
         out += kids
         todo += kids
     return out
-
-
-def _command(pid: int) -> str:
-    try:
-        with open(f'/proc/{pid}/cmdline', 'rb') as fh:
-            return fh.read().replace(b'\0', b' ').decode(errors='replace').strip()[:200]
-    except OSError:
-        return '(gone)'
 
 
 def report(pytest_pid: int, nodeid: str, limit: float, path: str) -> None:
@@ -70,7 +48,7 @@ def report(pytest_pid: int, nodeid: str, limit: float, path: str) -> None:
         f'the processes it started, then SIGKILL to those (all of gdb\'s output: {path})')
     with open(path, 'w') as fh:
         for pid in [pytest_pid] + descendants(pytest_pid):
-            head = f'===== pid {pid}: {_command(pid)}'
+            head = f'===== pid {pid}: {command_line(pid)[:200] or "(gone)"}'
             text = gdb_stacks(pid, timeout=60)
             fh.write(f'{head}\n{text}\n')
             fh.flush()
@@ -109,11 +87,7 @@ def main() -> None:
             grace = min(GRACE_S, test['limit'])
             print(f'[watchdog] {test["nodeid"]} has not ended {grace:.0f} s after its processes were killed: '
                   'pytest itself is stuck; SIGABRT to it (its Python stacks follow)', file=sys.stderr, flush=True)
-            try:
-                resource.prlimit(pytest_pid, resource.RLIMIT_CORE, (0, 0))
-                os.kill(pytest_pid, signal.SIGABRT)
-            except ProcessLookupError:
-                pass
+            abort_for_python_stacks(pytest_pid)
             return
 
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 from contextlib import ExitStack
 
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerGuardCondition
 
@@ -51,6 +51,15 @@ def keep_to_the_end(owner) -> None:
     until the process ends, so that its signal guard condition stays registered while rclpy's signal
     thread may still walk the list (this module's note)."""
     _KEPT.append(owner)
+
+
+def kept_executor(node):
+    """A SingleThreadedExecutor with ``node`` added, kept to the end (:func:`keep_to_the_end`): the
+    bridge's and the vertices'."""
+    executor = SingleThreadedExecutor()
+    keep_to_the_end(executor)
+    executor.add_node(node)
+    return executor
 
 
 def shut_down_rclpy() -> None:

@@ -37,13 +37,12 @@ import json
 import math
 import time
 
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 
 from oddchain_msgs.msg import EncoderReading, TorqueCommand, VertexAngle
 from oddchain_nodes.node_main import Departure, run_node
-from oddchain_nodes.take_loop import TakeLoop, keep_to_the_end
+from oddchain_nodes.take_loop import TakeLoop, kept_executor
 from sim_bridge.controller import VertexInfo, default_law, vertex_law
 from sim_bridge.ros_params import declare_number, number_or_none
 from sim_bridge.topics import angle_topic, control_qos, encoder_topic, torque_topic
@@ -296,9 +295,7 @@ class VertexNode(Node):
 
 
 def spin_vertex(node: VertexNode) -> None:
-    executor = SingleThreadedExecutor()
-    keep_to_the_end(executor)              # its signal guard condition (take_loop's note)
-    executor.add_node(node)
+    executor = kept_executor(node)          # its signal guard condition: take_loop's note
     node.join(executor, node.join_timeout)
     if node.spin_mode == 'executor':
         while node.context.ok() and not node.bridge_gone():      # executor.spin(), and the bridge check

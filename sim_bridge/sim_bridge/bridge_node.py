@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.subscription import RCLError
 from rclpy.node import Node
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue, SetParametersResult
@@ -659,10 +659,8 @@ def end_run(node: 'BridgeNode', summary: dict) -> None:
 
 
 def _run_and_write(node: 'BridgeNode') -> None:
-    from oddchain_nodes.take_loop import keep_to_the_end
-    executor = SingleThreadedExecutor()
-    keep_to_the_end(executor)              # its signal guard condition (oddchain_nodes.take_loop's note)
-    executor.add_node(node)
+    from oddchain_nodes.take_loop import kept_executor
+    executor = kept_executor(node)          # its signal guard condition: oddchain_nodes.take_loop's note
     end_run(node, node.run(executor))
 
 
