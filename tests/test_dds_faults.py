@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import assert_no_leftovers, wait_for
+from conftest import assert_no_leftovers, oddchain, wait_for
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_run import run_dds
@@ -478,6 +478,43 @@ def test_a_node_still_running_a_grace_after_the_stop_writes_its_stacks_to_its_lo
     assert 'most recent call first' in log and 'in held_up_in_its_stop' in log, log
     assert 'held_up_in_its_stop' not in (tmp_path / 'logs' / 'plain.log').read_text()
     assert_no_leftovers(launcher.pids().values())
+
+
+def test_a_run_whose_bridge_is_stuck_is_stopped_after_its_stall_timeout_with_every_nodes_stacks(tmp_path):
+    """A bridge that stops ticking (here SIGSTOPped after its tenth tick, as one deadlocked in native
+    code would stand) used to keep ``run_dds`` (and ``oddchain run``) waiting for ever. Now the run is
+    stuck once its tick has stood still ``stall_timeout`` s: every node still running writes its
+    stacks to its log, the run stops and says where it stood."""
+    stall = 3.0
+    ov = {'duration': '600'}
+    pids, stopped = {}, []
+
+    def on_tick(done: int, _total: int) -> None:
+        if done >= 10 and not stopped:
+            os.kill(pids['/chain/bridge'], signal.SIGSTOP)
+            stopped.append((done, time.monotonic()))
+    out = run_dds(load('truss', ov), ov, clock='lockstep', say=lambda s: None, work_dir=tmp_path / 'run',
+                  on_start=lambda launcher: pids.update(launcher.pids()), progress=on_tick, stall_timeout=stall)
+    took = time.monotonic() - stopped[0][1]
+    assert out['launcher_exit_code'] == 5 and out['failed_node'] == '/chain/bridge', out.get('error')
+    assert re.fullmatch(r"the bridge's tick has stood at (\d+) of 60000 for 3 s", out['stalled']), out['stalled']
+    assert int(re.search(r'at (\d+)', out['stalled']).group(1)) >= stopped[0][0]
+    assert out['error'].startswith('the run is stuck: ') and out['log_dir'] in out['error']
+    assert stall <= took < stall + 15, took      # judged at the timeout, then the failed launch's short stop
+    asked = sorted(e.split(':')[0] for e in out['launcher_events'] if e.startswith('SIGUSR1 to '))
+    assert asked == ['SIGUSR1 to /chain/bridge'] + [f'SIGUSR1 to /chain/v{i:02d}' for i in range(4)], \
+        out['launcher_events']
+    log = Path(out['log_dir']) / 'chain_v01.log'     # a vertex, still running, waiting for the next reading
+    assert 'most recent call first' in log.read_text(errors='replace'), log
+    assert_no_leftovers(pids.values())
+
+
+def test_a_stall_timeout_that_cannot_be_kept_is_refused_before_anything_starts():
+    for args, says in ((['--stall-timeout', '-1'], '--stall-timeout = -1.0 is not allowed: >= 0 [s] (0: no limit)'),
+                       (['--stall-timeout', '5', '--transport', 'local'],
+                        '--stall-timeout = 5.0 is not allowed with --transport local')):
+        r = oddchain('run', 'truss', *args, timeout=120)
+        assert r.returncode == 1 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
 
 
 def test_a_launch_stopped_while_it_waits_for_the_graph_stops_at_once(tmp_path):

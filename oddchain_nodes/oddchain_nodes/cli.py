@@ -103,6 +103,9 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
         if args.work_dir:
             raise ParameterError(f'--work-dir = {args.work_dir!r} is not allowed with --transport local: '
                                  'a local run starts no processes and writes no run files')
+        if args.stall_timeout is not None:
+            raise ParameterError(f'--stall-timeout = {args.stall_timeout!r} is not allowed with --transport local: '
+                                 'a local run has no processes to watch')
         if args.clock == 'realtime':
             raise ParameterError("--clock = 'realtime' is not allowed with --transport local: "
                                  'the local transport has no wall clock (use lockstep)')
@@ -121,6 +124,10 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
         from .dds_run import check_external, run_dds
         if not args.external_wait > 0:
             raise ParameterError(f'--external-wait = {args.external_wait!r} is not allowed: > 0 [s]')
+        from sim_bridge.progress import STALL_TIMEOUT_S
+        stall = STALL_TIMEOUT_S if args.stall_timeout is None else args.stall_timeout
+        if not stall >= 0:
+            raise ParameterError(f'--stall-timeout = {stall!r} is not allowed: >= 0 [s] (0: no limit)')
         external = check_external(scn, external)
         domain = os.environ.get('ROS_DOMAIN_ID', '0')
         if sys.stderr.isatty() and not args.json:        # how to reach it while it runs (README, CLI)
@@ -138,7 +145,7 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
                           record_options={'compression': args.compression, 'chunk_seconds': args.chunk_seconds},
                           keep_files=False, work_dir=args.work_dir, return_interrupted=True,
                           external=external, external_wait=args.external_wait,
-                          progress=None if args.json else _progress)
+                          progress=None if args.json else _progress, stall_timeout=stall)
         _end_progress_line()
         summary.pop('pids', None)
     if plots:
@@ -358,6 +365,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help='dds: keep the run\'s files here (the bridge\'s result, its trajectory .npz, every '
                      'node\'s log). Without it they go to a temp dir that a successful run removes '
                      '(a failed run keeps it and prints log_dir)')
+    from sim_bridge.progress import STALL_TIMEOUT_S
+    run.add_argument('--stall-timeout', type=float, metavar='S',
+                     help='dds: a run whose tick stands still this long, or whose bridge has not ended this long '
+                     'after its last tick, is stuck: every node writes its stacks to its log and the run is '
+                     f'stopped with an error (default {STALL_TIMEOUT_S:g} s; 0: wait for ever)')
     run.set_defaults(func=cmd_run)
 
     an = sub.add_parser('analyze', help='analyse a recording (MCAP) like a lab recording',

@@ -18,18 +18,21 @@ from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
 from sim_bridge.controller import check as check_controller, source_text
-from sim_bridge.progress import read_progress
+from sim_bridge.progress import STALL_TIMEOUT_S, StallWatch, read_progress
 
 from .core.scenario import Scenario
 from .dds_profile import remove_stale_ports
-from .launcher import Interrupted, Launcher, NodeSpec
+from .launcher import Interrupted, LaunchError, Launcher, NodeSpec
 
 PY = sys.executable
 
 #: The files a run writes into its work dir: the bridge's result (and its trajectory, RESULT_FILE + '.npz'),
 #: the recorder's and the tracker's stats. A ``work_dir`` given again is cleared of them first.
-RESULT_FILE, RECORDING_STATS, TRACKER_STATS = 'result.json', 'recording.json', 'tracker.json'
-RUN_FILES = (RESULT_FILE, RESULT_FILE + '.npz', RECORDING_STATS, TRACKER_STATS)
+#: The bridge's tick as it goes (sim_bridge/progress.py): the terminal's bar and the stall watch.
+RESULT_FILE, RECORDING_STATS, TRACKER_STATS, PROGRESS_FILE = 'result.json', 'recording.json', 'tracker.json', 'progress'
+RUN_FILES = (RESULT_FILE, RESULT_FILE + '.npz', RECORDING_STATS, TRACKER_STATS, PROGRESS_FILE)
+#: The launcher's exit code for a run stopped because it was stuck (``stall_timeout``).
+STALLED_EXIT_CODE = 5
 #: The run's :func:`run_metadata` (what a recording says about its run), written before the nodes start.
 RUN_METADATA = 'run_metadata.json'
 #: The scenario's controller and its arguments, for the vertex processes.
@@ -267,7 +270,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             netns: Optional[dict[int, str]] = None, state_listeners: int = 0, spin: str = 'waitset',
             keep_files: bool = True, work_dir: Optional[Path] = None, return_interrupted: bool = False,
             external: Sequence[int] = (), external_wait: float = DEFAULT_EXTERNAL_WAIT,
-            progress: Callable[[int, int], None] | None = None) -> dict:
+            progress: Callable[[int, int], None] | None = None,
+            stall_timeout: Optional[float] = STALL_TIMEOUT_S) -> dict:
     """Run a scenario over DDS; returns the bridge's summary plus ``processes`` and launcher facts.
 
     With ``record``, a recorder node writes every topic to that MCAP file (the bridge waits for it
@@ -277,6 +281,11 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     discovery between them (see tests/test_multihost.py).
     ``progress(tick, total)`` is called as the bridge's tick advances (a few times a second: the
     bridge writes it to ``progress`` in the work dir, ``sim_bridge/progress.py``) and once at the end.
+    ``stall_timeout``: a run whose bridge's tick stands still that long (s), or whose bridge has not
+    ended that long after its last tick, is stuck (:class:`sim_bridge.progress.StallWatch`): every node
+    is asked for its stacks (into its log) and the run is stopped, with ``stalled`` and an ``error``
+    that says where it stood (launcher exit code ``STALLED_EXIT_CODE``). None or 0: wait for ever, as
+    ``timeout`` None does.
     ``spin``: how the bridge and the vertices wait for messages: ``waitset`` (their own wait set,
     :mod:`oddchain_nodes.take_loop`) or ``executor`` (a SingleThreadedExecutor: the naive design).
     The run's files (the bridge's result and trajectory ``trajectory_npz``, the nodes' logs unless
@@ -316,7 +325,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     meta.write_text(json.dumps({**run_metadata(scn, overrides, clock, external), 'recorders': int(record is not None)},
                                default=str))
     wait = float(external_wait) if external else None
-    progress_file = work / 'progress' if progress else None
+    progress_file = work / PROGRESS_FILE       # a work dir's earlier one was removed with RUN_FILES above
     bridge = bridge_spec(scn, overrides, clock, result, wait_for_recorder=record is not None,
                          wait_for_camera=bool(scn.run['camera']), state_listeners=state_listeners, spin=spin,
                          run_info=meta, start_timeout=wait, progress_file=progress_file)
@@ -333,17 +342,24 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])
     remove_stale_ports()                     # no process of the run on a port a killed one left
     launcher = Launcher(specs, log_dir, say=say)
-    shown = [None]
+    shown, watch, stalled = [None], StallWatch(stall_timeout), ['']
 
-    def show_progress(_launcher) -> None:             # the bridge's tick, as the run goes (sim_bridge/progress.py)
+    def look(_launcher) -> None:             # the bridge's tick, as the run goes (sim_bridge/progress.py)
         got = read_progress(progress_file)
-        if got is not None and got != shown[0]:
+        if progress and got is not None and got != shown[0]:
             shown[0] = got
             progress(*got)
-    rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start,
-                      on_poll=show_progress if progress else None)
+        why = watch.look(got)
+        if why:
+            stalled[0] = why
+            asked = launcher.ask_everyone_for_stacks()
+            raise LaunchError(f'the run is stuck: {why}' + (f'; {len(asked)} nodes wrote their stacks to their logs'
+                                                             if asked else ''), node=bridge.name, code=STALLED_EXIT_CODE)
+    rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start, on_poll=look)
     if progress:
-        show_progress(launcher)
+        got = read_progress(progress_file)
+        if got is not None and got != shown[0]:
+            progress(*got)
     out: dict[str, Any] = {}
     if result.is_file():
         out = json.loads(result.read_text())
@@ -373,6 +389,11 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             out['error'] = (f'{launcher.interrupted_by}: the bridge wrote no result after its first tick '
                             f'({killed[0] + "; " if killed else ""}see {bridge_log})'
                             if ticked else f'{launcher.interrupted_by}: interrupted before the first tick')
+    elif stalled[0]:
+        out['stalled'] = stalled[0]
+        out['error'] = (f'the run is stuck: {stalled[0]} (stall_timeout {stall_timeout:g} s); stopped. Every node '
+                        f'of ours still running wrote its threads\' stacks to its log: see {log_dir}')
+        out['failed_node'] = launcher.failed_node
     elif rc != 0:
         last = launcher.last_log_line(launcher.failed_node)      # how the node that failed said why
         why = f'launch failed (exit {rc}); node: {launcher.failed_node}' + (f': {last}' if last else '')

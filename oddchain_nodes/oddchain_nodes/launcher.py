@@ -8,7 +8,8 @@
   every node; after a grace period the rest get SIGTERM, then SIGKILL (each named in ``events``
   with how long it had been running since the first signal). Before its SIGTERM, a node that takes
   ``STACKS_SIGNAL`` (:func:`stacks_on_signal`: our nodes and recorder) gets it and writes every
-  thread's stack to its log, so that a node stuck in its stop shows where. ``run`` then returns
+  thread's stack to its log, so that a node stuck in its stop shows where (a run judged stuck while
+  it goes, ``dds_run``'s stall watch, asks every node at once: :meth:`Launcher.ask_everyone_for_stacks`). ``run`` then returns
   128 + the signal, and ``interrupted_by`` names it. A node of ours ends ~0.25 s after a SIGINT
   here, a recorder ~0.5 s (:func:`end_process`); the bridge and the recorder write their files first. After a node
   died, the rest get SIGKILL 1 s after the SIGINT (``FAILED_STOP_GRACE_S``), as after any failure
@@ -246,9 +247,8 @@ class Launcher:
                 if not running:
                     break
                 for name, pr in running:
-                    if sig == signal.SIGTERM and sig != first and catches(pr.popen.pid, STACKS_SIGNAL):
-                        os.kill(pr.popen.pid, STACKS_SIGNAL)          # where it is stuck, into its log
-                        self.events.append(f'{STACKS_SIGNAL.name} to {name}: its threads\' stacks are in its log')
+                    if sig == signal.SIGTERM and sig != first:
+                        self._ask_for_stacks(name, pr)                # where it is stuck, into its log
                     if sig != first:      # who did not end by now gets the next signal: said in events
                         self.events.append(f'{signal.Signals(sig).name} to {name}: still running '
                                            f'{time.monotonic() - t0:.1f} s after {first.name}')
@@ -264,6 +264,25 @@ class Launcher:
                 pr.popen.wait(timeout=1.0)
             except subprocess.TimeoutExpired:
                 pass
+
+    def _ask_for_stacks(self, name: str, pr: _Proc) -> bool:
+        """STACKS_SIGNAL to a running node that takes it (named in ``events``); whether it was sent."""
+        if pr.popen.poll() is not None or not catches(pr.popen.pid, STACKS_SIGNAL):
+            return False
+        try:
+            os.kill(pr.popen.pid, STACKS_SIGNAL)
+        except ProcessLookupError:
+            return False
+        self.events.append(f'{STACKS_SIGNAL.name} to {name}: its threads\' stacks are in its log')
+        return True
+
+    def ask_everyone_for_stacks(self, settle: float = 0.5) -> list[str]:
+        """Every running node that takes STACKS_SIGNAL writes its threads' stacks to its log (a run
+        judged stuck, before it is stopped); waits ``settle`` s for the writes. Returns their names."""
+        asked = [name for name, pr in self.procs.items() if self._ask_for_stacks(name, pr)]
+        if asked:
+            time.sleep(settle)
+        return asked
 
     # ------------------------------------------------------------ graph
     def wait_for_graph(self, on_poll: Callable[['Launcher'], None] | None = None) -> bool:

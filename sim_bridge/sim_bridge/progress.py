@@ -5,13 +5,20 @@ show nothing between "[launcher] ready" and the summary (minutes, for a long rea
 bridge (``progress_file`` parameter) writes ``TICK TOTAL`` into a small file of the run's work dir at
 most every :data:`INTERVAL_S` of wall-clock time, and once at the last tick; ``dds_run`` reads it while
 it supervises the launch and draws the same bar as a local run. Pure: no ROS.
+
+The same file tells the launcher when a run is stuck (:class:`StallWatch`): a bridge whose tick has
+not moved for ``timeout`` s, or that has not ended ``timeout`` s after its last tick, is held up
+somewhere (a deadlock in native code, a stopped process). ``dds_run`` then asks every node for its
+stacks and stops the run with an error that says so, where it used to wait forever. Before its
+first tick the bridge has bounds of its own (the graph's and tick 0's timeouts), so the watch starts
+at the first reading.
 """
 from __future__ import annotations
 
 import os
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 #: [s] of wall-clock time between two writes (a tick costs one clock read otherwise).
 INTERVAL_S = 0.2
@@ -49,3 +56,38 @@ def read_progress(path: str | Path) -> Optional[tuple[int, int]]:
         return int(parts[0]), int(parts[1])
     except ValueError:
         return None
+
+
+#: [s] a run's tick may stand still before the run counts as stuck (``oddchain run --stall-timeout``):
+#: a lockstep tick takes milliseconds, and a vertex that does not answer costs the bridge its
+#: ``tick_timeout`` (0.5 s) per tick, not a stall.
+STALL_TIMEOUT_S = 60.0
+
+
+class StallWatch:
+    """Judges a run stuck from its progress readings: ``look(reading)`` with each
+    :func:`read_progress` result returns None, or once stuck, what is stuck (a sentence).
+
+    Any change of the tick counts as progress (a live reset may set it back). ``timeout`` None or
+    <= 0: never stuck."""
+
+    def __init__(self, timeout: Optional[float], clock: Callable[[], float] = time.monotonic) -> None:
+        self.timeout = float(timeout) if timeout and timeout > 0 else None
+        self.clock = clock
+        self._last: Optional[tuple[int, int]] = None
+        self._since = 0.0
+
+    def look(self, reading: Optional[tuple[int, int]]) -> Optional[str]:
+        if self.timeout is None or reading is None:
+            return None
+        now = self.clock()
+        if reading != self._last:
+            self._last, self._since = reading, now
+            return None
+        still = now - self._since
+        if still < self.timeout:
+            return None
+        tick, total = reading
+        if tick >= total:
+            return f'the bridge has not ended {still:.0f} s after its last tick ({total})'
+        return f'the bridge\'s tick has stood at {tick} of {total} for {still:.0f} s'
