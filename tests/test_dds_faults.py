@@ -245,23 +245,24 @@ def _log_spans(text, start, end, n):
 def test_respawned_vertex_rejoins_the_lockstep_run(tmp_path, off_profile):
     # tick_timeout above the vertices' neighbour timeout (0.5 s): the dead vertex's neighbours, which
     # wait that long for its angle, must not be declared absent with it.
-    # 60 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's
+    # 150 s: the kill comes 0.5 s of wall time after the first tick, which is 100-300 ticks at today's
     # lockstep speeds; the run must go on well past the rejoin. The new process takes seconds to
     # start and join, and meanwhile the run goes on at full speed (a dead vertex costs one timeout):
     # a 10 s run (1000 ticks) once ended before it was back, and a 40 s run (2026-12-22, make test) had
     # it back at tick 3005, 3.2 s after the timeout at 835 ticks/s, 5 ticks short of the 1000 to go
-    # that the check below wants.
+    # that the check below wants; a 60 s run (2026-12-25, make test, ~1000 ticks/s) had it back at tick
+    # 5510 of 6000, 5.1 s after the timeout. So 150 s: 15000 ticks, ~15 s of wall time here.
     # No tick_resend within the timeout: a resent reading lets a process respawned in under a second
     # answer the very tick its predecessor died in (a fresh-clone CI run: no timeout at all). This test is
     # about rejoining after the bridge has given up on the dead vertex; the resend is tested on its own.
-    ov = {'duration': '60.0', 'respawn': 'true', 'tick_timeout': '1.0', 'tick_resend': '100'}
+    ov = {'duration': '150.0', 'respawn': 'true', 'tick_timeout': '1.0', 'tick_resend': '100'}
     scn = load('truss', ov)
     killed: dict = {}
     out = run_dds(scn, ov, clock='lockstep', log_dir=tmp_path, on_start=_kill_later(tmp_path, 0.5, '/chain/v02', killed),
                   say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     assert any('respawned /chain/v02' in e for e in out['launcher_events']), out['launcher_events']
-    assert out['tick_timeouts'] >= 1 and out['ticks'] == 6000
+    assert out['tick_timeouts'] >= 1 and out['ticks'] == 15000
     tq = np.load(out['trajectory_npz'])['torques']
     # The new process commands vertex 2 again: the bridge waits for it once more (it is not absent at
     # the end) and its torques are back. (Not "every torque != 0": the law acts on quantised encoder
