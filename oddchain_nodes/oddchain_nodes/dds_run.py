@@ -27,8 +27,8 @@ from .launcher import Interrupted, LaunchError, Launcher, NodeSpec
 PY = sys.executable
 
 #: The files a run writes into its work dir: the bridge's result (and its trajectory, RESULT_FILE + '.npz'),
-#: the recorder's and the tracker's stats. A ``work_dir`` given again is cleared of them first.
-#: The bridge's tick as it goes (sim_bridge/progress.py): the terminal's bar and the stall watch.
+#: the recorder's and the tracker's stats, the bridge's tick as it goes (sim_bridge/progress.py: the
+#: terminal's bar and the stall watch). A ``work_dir`` given again is cleared of them first.
 RESULT_FILE, RECORDING_STATS, TRACKER_STATS, PROGRESS_FILE = 'result.json', 'recording.json', 'tracker.json', 'progress'
 RUN_FILES = (RESULT_FILE, RESULT_FILE + '.npz', RECORDING_STATS, TRACKER_STATS, PROGRESS_FILE)
 #: The launcher's exit code for a run stopped because it was stuck (``stall_timeout``).
@@ -344,11 +344,14 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     launcher = Launcher(specs, log_dir, say=say)
     shown, watch, stalled = [None], StallWatch(stall_timeout), ['']
 
-    def look(_launcher) -> None:             # the bridge's tick, as the run goes (sim_bridge/progress.py)
-        got = read_progress(progress_file)
+    def show(got) -> None:                   # the bridge's tick, as the run goes (sim_bridge/progress.py)
         if progress and got is not None and got != shown[0]:
             shown[0] = got
             progress(*got)
+
+    def look(_launcher) -> None:
+        got = read_progress(progress_file)
+        show(got)
         why = watch.look(got)
         if why:
             stalled[0] = why
@@ -356,10 +359,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             raise LaunchError(f'the run is stuck: {why}' + (f'; {len(asked)} nodes wrote their stacks to their logs'
                                                              if asked else ''), node=bridge.name, code=STALLED_EXIT_CODE)
     rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start, on_poll=look)
-    if progress:
-        got = read_progress(progress_file)
-        if got is not None and got != shown[0]:
-            progress(*got)
+    show(read_progress(progress_file))       # the last tick
     out: dict[str, Any] = {}
     if result.is_file():
         out = json.loads(result.read_text())
