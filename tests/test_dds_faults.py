@@ -537,6 +537,46 @@ def test_a_launch_stopped_while_it_waits_for_the_graph_stops_at_once(tmp_path):
     assert_no_leftovers(launcher.pids().values())
 
 
+NEVER_JOINS = """
+import signal, sys, time
+from oddchain_nodes.launcher import stacks_on_signal
+stacks_on_signal()
+signal.signal(signal.SIGTERM, signal.SIG_IGN)     # stuck in its start: only SIGKILL ends it
+open(sys.argv[1], 'w').close()
+
+
+def stuck_in_its_start():
+    while True:
+        time.sleep(0.05)
+
+
+stuck_in_its_start()
+"""
+
+
+def test_a_node_stuck_in_its_start_writes_its_stacks_before_the_sigkill_of_a_start_up_stop(tmp_path):
+    """A launch stopped during start-up signals SIGTERM first; a node still running a grace later
+    used to get a second SIGTERM and a SIGKILL, and nothing said where it was stuck. Now it gets
+    STACKS_SIGNAL before that SIGTERM, as in a stop after start-up."""
+    from oddchain_nodes.launcher import Launcher
+    up = tmp_path / 'up'
+    specs = [NodeSpec('/never', [sys.executable, '-c', NEVER_JOINS, str(up)])]
+    launcher = Launcher(specs, tmp_path / 'logs', say=lambda s: None)
+
+    def interrupt_once_up():
+        wait_for(up.exists, 60, what='the node\'s signals set')
+        os.kill(os.getpid(), signal.SIGINT)
+    rc = launcher.run(timeout=120, on_start=lambda _l: threading.Thread(target=interrupt_once_up, daemon=True).start())
+    assert rc == 128 + signal.SIGINT and launcher.ready_time is None
+    ev = [re.sub(r'running [0-9.]+ s', 'running T s', e) for e in launcher.events]
+    assert ev == ["SIGUSR1 to /never: its threads' stacks are in its log",
+                  'SIGTERM to /never: still running T s after SIGTERM',
+                  'SIGKILL to /never: still running T s after SIGTERM'], launcher.events
+    log = (tmp_path / 'logs' / 'never.log').read_text()
+    assert 'most recent call first' in log and 'in stuck_in_its_start' in log, log
+    assert_no_leftovers(launcher.pids().values())
+
+
 def test_a_run_stopped_by_a_signal_raises_interrupted_so_that_a_benchmark_stops_too():
     """run_dds takes the signal (its launcher does) and stops the nodes. A caller doing many runs (a
     benchmark) used to get a summary back and go on with the next run; now it gets Interrupted, unless

@@ -229,7 +229,10 @@ class Launcher:
         ladder), so that what those publish until they end still has its readers: the tracker works
         off its queue of frames while the camera ends, and the recorder, last, gets the tracker's
         last markers (measured: the module's note). A failed launch and one stopped during start-up
-        stop all at once."""
+        stop all at once.
+
+        A node still running a grace after the first signal (a stop that is not a failed launch's,
+        during start-up too) gets STACKS_SIGNAL just before its next one and writes its stacks."""
         first = signal.SIGINT if self.ready_time is not None else signal.SIGTERM
         failed = bool(self.failed_node)
         staged = self.ready_time is not None or any(pr.spec.main and pr.popen.poll() == 0
@@ -242,14 +245,14 @@ class Launcher:
                    for k in sorted({pr.spec.stop_stage for _n, pr in procs})])
         for stage in stages:
             t0 = time.monotonic()
-            for sig, wait in ladder:
+            for step, (sig, wait) in enumerate(ladder):
                 running = [(name, pr) for name, pr in stage if pr.popen.poll() is None]
                 if not running:
                     break
                 for name, pr in running:
-                    if sig == signal.SIGTERM and sig != first:
+                    if step == 1 and not failed:      # (a start-up stop's second SIGTERM too: it had none)
                         self._ask_for_stacks(name, pr)                # where it is stuck, into its log
-                    if sig != first:      # who did not end by now gets the next signal: said in events
+                    if step > 0:          # who did not end by now gets the next signal: said in events
                         self.events.append(f'{signal.Signals(sig).name} to {name}: still running '
                                            f'{time.monotonic() - t0:.1f} s after {first.name}')
                     try:
