@@ -261,6 +261,8 @@ def got(m):
         open(sys.argv[2], 'w').write(str(m.tick))
     last[0] = max(last[0], m.tick)
 node.create_subscription(ChainState, STATE_TOPIC, got, state_qos())
+if len(sys.argv) > 3:                           # its subscription is made (a file named by argv[3])
+    open(sys.argv[3], 'w').close()
 try:
     rclpy.spin(node)
 except BaseException:
@@ -308,14 +310,18 @@ def test_a_run_stopped_while_its_bridge_waits_for_acknowledgements_keeps_every_t
     SIGINT: the launcher killed the bridge 2 s after the SIGINT with nothing written (this test, before
     the change). A Ctrl-C test lost its result that way in a `make test` of 2026-12-24, its bridge
     waiting for readers that were stopping too."""
-    work, first = tmp_path / 'work', tmp_path / 'first_state'
-    listener = subprocess.Popen([sys.executable, '-c', STOPPED_LISTENER, str(tmp_path / 'last_tick'), str(first)])
+    work, first, up = tmp_path / 'work', tmp_path / 'first_state', tmp_path / 'listening'
+    listener = subprocess.Popen([sys.executable, '-c', STOPPED_LISTENER, str(tmp_path / 'last_tick'), str(first), str(up)])
     run = None
     try:
-        # a lockstep truss of 8 s takes 2-4 s of ticking here, after a start-up of a few seconds
-        run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '8', '--json',
+        # The listener's subscription is there before the run starts: a CI run (2026-12-25) started
+        # both at once and its 8 s truss ticked in 0.9 s, over before the listener had matched it.
+        # A truss of 20 s takes 2-10 s of ticking here, after a start-up of a few seconds.
+        wait_for(up.is_file, 120, what="the listener's subscription")
+        run = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '20', '--json',
                                 '--work-dir', str(work)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        wait_for(first.is_file, 120, what="the listener's first state")
+        wait_for(lambda: first.is_file() or run.poll() is not None, 120, what="the listener's first state")
+        assert first.is_file(), f'the run ended (exit {run.returncode}) before the listener got a state'
         os.kill(listener.pid, signal.SIGSTOP)
         log = work / 'logs' / 'chain_bridge.log'
         wait_for(lambda: 'tick loop ended' in log.read_text(), 120, what='the last tick')
@@ -327,7 +333,7 @@ def test_a_run_stopped_while_its_bridge_waits_for_acknowledgements_keeps_every_t
         reap(run, listener)
     assert run.returncode == 130, err
     s = json.loads(out)
-    assert s['interrupted'] == 'SIGINT' and s['ticks'] == 800, s.get('error')
+    assert s['interrupted'] == 'SIGINT' and s['ticks'] == 2000, s.get('error')
     assert 'snapping' in s and not s.get('error'), s.get('error')
     assert_no_leftovers(nodes)
 

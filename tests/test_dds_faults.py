@@ -111,10 +111,11 @@ def test_rogue_torques_are_clamped_or_dropped():
     The bridge waits for its vertices before it ticks, not for the rogue, which starts with them. A
     run of 3 s (0.7-1.0 s of ticking here, the rogue up ~1 s before it) once ended in a make test
     (2026-12-24) before any of the rogue's torques had reached the bridge (all counts 0), so the run
-    lasts 10 s (~1.8 s of ticking here). The rogue's log says when it found the bridge's reader."""
-    scn = load('truss', {'duration': '10.0'})
+    lasted 10 s (~1.8 s of ticking then); this machine ticks ~900/s (2026-12-25: 800 ticks in 0.9 s),
+    so it lasts 30 s (~3-6 s of ticking). The rogue's log says when it found the bridge's reader."""
+    scn = load('truss', {'duration': '30.0'})
     rogue = NodeSpec('/rogue', [sys.executable, '-c', ROGUE], required=False)
-    out = run_dds(scn, {'duration': '10.0'}, clock='lockstep', extra_specs=[rogue], say=lambda s: None)
+    out = run_dds(scn, {'duration': '30.0'}, clock='lockstep', extra_specs=[rogue], say=lambda s: None)
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     d = out['dropped']
     logs = Path(out['log_dir'])
@@ -122,7 +123,7 @@ def test_rogue_torques_are_clamped_or_dropped():
         (d, (logs / 'rogue.log').read_text(), (logs / 'chain_bridge.log').read_text())
     tq = np.load(out['trajectory_npz'])['torques']
     assert np.all(np.isfinite(tq)) and np.max(np.abs(tq)) <= scn.chain.tau_max
-    assert out['ticks'] == 1000
+    assert out['ticks'] == 3000
     assert_no_leftovers(out['pids'].values())
 
 
