@@ -485,10 +485,10 @@ def test_a_node_still_running_a_grace_after_the_stop_writes_its_stacks_to_its_lo
 def test_a_run_whose_bridge_is_stuck_is_stopped_after_its_stall_timeout_with_every_nodes_stacks(tmp_path):
     """A bridge that stops ticking (here SIGSTOPped after its tenth tick, as one deadlocked in native
     code would stand) used to keep ``run_dds`` (and ``oddchain run``) waiting for ever. Now the run is
-    stuck once its tick has stood still ``stall_timeout`` s: every node still running writes its
-    stacks to its log, the run stops and says where it stood."""
-    stall = 3.0
-    ov = {'duration': '600'}
+    stuck once its tick has stood still ``stall_timeout`` s beyond its ``tick_timeout``: every node
+    still running writes its stacks to its log, the run stops and says where it stood."""
+    stall, tick_wait = 3.0, 1.0
+    ov = {'duration': '600', 'tick_timeout': str(tick_wait)}
     pids, stopped = {}, []
 
     def on_tick(done: int, _total: int) -> None:
@@ -499,10 +499,11 @@ def test_a_run_whose_bridge_is_stuck_is_stopped_after_its_stall_timeout_with_eve
                   on_start=lambda launcher: pids.update(launcher.pids()), progress=on_tick, stall_timeout=stall)
     took = time.monotonic() - stopped[0][1]
     assert out['launcher_exit_code'] == 5 and out['failed_node'] == '/chain/bridge', out.get('error')
-    assert re.fullmatch(r"the bridge's tick has stood at (\d+) of 60000 for 3 s", out['stalled']), out['stalled']
+    assert re.fullmatch(r"the bridge's tick has stood at (\d+) of 60000 for 4 s", out['stalled']), out['stalled']
     assert int(re.search(r'at (\d+)', out['stalled']).group(1)) >= stopped[0][0]
     assert out['error'].startswith('the run is stuck: ') and out['log_dir'] in out['error']
-    assert stall <= took < stall + 15, took      # judged at the timeout, then the failed launch's short stop
+    assert '(stall_timeout 3 s + tick_timeout 1 s)' in out['error'], out['error']
+    assert stall + tick_wait <= took < stall + tick_wait + 15, took      # judged then, and the failed launch's short stop
     asked = sorted(e.split(':')[0] for e in out['launcher_events'] if e.startswith('SIGUSR1 to '))
     assert asked == ['SIGUSR1 to /chain/bridge'] + [f'SIGUSR1 to /chain/v{i:02d}' for i in range(4)], \
         out['launcher_events']

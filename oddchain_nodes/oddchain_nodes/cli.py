@@ -367,9 +367,9 @@ def build_parser() -> argparse.ArgumentParser:
                      '(a failed run keeps it and prints log_dir)')
     from sim_bridge.progress import STALL_TIMEOUT_S
     run.add_argument('--stall-timeout', type=float, metavar='S',
-                     help='dds: a run whose tick stands still this long, or whose bridge has not ended this long '
-                     'after its last tick, is stuck: every node writes its stacks to its log and the run is '
-                     f'stopped with an error (default {STALL_TIMEOUT_S:g} s; 0: wait for ever)')
+                     help='dds: a run whose tick stands still this long beyond its tick_timeout, or whose bridge '
+                     'has not ended as long after its last tick, is stuck: every node writes its stacks to its '
+                     f'log and the run is stopped with an error (default {STALL_TIMEOUT_S:g} s; 0: wait for ever)')
     run.set_defaults(func=cmd_run)
 
     an = sub.add_parser('analyze', help='analyse a recording (MCAP) like a lab recording',

@@ -281,8 +281,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     discovery between them (see tests/test_multihost.py).
     ``progress(tick, total)`` is called as the bridge's tick advances (a few times a second: the
     bridge writes it to ``progress`` in the work dir, ``sim_bridge/progress.py``) and once at the end.
-    ``stall_timeout``: a run whose bridge's tick stands still that long (s), or whose bridge has not
-    ended that long after its last tick, is stuck (:class:`sim_bridge.progress.StallWatch`): every node
+    ``stall_timeout``: a run whose bridge's tick stands still that long (s) beyond the scenario's
+    ``tick_timeout`` (a tick may wait that long for a vertex that does not answer), or whose bridge has
+    not ended as long after its last tick, is stuck (:class:`sim_bridge.progress.StallWatch`): every node
     is asked for its stacks (into its log) and the run is stopped, with ``stalled`` and an ``error``
     that says where it stood (launcher exit code ``STALLED_EXIT_CODE``). None or 0: wait for ever, as
     ``timeout`` None does.
@@ -342,7 +343,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             spec.env['ODDCHAIN_RT_PRIORITY'] = str(scn.run['rt_priority'])
     remove_stale_ports()                     # no process of the run on a port a killed one left
     launcher = Launcher(specs, log_dir, say=say)
-    shown, watch, stalled = [None], StallWatch(stall_timeout), ['']
+    tick_wait = float(scn.run['tick_timeout'])
+    shown, stalled = [None], ['']
+    watch = StallWatch(stall_timeout + tick_wait if stall_timeout and stall_timeout > 0 else None)
 
     def show(got) -> None:                   # the bridge's tick, as the run goes (sim_bridge/progress.py)
         if progress and got is not None and got != shown[0]:
@@ -391,8 +394,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
                             if ticked else f'{launcher.interrupted_by}: interrupted before the first tick')
     elif stalled[0]:
         out['stalled'] = stalled[0]
-        out['error'] = (f'the run is stuck: {stalled[0]} (stall_timeout {stall_timeout:g} s); stopped. Every node '
-                        f'of ours still running wrote its threads\' stacks to its log: see {log_dir}')
+        out['error'] = (f'the run is stuck: {stalled[0]} (stall_timeout {stall_timeout:g} s + tick_timeout '
+                        f'{tick_wait:g} s); stopped. Every node of ours still running wrote its threads\' stacks '
+                        f'to its log: see {log_dir}')
         out['failed_node'] = launcher.failed_node
     elif rc != 0:
         last = launcher.last_log_line(launcher.failed_node)      # how the node that failed said why

@@ -58,9 +58,9 @@ def read_progress(path: str | Path) -> Optional[tuple[int, int]]:
         return None
 
 
-#: [s] a run's tick may stand still before the run counts as stuck (``oddchain run --stall-timeout``):
-#: a lockstep tick takes milliseconds, and a vertex that does not answer costs the bridge its
-#: ``tick_timeout`` (0.5 s) per tick, not a stall.
+#: [s] a run's tick may stand still beyond its own ``tick_timeout`` (default 2 s: how long a lockstep
+#: tick waits for a vertex that does not answer, once) before the run counts as stuck (``oddchain run
+#: --stall-timeout``): a lockstep tick takes milliseconds.
 STALL_TIMEOUT_S = 60.0
 
 
