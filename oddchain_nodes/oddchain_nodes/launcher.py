@@ -3,9 +3,7 @@
 * Each node is started with ``subprocess.Popen`` in its own session, with one log file per node
   (``LOG_DIR/<name>.log``), and ``PR_SET_PDEATHSIG`` so that it dies with the launcher even if the
   launcher itself is killed with SIGKILL: no process outlives the launcher.
-* ``ready`` means the DDS graph shows every node, as a probe process sees it
-  (:mod:`oddchain_nodes.graph_probe`: the launcher's own process makes no DDS participant, since
-  destroying one while a run's processes discover one another once hung the launcher for good).
+* ``ready`` means the DDS graph shows every node (queried through a private rclpy context).
 * SIGINT/SIGTERM received by the launcher (also while it waits for the graph) are forwarded to
   every node; after a grace period the rest get SIGTERM, then SIGKILL (each named in ``events``
   with how long it had been running since the first signal). Before its SIGTERM, a node that takes
@@ -61,12 +59,6 @@ PR_SET_PDEATHSIG = 1
 #: it had left of its exit was killed 1 s later). Since :func:`end_process`: 0.24-0.27 s, the
 #: recorder 0.53 s.
 STOP_GRACE_S = 3.0
-#: [s] the graph probe has to end by itself after it found the graph (it destroys its participant:
-#: ~0.1 s); then SIGTERM. Its stderr goes to PROBE_ERR in the log dir.
-PROBE_END_S = 5.0
-#: [s] as long at the launch's end, after its stop (a launch that failed is to be over within 2 s).
-PROBE_LAST_S = 0.5
-PROBE_ERR = 'graph_probe.stderr'
 #: [s] the grace of a stop after a node of the run died (a failed launch), then SIGKILL at once: the
 #: launcher is to exit within 2 s of the death (issue 2). The others then often cannot end in time:
 #: a process killed while it held the lock of its own SHM port holds up every process that sends to
@@ -198,8 +190,6 @@ class Launcher:
         self.events: list[str] = []
         self.ready_time: Optional[float] = None
         self.failed_node = ''           # the node named by a failed launch
-        self._probe: Optional[subprocess.Popen] = None       # the graph probe (graph_probe.py)
-        self._probe_done_at = 0.0                            # when it said 'ready'
 
     # ------------------------------------------------------------ processes
     def _start(self, spec: NodeSpec, respawns: int = 0) -> _Proc:
@@ -305,79 +295,37 @@ class Launcher:
         before this process found them all).
 
         Returns False when the main node already finished cleanly (a very short run) or a signal came.
-        The graph is looked at by a probe process (:mod:`oddchain_nodes.graph_probe`), started by
-        :meth:`start_probe` (``run`` does so before the nodes, as it takes a process start to be up).
         """
-        if self._probe is None:
-            self.start_probe()
-        probe, missing, buf = self._probe, sorted(s.name for s in self.specs), b''
-        deadline = time.monotonic() + self.graph_timeout
+        import rclpy
+        from rclpy.context import Context
+
+        from .dds_profile import profile_for_the_block
+        ctx = Context()
+        rclpy.init(context=ctx, args=['--ros-args', '--disable-rosout-logs', '--log-level', 'error'])
         try:
+            with profile_for_the_block():             # the caller's environment left as it was
+                node = rclpy.create_node('oddchain_launcher', context=ctx, enable_rosout=False,
+                                         start_parameter_services=False)
+            want = {s.name for s in self.specs}
+            deadline = time.monotonic() + self.graph_timeout
             while True:
                 if self._signal is not None or self._check_children() is not None:
                     return False
-                try:
-                    buf += os.read(probe.stdout.fileno(), 65536)
-                except BlockingIOError:
-                    pass
-                *lines, buf = buf.split(b'\n')
-                for line in lines:
-                    word, *names = line.decode(errors='replace').split()
-                    if word == 'ready':
-                        self._probe_done_at = time.monotonic()
-                        return True
-                    missing = names
-                if probe.poll() is not None:
-                    raise LaunchError(f'the graph probe (oddchain_nodes.graph_probe) exited with {_describe(probe.returncode)} '
-                                      f'before the graph was complete; its stderr: {self.log_dir / PROBE_ERR}')
+                names = {(ns.rstrip('/') + '/' + n) if ns != '/' else '/' + n
+                         for n, ns in node.get_node_names_and_namespaces()}
+                missing = want - names
+                if not missing:
+                    break
                 if time.monotonic() > deadline:
                     raise LaunchError(f'not on the DDS graph after {self.graph_timeout:.0f} s: '
-                                      f'{", ".join(missing)}', node=missing[0] if missing else '')
+                                      f'{", ".join(sorted(missing))}', node=sorted(missing)[0])
                 if on_poll:
                     on_poll(self)
                 time.sleep(0.05)
+            node.destroy_node()
+            return True
         finally:
-            if not self._probe_done_at:
-                self._end_probe(0.0)
-
-    def start_probe(self) -> None:
-        """Start the graph probe for this launch's nodes (its stderr: ``PROBE_ERR`` in the log dir)."""
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        with open(self.log_dir / PROBE_ERR, 'a') as err:
-            self._probe = subprocess.Popen([sys.executable, '-m', 'oddchain_nodes.graph_probe',
-                                            *sorted(s.name for s in self.specs)],
-                                           stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL,
-                                           start_new_session=True, preexec_fn=_die_with_parent)
-        os.set_blocking(self._probe.stdout.fileno(), False)
-
-    def _end_probe(self, grace: float, wait: bool = False) -> None:
-        """Reap the probe once it has ended; one still running ``grace`` s after it found the graph (or
-        that never found it) gets SIGTERM, and SIGKILL 1 s later (named in ``events`` after it found
-        the graph: stuck in its participant's destruction). ``wait``: wait out the grace here."""
-        probe = self._probe
-        if probe is None:
-            return
-        left = grace - (time.monotonic() - self._probe_done_at) if self._probe_done_at else 0.0
-        if probe.poll() is None and left > 0:
-            if not wait:
-                return
-            try:
-                probe.wait(timeout=left)
-            except subprocess.TimeoutExpired:
-                pass
-        for sig in (signal.SIGTERM, signal.SIGKILL):
-            if probe.poll() is not None:
-                break
-            if self._probe_done_at:
-                self.events.append(f'{signal.Signals(sig).name} to the graph probe: still running '
-                                   f'{time.monotonic() - self._probe_done_at:.1f} s after it found the graph')
-            probe.send_signal(sig)
-            try:
-                probe.wait(timeout=1.0)
-            except subprocess.TimeoutExpired:
-                pass
-        probe.stdout.close()
-        self._probe = None
+            rclpy.try_shutdown(context=ctx)
 
     # ------------------------------------------------------------ supervision
     def _check_children(self) -> Optional[str]:
@@ -427,7 +375,6 @@ class Launcher:
         """
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
-            self.start_probe()
             for spec in self.specs:
                 self._start(spec)
             if on_start:
@@ -447,7 +394,6 @@ class Launcher:
                     return 128 + self._signal
                 if self._check_children() is not None:
                     return 0
-                self._end_probe(PROBE_END_S)
                 if on_poll:
                     on_poll(self)
                 if t_end is not None and time.monotonic() > t_end:
@@ -459,7 +405,6 @@ class Launcher:
             return exc.code
         finally:
             self.stop()
-            self._end_probe(PROBE_LAST_S, wait=True)     # (it has ended long since, unless stuck)
             for s, h in old.items():
                 signal.signal(s, h)
 
