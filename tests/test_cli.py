@@ -47,7 +47,10 @@ def test_a_command_still_running_past_its_time_fails_its_test_with_where_it_was(
     assert 'was still running after 6 s' in said and 'Fatal Python error: Aborted' in said, said
     assert 'in _spin_until' in said, said                     # where live.record waits for a run
     if shutil.which('gdb'):
-        assert ' in rcl_wait () ' in said, said               # the same wait, natively
+        # every thread's native stack: the main thread's (its header; its frames are wherever gdb found
+        # it, in rcl_wait or, a CI run of 2026-12-25, between two waits in Python's eval loop) and
+        # rmw_fastrtps's graph listener thread, which always waits natively in __rmw_wait
+        assert 'Thread 1 (' in said and 'rmw_fastrtps_shared_cpp::__rmw_wait' in said, said
 
 
 def test_output_piped_into_a_reader_that_has_gone_ends_quietly_with_sigpipes_code(tmp_path):
