@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, assert_no_leftovers, children, oddchain, reap, wait_for
+from native_stacks import command_line
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_run import run_dds
@@ -233,8 +234,9 @@ def test_a_run_stopped_with_ctrl_c_keeps_its_ticks_and_exits_130(tmp_path):
         # Once tick 0 is done (on a loaded machine it took over 1 s after the loop started, 2026-12-14).
         wait_for(lambda: log.is_file() and 'first tick done' in log.read_text(), 120, what='the first tick')
         time.sleep(0.5)
-        nodes = children(p.pid)
-        assert len(nodes) == 5, nodes                  # the bridge and four vertices
+        nodes = children(p.pid)                        # the bridge, four vertices and the graph probe
+        run_nodes = [k for k in nodes if 'oddchain_nodes.graph_probe' not in command_line(k)]
+        assert len(run_nodes) == 5 and len(nodes) == 6, [command_line(k) for k in nodes]
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=30)
     finally:

@@ -512,6 +512,28 @@ def test_a_run_whose_bridge_is_stuck_is_stopped_after_its_stall_timeout_with_eve
     assert_no_leftovers(pids.values())
 
 
+def test_a_graph_probe_that_does_not_end_with_the_launch_is_killed_and_the_run_is_kept(tmp_path):
+    """The launcher sees the graph through a probe process (``graph_probe.py``: a launcher that made
+    and destroyed a DDS participant of its own once hung for good in the destruction), which it ends
+    with the run's nodes. One that does not end (here SIGSTOPped once the graph was complete, as one
+    deadlocked in its participant's destruction would stand) is killed 1 s after its SIGTERM, said in
+    the events; the run is as it was."""
+    ov = {'duration': '60'}
+    probe = []
+
+    def stop_the_probe(launcher) -> None:
+        probe.append(launcher.probe_pid)
+        os.kill(probe[0], signal.SIGSTOP)
+    out = run_dds(load('truss', ov), ov, clock='lockstep', say=lambda s: None, work_dir=tmp_path / 'run',
+                  on_ready=stop_the_probe)
+    assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
+    assert out['ticks'] == 6000 and probe and probe[0] not in out['pids'].values()
+    killed = [e for e in out['launcher_events'] if e.startswith('SIGKILL to the graph probe: ')]
+    assert len(killed) == 1 and re.fullmatch(r'SIGKILL to the graph probe: still running 1\.\d s after its SIGTERM',
+                                             killed[0]), out['launcher_events']
+    assert_no_leftovers([probe[0], *out['pids'].values()])
+
+
 def test_a_stall_timeout_that_cannot_be_kept_is_refused_before_anything_starts():
     for args, says in ((['--stall-timeout', '-1'], '--stall-timeout = -1.0 is not allowed: >= 0 [s] (0: no limit)'),
                        (['--stall-timeout', '5', '--transport', 'local'],

@@ -54,7 +54,6 @@ import os
 import re
 import tempfile
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 #: Fast DDS's default SHM segment size [bytes].
@@ -602,31 +601,6 @@ def use_profile(port_queue_capacity: int = 0, segment_bytes: int = 0, reader_dat
     os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
     atexit.register(lambda: os.path.exists(path) and os.unlink(path))
     return path
-
-
-#: The file :func:`profile_for_the_block` wrote in this process, if any.
-_BLOCK_PROFILE: list[str] = []
-
-
-@contextmanager
-def profile_for_the_block():
-    """:func:`use_profile` (a joiner's) for the participant made in the block, with
-    ``FASTDDS_DEFAULT_PROFILES_FILE`` put back as it was after it: for code that runs in its caller's
-    process (the launcher, which a test or a script may run in its own), so that the caller's
-    environment is left as it was. Fast DDS reads the file when the process's first participant is
-    created, so the file is written once per process and named again at each later block."""
-    before = os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE')
-    if _BLOCK_PROFILE and not _profile_set_here_or_by_user() and os.path.exists(_BLOCK_PROFILE[0]):
-        os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = _BLOCK_PROFILE[0]
-    else:
-        _BLOCK_PROFILE[:] = [path for path in [use_profile()] if path]
-    try:
-        yield
-    finally:
-        if before is None:
-            os.environ.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
-        else:
-            os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = before
 
 
 def _profile_set_here_or_by_user() -> bool:

@@ -3,7 +3,10 @@
 * Each node is started with ``subprocess.Popen`` in its own session, with one log file per node
   (``LOG_DIR/<name>.log``), and ``PR_SET_PDEATHSIG`` so that it dies with the launcher even if the
   launcher itself is killed with SIGKILL: no process outlives the launcher.
-* ``ready`` means the DDS graph shows every node (queried through a private rclpy context).
+* ``ready`` means the DDS graph shows every node, as a probe process sees it
+  (:mod:`oddchain_nodes.graph_probe`, started before the nodes and ended after them, with the launch):
+  the launcher's own process makes no DDS participant, since destroying one while a run's
+  processes discover one another once hung the launcher for good.
 * SIGINT/SIGTERM received by the launcher (also while it waits for the graph) are forwarded to
   every node; after a grace period the rest get SIGTERM, then SIGKILL (each named in ``events``
   with how long it had been running since the first signal). Before its SIGTERM, a node that takes
@@ -59,6 +62,10 @@ PR_SET_PDEATHSIG = 1
 #: it had left of its exit was killed 1 s later). Since :func:`end_process`: 0.24-0.27 s, the
 #: recorder 0.53 s.
 STOP_GRACE_S = 3.0
+#: [s] the graph probe has to end after its SIGTERM (it destroys its participant: ~0.1 s), then
+#: SIGKILL (named in ``events``: stuck in its participant's destruction). Its stderr: PROBE_ERR.
+PROBE_END_S = 1.0
+PROBE_ERR = 'graph_probe.stderr'
 #: [s] the grace of a stop after a node of the run died (a failed launch), then SIGKILL at once: the
 #: launcher is to exit within 2 s of the death (issue 2). The others then often cannot end in time:
 #: a process killed while it held the lock of its own SHM port holds up every process that sends to
@@ -190,6 +197,8 @@ class Launcher:
         self.events: list[str] = []
         self.ready_time: Optional[float] = None
         self.failed_node = ''           # the node named by a failed launch
+        self._probe: Optional[subprocess.Popen] = None       # the graph probe (graph_probe.py)
+        self._probe_buf = b''                                # what it wrote that is not a whole line yet
 
     # ------------------------------------------------------------ processes
     def _start(self, spec: NodeSpec, respawns: int = 0) -> _Proc:
@@ -216,6 +225,11 @@ class Launcher:
     def pids(self) -> dict[str, int]:
         return {name: pr.popen.pid for name, pr in self.procs.items()}
 
+    @property
+    def probe_pid(self) -> int:
+        """The graph probe's pid while the launch has one (:meth:`start_probe`), else 0."""
+        return self._probe.pid if self._probe is not None else 0
+
     def stop(self, grace: float = STOP_GRACE_S) -> None:
         """SIGINT everyone, then SIGTERM, then SIGKILL; reap every process. Stopped during start-up
         (before every node was on the graph), SIGTERM first: a process still importing ends quietly
@@ -233,6 +247,7 @@ class Launcher:
 
         A node still running a grace after the first signal (a stop that is not a failed launch's,
         during start-up too) gets STACKS_SIGNAL just before its next one and writes its stacks."""
+        probe_stopped = self._stop_probe()         # it ends while the nodes do
         first = signal.SIGINT if self.ready_time is not None else signal.SIGTERM
         failed = bool(self.failed_node)
         staged = self.ready_time is not None or any(pr.spec.main and pr.popen.poll() == 0
@@ -267,6 +282,7 @@ class Launcher:
                 pr.popen.wait(timeout=1.0)
             except subprocess.TimeoutExpired:
                 pass
+        self._reap_probe(probe_stopped)
 
     def _ask_for_stacks(self, name: str, pr: _Proc) -> bool:
         """STACKS_SIGNAL to a running node that takes it (named in ``events``); whether it was sent."""
@@ -296,36 +312,86 @@ class Launcher:
 
         Returns False when the main node already finished cleanly (a very short run) or a signal came.
         """
-        import rclpy
-        from rclpy.context import Context
+        if self._probe is None:
+            self.start_probe()
+        missing = sorted(s.name for s in self.specs)
+        deadline = time.monotonic() + self.graph_timeout
+        while True:
+            if self._signal is not None or self._check_children() is not None:
+                return False
+            for word, *names in self._probe_says('the graph was complete'):
+                if word == 'ready':
+                    return True
+                if word == 'missing':
+                    missing = names
+            if time.monotonic() > deadline:
+                raise LaunchError(f'not on the DDS graph after {self.graph_timeout:.0f} s: '
+                                  f'{", ".join(missing)}', node=missing[0] if missing else '')
+            if on_poll:
+                on_poll(self)
+            time.sleep(0.05)
 
-        from .dds_profile import profile_for_the_block
-        ctx = Context()
-        rclpy.init(context=ctx, args=['--ros-args', '--disable-rosout-logs', '--log-level', 'error'])
+    def start_probe(self) -> None:
+        """Start the graph probe for this launch's nodes (its stderr: ``PROBE_ERR`` in the log dir)
+        and wait until its participant is made (``up``: ~0.3-0.4 s here), so that the nodes find it
+        as they start, not in the middle of a run that may be ticking already (a realtime camera run
+        lost 240 ms of frames in a snap in 6 of 58 runs with a probe that was not waited for, and a
+        tracked marker with them, against 0 of 26 with the launcher's own participant; 2026-12-25).
+        It lives as long as the launch: :meth:`stop` ends it."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.log_dir / PROBE_ERR, 'a') as err:
+            self._probe = subprocess.Popen([sys.executable, '-m', 'oddchain_nodes.graph_probe',
+                                            *sorted(s.name for s in self.specs)],
+                                           stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL,
+                                           start_new_session=True, preexec_fn=_die_with_parent)
+        os.set_blocking(self._probe.stdout.fileno(), False)
+        self._probe_buf = b''
+        deadline = time.monotonic() + self.graph_timeout
+        while self._signal is None:
+            if any(word == 'up' for word, *_names in self._probe_says('its participant was made')):
+                return
+            if time.monotonic() > deadline:
+                raise LaunchError(f'the graph probe (oddchain_nodes.graph_probe) made no participant in '
+                                  f'{self.graph_timeout:.0f} s; its stderr: {self.log_dir / PROBE_ERR}')
+            time.sleep(0.01)
+
+    def _probe_says(self, before: str) -> list[list[str]]:
+        """The whole lines the probe wrote since the last look, as words (an empty line: ['']); a
+        LaunchError if it has exited (before ``before``)."""
         try:
-            with profile_for_the_block():             # the caller's environment left as it was
-                node = rclpy.create_node('oddchain_launcher', context=ctx, enable_rosout=False,
-                                         start_parameter_services=False)
-            want = {s.name for s in self.specs}
-            deadline = time.monotonic() + self.graph_timeout
-            while True:
-                if self._signal is not None or self._check_children() is not None:
-                    return False
-                names = {(ns.rstrip('/') + '/' + n) if ns != '/' else '/' + n
-                         for n, ns in node.get_node_names_and_namespaces()}
-                missing = want - names
-                if not missing:
-                    break
-                if time.monotonic() > deadline:
-                    raise LaunchError(f'not on the DDS graph after {self.graph_timeout:.0f} s: '
-                                      f'{", ".join(sorted(missing))}', node=sorted(missing)[0])
-                if on_poll:
-                    on_poll(self)
-                time.sleep(0.05)
-            node.destroy_node()
-            return True
-        finally:
-            rclpy.try_shutdown(context=ctx)
+            self._probe_buf += os.read(self._probe.stdout.fileno(), 65536)
+        except BlockingIOError:
+            pass
+        *lines, self._probe_buf = self._probe_buf.split(b'\n')
+        if not lines and self._probe.poll() is not None:
+            raise LaunchError(f'the graph probe (oddchain_nodes.graph_probe) exited with '
+                              f'{_describe(self._probe.returncode)} before {before}; its stderr: {self.log_dir / PROBE_ERR}')
+        return [line.decode(errors='replace').split() or [''] for line in lines]
+
+    def _stop_probe(self) -> float:
+        """SIGTERM to the probe if it runs; when it was sent (0.0: no probe to stop)."""
+        probe = self._probe
+        if probe is None or probe.poll() is not None:
+            return 0.0
+        try:
+            probe.send_signal(signal.SIGTERM)
+        except ProcessLookupError:
+            return 0.0
+        return time.monotonic()
+
+    def _reap_probe(self, stopped_at: float) -> None:
+        """Reap the probe; one still running ``PROBE_END_S`` after its SIGTERM gets SIGKILL (in events)."""
+        probe, self._probe = self._probe, None
+        if probe is None:
+            return
+        try:
+            probe.wait(timeout=max(0.0, stopped_at + PROBE_END_S - time.monotonic()) if stopped_at else 0.0)
+        except subprocess.TimeoutExpired:
+            self.events.append(f'SIGKILL to the graph probe: still running {time.monotonic() - stopped_at:.1f} s '
+                               f'after its SIGTERM')
+            probe.kill()
+            probe.wait()
+        probe.stdout.close()
 
     # ------------------------------------------------------------ supervision
     def _check_children(self) -> Optional[str]:
@@ -375,6 +441,7 @@ class Launcher:
         """
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
+            self.start_probe()                  # first: it takes a process start and rclpy's import
             for spec in self.specs:
                 self._start(spec)
             if on_start:
