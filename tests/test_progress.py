@@ -33,10 +33,10 @@ class _Clock:
         return self.t
 
 
-def test_a_tick_that_stands_still_for_the_timeout_is_a_stall_and_any_change_is_progress():
+def test_a_tick_that_stands_still_for_the_timeout_and_its_grace_is_a_stall_and_any_change_is_progress():
     from sim_bridge.progress import StallWatch
     clock = _Clock()
-    w = StallWatch(10.0, clock=clock)
+    w = StallWatch(8.0, grace=2.0, clock=clock)
     assert w.look(None) is None                      # before the first reading: not judged
     clock.t = 100.0
     assert w.look(None) is None
@@ -59,7 +59,7 @@ def test_no_timeout_is_never_a_stall():
     from sim_bridge.progress import StallWatch
     clock = _Clock()
     for timeout in (None, 0, 0.0, -1):
-        w = StallWatch(timeout, clock=clock)
+        w = StallWatch(timeout, grace=2.0, clock=clock)
         w.look((1, 10))
         clock.t += 1e6
         assert w.look((1, 10)) is None

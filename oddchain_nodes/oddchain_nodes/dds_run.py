@@ -180,8 +180,8 @@ RECORDER_STOP_STAGE = 2
 
 def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
                   options: dict[str, Any] | None = None) -> NodeSpec:
-    """The recorder node: every chain topic of the scenario from the start, the rest discovered;
-    ``meta`` is the run's :func:`run_metadata` file."""
+    """The recorder node: every chain topic of the scenario (and the tracker's markers in a camera
+    run) from the start, the rest discovered; ``meta`` is the run's :func:`run_metadata` file."""
     from sim_bridge.topics import EVENTS_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, angle_topic, encoder_topic, torque_topic
     hinged, enabled = _vertex_roles(scn)
     topics = {STATE_TOPIC: 'oddchain_msgs/msg/ChainState', '/clock': 'rosgraph_msgs/msg/Clock',
@@ -191,6 +191,12 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
         topics[angle_topic(i)] = 'oddchain_msgs/msg/VertexAngle'
     for i in enabled:
         topics[torque_topic(i)] = 'oddchain_msgs/msg/TorqueCommand'
+    if scn.run['camera']:
+        # Given, not left to discovery: the recorder's ready (which tick 0 waits for) then covers it
+        # by its matched count. Seen on the graph only (the bridge's look), a realtime camera run's
+        # recording lacked the tracker's first 15 markers (0.3 s) in a run of 2026-12-25.
+        from .core.recording_analysis import MARKER_TOPIC
+        topics[MARKER_TOPIC] = 'oddchain_msgs/msg/TrackedMarkers'
     per_tick = per_tick_topics(scn, clock)
     opts = dict(options or {})
     cmd = [PY, '-m', 'oddchain_nodes.recorder_node', '--ros-args', '-p', f'output:={path}',
@@ -344,8 +350,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     remove_stale_ports()                     # no process of the run on a port a killed one left
     launcher = Launcher(specs, log_dir, say=say)
     tick_wait = float(scn.run['tick_timeout'])
-    shown, stalled = [None], ['']
-    watch = StallWatch(stall_timeout + tick_wait if stall_timeout and stall_timeout > 0 else None)
+    shown, stalled = [None], ['']            # stalled: the watch's sentence, once the run is stuck
+    watch = StallWatch(stall_timeout, grace=tick_wait)
 
     def show(got) -> None:                   # the bridge's tick, as the run goes (sim_bridge/progress.py)
         if progress and got is not None and got != shown[0]:
@@ -359,8 +365,11 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
         if why:
             stalled[0] = why
             asked = launcher.ask_everyone_for_stacks()
-            raise LaunchError(f'the run is stuck: {why}' + (f'; {len(asked)} nodes wrote their stacks to their logs'
-                                                             if asked else ''), node=bridge.name, code=STALLED_EXIT_CODE)
+            raise LaunchError(stuck(why) + (f'; {len(asked)} nodes wrote their stacks to their logs' if asked else ''),
+                              node=bridge.name, code=STALLED_EXIT_CODE)
+
+    def stuck(why: str) -> str:
+        return f'the run is stuck: {why} (stall_timeout {stall_timeout:g} s + tick_timeout {tick_wait:g} s)'
     rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start, on_poll=look)
     show(read_progress(progress_file))       # the last tick
     out: dict[str, Any] = {}
@@ -394,8 +403,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
                             if ticked else f'{launcher.interrupted_by}: interrupted before the first tick')
     elif stalled[0]:
         out['stalled'] = stalled[0]
-        out['error'] = (f'the run is stuck: {stalled[0]} (stall_timeout {stall_timeout:g} s + tick_timeout '
-                        f'{tick_wait:g} s); stopped. Every node of ours still running wrote its threads\' stacks '
+        out['error'] = (stuck(stalled[0]) + f'; stopped. Every node of ours still running wrote its threads\' stacks '
                         f'to its log: see {log_dir}')
         out['failed_node'] = launcher.failed_node
     elif rc != 0:

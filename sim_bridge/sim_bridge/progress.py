@@ -68,11 +68,13 @@ class StallWatch:
     """Judges a run stuck from its progress readings: ``look(reading)`` with each
     :func:`read_progress` result returns None, or once stuck, what is stuck (a sentence).
 
-    Any change of the tick counts as progress (a live reset may set it back). ``timeout`` None or
-    <= 0: never stuck."""
+    Stuck means standing still ``timeout`` + ``grace`` s (the grace: a lockstep tick's own wait for a
+    vertex that does not answer, ``tick_timeout``). Any change of the tick counts as progress (a live
+    reset may set it back). ``timeout`` None or <= 0: never stuck, whatever the grace."""
 
-    def __init__(self, timeout: Optional[float], clock: Callable[[], float] = time.monotonic) -> None:
-        self.timeout = float(timeout) if timeout and timeout > 0 else None
+    def __init__(self, timeout: Optional[float], grace: float = 0.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.timeout = float(timeout) + float(grace) if timeout and timeout > 0 else None
         self.clock = clock
         self._last: Optional[tuple[int, int]] = None
         self._since = 0.0
