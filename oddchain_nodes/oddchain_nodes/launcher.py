@@ -50,6 +50,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
@@ -78,6 +79,35 @@ FAILED_STOP_GRACE_S = 1.0
 CRASH_SIGNALS = frozenset({signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGFPE, signal.SIGILL})
 
 
+#: [s] how long a process of ours may take to destroy its DDS participant (the destruction of its
+#: last node, rclpy's shutdown) before it exits anyway (:func:`teardown_limit`). Normally ~0.1 s.
+TEARDOWN_LIMIT_S = 10.0
+
+
+@contextmanager
+def teardown_limit(limit: float = TEARDOWN_LIMIT_S):
+    """A block that destroys DDS entities (a node, rclpy's context) and must not hang the process for
+    good: still in it ``limit`` s later, the process writes every thread's Python stack to stderr
+    (after "Timeout (0:00:10)!") and exits with status 1 (``faulthandler.dump_traceback_later``: a
+    thread of C that needs no GIL, which a stuck rclpy call may hold). Fast DDS can deadlock while a
+    participant is destroyed during discovery: a CI run (2026-12-24) hung for good in the launcher's
+    own participant, a make test (2026-12-25) in ``oddchain kick``'s, each with the main thread in
+    ``rcl_node_fini`` -> ``DomainParticipant::set_listener`` and a receive thread waiting for the
+    same lock in a discovery callback (``on_reader_discovery``, ``on_writer_discovery``). Such a
+    process leaves its shared-memory files behind (``oddchain clean-shm``; a run removes the stale ones).
+    Blocks are not to be nested (one process-wide watch: the inner's end disarms the outer)."""
+    import faulthandler
+    try:
+        err = sys.stderr.fileno()
+    except (AttributeError, ValueError, OSError):        # a stderr replaced by one with no file (a test's)
+        err = 2
+    faulthandler.dump_traceback_later(limit, exit=True, file=err)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+
+
 def end_process() -> None:
     """The last step of a process of ours (a node, once its node is destroyed and rclpy shut down; the
     ``oddchain`` command, :func:`cli.console_main`): where rclpy is loaded, destroy its default
@@ -92,7 +122,8 @@ def end_process() -> None:
     rclpy = sys.modules.get('rclpy')
     if rclpy is not None:
         try:
-            rclpy.get_default_context().destroy()
+            with teardown_limit():
+                rclpy.get_default_context().destroy()
         except Exception as exc:   # it runs in a finally: the process's own error, if any, is the one to see
             print(f'{Path(sys.argv[0]).stem}: the rclpy context was left to the exit ({type(exc).__name__}: {exc})',
                   file=sys.stderr, flush=True)

@@ -30,7 +30,7 @@ from rclpy.executors import ExternalShutdownException
 
 from sim_bridge.controller import ControllerError
 
-from .launcher import end_process, stacks_on_signal
+from .launcher import end_process, stacks_on_signal, teardown_limit
 from .take_loop import shut_down_rclpy
 
 
@@ -149,6 +149,7 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
         if node is not None:
             if on_exit is not None:
                 on_exit(node)
-            node.destroy_node()
+            with teardown_limit():
+                node.destroy_node()
         shut_down_rclpy()
         end_process()             # the quick exit (launcher.end_process)

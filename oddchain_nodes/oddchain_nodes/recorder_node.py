@@ -64,7 +64,7 @@ from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import (DEFAULT_PORT_QUEUE, RECORDER_HEALTH_CHECK_MS, RECORDER_HEARTBEAT_S, env_count,
                                         heartbeat_period, listening_ports, remove_stale_ports, shallow_ports,
                                         single_host, use_profile)
-from oddchain_nodes.launcher import end_process, stacks_on_signal
+from oddchain_nodes.launcher import end_process, stacks_on_signal, teardown_limit
 from oddchain_nodes.node_main import use_rt_priority
 from sim_bridge.recorder_pace import RECORDER_WAIT_S
 from sim_bridge.ros_params import declare_number
@@ -400,8 +400,10 @@ def main(args=None) -> None:
     finally:
         if node is not None:
             node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+            with teardown_limit():
+                node.destroy_node()
+        with teardown_limit():
+            rclpy.try_shutdown()
         end_process()
 
 

@@ -64,11 +64,15 @@ def kept_executor(node):
 
 def shut_down_rclpy() -> None:
     """``rclpy.try_shutdown()`` of the default context, rclpy's signal handlers uninstalled first
-    (this module's note); a signal that comes after is the default action's (SIGTERM ends the process)."""
+    (this module's note); a signal that comes after is the default action's (SIGTERM ends the process).
+    Under :func:`launcher.teardown_limit`: not to be called inside another such block."""
     import rclpy
     from rclpy.signals import uninstall_signal_handlers
+
+    from .launcher import teardown_limit
     uninstall_signal_handlers()
-    rclpy.try_shutdown()
+    with teardown_limit():               # it destroys the context's nodes, and with the last the participant
+        rclpy.try_shutdown()
 
 
 class TakeLoop:
