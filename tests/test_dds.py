@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import struct
@@ -88,6 +89,12 @@ def test_lockstep_resending_the_readings_at_every_tick_still_equals_the_local_ru
     # A vertex answers a resent reading before the next tick's, on the same writer, so its repeat reaches
     # the bridge before the tick after: counted as repeated (159-401 here), never as stale.
     assert out['dropped']['stale'] == 0, out['dropped']
+    # The first resends are in the bridge's log, with their tick and who had not answered; the rest counted.
+    from sim_bridge.bridge_node import RESENDS_LOGGED
+    said = re.findall(r'tick (\d+): readings sent again, (\d\.\d{3}) s without the torque of vertex ([\d, ]+)(;.*)?$',
+                      (tmp_path / 'chain_bridge.log').read_text(), re.M)
+    assert len(said) == RESENDS_LOGGED and [m[3] for m in said] == [''] * (RESENDS_LOGGED - 1) + ['; further resends are counted only'], said
+    assert all(float(m[1]) >= 0.001 for m in said), said
     diff = np.max(np.abs(np.load(out['trajectory_npz'])['dtheta'] - np.array(local.recording.dtheta)))
     assert diff < LOCKSTEP_ANGLE_TOL, diff
     for log in tmp_path.glob('chain_v*.log'):

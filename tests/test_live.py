@@ -605,7 +605,8 @@ def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
     assert run.returncode == 0, err
     assert own.returncode == 0, o_err
     s = json.loads(out)
-    assert s['tick_timeouts'] == 0 and s['tick_resends'] == 0, s
+    resent = [ln for ln in (work / 'logs' / 'chain_bridge.log').read_text().splitlines() if 'sent again' in ln]
+    assert s['tick_timeouts'] == 0 and s['tick_resends'] == 0, ({k: s[k] for k in ('tick_timeouts', 'tick_resends')}, resent)
     _assert_as_local(work, 'truss', duration=10)
     assert_no_leftovers(nodes)
 

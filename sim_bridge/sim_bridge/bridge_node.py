@@ -86,6 +86,8 @@ from sim_bridge.topics import (EVENTS_TOPIC, KICK_SERVICE, NAMESPACE, RECORDER_L
 FLUSH_TIMEOUT_S = 5.0
 #: [s] tick 0 still waiting after this long: the bridge logs for what (once), e.g. an external vertex.
 WAIT_SAY_S = 2.0
+#: A lockstep run's first resends the bridge logs (tick, who had not answered); later ones are counted.
+RESENDS_LOGGED = 5
 #: The bridge's parameters that can be set while the run goes on (the keys of a schedule's ``set``).
 LIVE_SET_KEYS = ('ko', 'tau_max', 'digital_stiffness', 'strain')
 
@@ -489,6 +491,7 @@ class BridgeNode(Node):
                     self._publish_encoders(n, stamp, counts)
                     self.counts['tick_resends'] += 1
                     next_resend = now + resend
+                    self._say_resend(n, sorted(waiting - set(self._tick_torques)), now - t_sent)
                 remaining = deadline - now
                 if remaining <= 0:
                     late = sorted(waiting - set(self._tick_torques))
@@ -508,6 +511,15 @@ class BridgeNode(Node):
             self._publish_state(time_msg(self.loop.engine.t))
             if n == 0:
                 self._first_tick_done()
+
+    def _say_resend(self, tick: int, late: list[int], after: float) -> None:
+        """The first RESENDS_LOGGED resends of a run in the log (which tick, who had not answered), so
+        that a rare one can be traced; the rest are counted only (``tick_resends``)."""
+        k = self.counts['tick_resends']
+        if k <= RESENDS_LOGGED:
+            self.get_logger().info(f'tick {tick}: readings sent again, {after:.3f} s without the torque of '
+                                   f'vertex {", ".join(map(str, late))}'
+                                   + ('; further resends are counted only' if k == RESENDS_LOGGED else ''))
 
     def _on_recorder_progress(self, m) -> None:
         self._recorder_at[m.recorder] = (m.host, m.pid)
