@@ -49,6 +49,7 @@ import time
 import numpy as np
 
 from .core.scenario import load
+from .launcher import teardown_limit
 
 BENCH_SCENARIO = 'buckled-chain'
 
@@ -616,7 +617,8 @@ def discovery_probe(topics: list[str], timeout: float) -> dict:
         return {'seen_s': {t: seen.get(t) for t in topics},
                 'all_s': max(seen.values()) if len(seen) == len(topics) else None}
     finally:
-        rclpy.try_shutdown()
+        with teardown_limit():
+            rclpy.try_shutdown()
 
 
 def bench_discovery(quick: bool) -> dict:

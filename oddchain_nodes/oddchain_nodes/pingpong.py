@@ -14,6 +14,8 @@ import resource
 import sys
 import time
 
+from .launcher import teardown_limit
+
 #: QoS of the lockstep control loop (sim_bridge.topics.control_qos('lockstep')).
 PING, PONG = '/oddchain_bench/ping', '/oddchain_bench/pong'
 
@@ -56,7 +58,8 @@ def in_process(count: int = 5000) -> float:
             take(EncoderReading, True)
         return (time.perf_counter() - t0) / count * 1e6
     finally:
-        rclpy.try_shutdown(context=ctx)
+        with teardown_limit():
+            rclpy.try_shutdown(context=ctx)
 
 
 def main(args=None) -> None:
@@ -109,8 +112,10 @@ def main(args=None) -> None:
     if result_path:
         with open(result_path, 'w') as fh:
             json.dump(res, fh)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    with teardown_limit():
+        node.destroy_node()
+    with teardown_limit():
+        rclpy.try_shutdown()
     sys.exit(0 if done == count else 1)
 
 
