@@ -14,13 +14,14 @@ that never ended) while a Fast DDS receive thread of the same participant waited
 deadlocks of this kind in participant destruction. Here the launcher owns no participant, and a probe
 that does not end after its SIGTERM is killed (``Launcher._reap_probe``).
 
-Why it is waited for and kept until the launch's end: a first probe, started beside the nodes,
-destroyed its participant as soon as it had said ``ready``. Its participant then came onto the
-graph, and went, while a run may already be ticking (the bridge waits for its vertices, camera and
+Why it is waited for and kept until the launch's end: a probe started beside the nodes made its
+participant while a run may already be ticking (the bridge waits for its vertices, camera and
 recorder, not for the launcher), and realtime camera runs lost up to 240 ms of frames in a snap, and
-a tracked marker with them: 6 of 58 runs, against 0 of 26 with the launcher's own participant. The
-launcher now waits for ``up`` before it starts the nodes and ends the probe with them: 0 of 38
-(2026-12-25). An idle participant costs nothing to speak of.
+a tracked marker with them: 3 of 22 runs with a probe that destroyed its participant once it had
+said ``ready`` (2026-12-24), 5 of 50 with one kept idle to the end, against 0 of 36 with the
+launcher's own participant. The launcher now waits for ``up`` before it starts the nodes, and ends
+the probe with them (its goodbye out of the run): 0 of 50 (2026-12-25). An idle participant costs
+nothing to speak of.
 """
 from __future__ import annotations
 

@@ -366,8 +366,9 @@ class Launcher:
         """Start the graph probe for this launch's nodes (its stderr: ``PROBE_ERR`` in the log dir)
         and wait until its participant is made (``up``: ~0.3-0.4 s here), so that the nodes find it
         as they start, not in the middle of a run that may be ticking already (a realtime camera run
-        lost 240 ms of frames in a snap in 6 of 58 runs with a probe that was not waited for, and a
-        tracked marker with them, against 0 of 26 with the launcher's own participant; 2026-12-25).
+        lost up to 240 ms of frames in a snap, and a tracked marker with them, in 5 of 50 runs with a
+        probe that was not waited for, 0 of 50 with this wait, 0 of 36 with the launcher's own
+        participant; 2026-12-25).
         It lives as long as the launch: :meth:`stop` ends it."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         with open(self.log_dir / PROBE_ERR, 'a') as err:
