@@ -49,7 +49,6 @@ import time
 import numpy as np
 
 from .core.scenario import load
-from .launcher import teardown_limit
 
 BENCH_SCENARIO = 'buckled-chain'
 
@@ -617,8 +616,8 @@ def discovery_probe(topics: list[str], timeout: float) -> dict:
         return {'seen_s': {t: seen.get(t) for t in topics},
                 'all_s': max(seen.values()) if len(seen) == len(topics) else None}
     finally:
-        with teardown_limit():
-            rclpy.try_shutdown()
+        from .take_loop import shut_down_rclpy
+        shut_down_rclpy()
 
 
 def bench_discovery(quick: bool) -> dict:

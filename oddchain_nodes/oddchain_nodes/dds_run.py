@@ -358,6 +358,9 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             shown[0] = got
             progress(*got)
 
+    def stuck(why: str) -> str:
+        return f'the run is stuck: {why} (stall_timeout {stall_timeout:g} s + tick_timeout {tick_wait:g} s)'
+
     def look(_launcher) -> None:
         got = read_progress(progress_file)
         show(got)
@@ -367,9 +370,6 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
             asked = launcher.ask_everyone_for_stacks()
             raise LaunchError(stuck(why) + (f'; {len(asked)} nodes wrote their stacks to their logs' if asked else ''),
                               node=bridge.name, code=STALLED_EXIT_CODE)
-
-    def stuck(why: str) -> str:
-        return f'the run is stuck: {why} (stall_timeout {stall_timeout:g} s + tick_timeout {tick_wait:g} s)'
     rc = launcher.run(on_ready=on_ready, timeout=timeout, on_start=on_start, on_poll=look)
     show(read_progress(progress_file))       # the last tick
     out: dict[str, Any] = {}

@@ -76,13 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)     # a second one ends it at once
-        from .launcher import end_process, teardown_limit
-        if node is not None:
-            with teardown_limit():
-                node.destroy_node()
+        from .launcher import end_process
         if 'rclpy' in sys.modules:
             from .take_loop import shut_down_rclpy
-            shut_down_rclpy()
+            shut_down_rclpy(node)
         end_process()
     return 0
 

@@ -342,9 +342,8 @@ class Launcher:
         before this process found them all).
 
         Returns False when the main node already finished cleanly (a very short run) or a signal came.
+        The graph is the probe's (:meth:`start_probe`, which ``run`` calls before it starts the nodes).
         """
-        if self._probe is None:
-            self.start_probe()
         missing = sorted(s.name for s in self.specs)
         deadline = time.monotonic() + self.graph_timeout
         while True:

@@ -41,7 +41,6 @@ import time
 from contextlib import contextmanager
 
 from .core.introspect import message_to_dict, parse_value, rate_stats, to_yaml_block
-from .launcher import teardown_limit
 
 #: How often the graph is polled while waiting for a topic or a service [s].
 POLL_S = 0.05
@@ -476,10 +475,8 @@ def record(out, duration: float = 0.0, timeout: float = 5.0, images: bool = Fals
     finally:
         if rec is not None:
             rec.rec.close()          # a no-op after close(); an error above still gets its footer
-            with teardown_limit():
-                rec.destroy_node()
-        with teardown_limit():
-            rclpy.try_shutdown()
+        from .take_loop import shut_down_rclpy
+        shut_down_rclpy(rec)
         for s, h in old.items():
             signal.signal(s, h)
 
@@ -521,8 +518,8 @@ def viz(rate: float, frame_id: str, duration: float = 0.0, timeout: float = 5.0,
         return {'published': node.published, 'scene': node.have_scene, 'stopped_because': until.why,
                 'stopped_after_s': until.after}
     finally:
-        with teardown_limit():
-            rclpy.try_shutdown()
+        from .take_loop import shut_down_rclpy
+        shut_down_rclpy()
         for s, h in old.items():
             signal.signal(s, h)
 

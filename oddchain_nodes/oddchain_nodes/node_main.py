@@ -30,7 +30,7 @@ from rclpy.executors import ExternalShutdownException
 
 from sim_bridge.controller import ControllerError
 
-from .launcher import end_process, stacks_on_signal, teardown_limit
+from .launcher import end_process, stacks_on_signal
 from .take_loop import shut_down_rclpy
 
 
@@ -146,10 +146,7 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
         print(f'{Path(sys.argv[0]).stem}: stopped (context shut down by a signal): {type(exc).__name__}: {first}',
               file=sys.stderr, flush=True)
     finally:
-        if node is not None:
-            if on_exit is not None:
-                on_exit(node)
-            with teardown_limit():
-                node.destroy_node()
-        shut_down_rclpy()
+        if node is not None and on_exit is not None:
+            on_exit(node)
+        shut_down_rclpy(node)
         end_process()             # the quick exit (launcher.end_process)

@@ -112,10 +112,8 @@ def main(args=None) -> None:
     if result_path:
         with open(result_path, 'w') as fh:
             json.dump(res, fh)
-    with teardown_limit():
-        node.destroy_node()
-    with teardown_limit():
-        rclpy.try_shutdown()
+    from .take_loop import shut_down_rclpy
+    shut_down_rclpy(node)
     sys.exit(0 if done == count else 1)
 
 

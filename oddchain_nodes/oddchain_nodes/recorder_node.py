@@ -64,8 +64,9 @@ from oddchain_nodes.core.mcap_io import McapRecorder, message_definition
 from oddchain_nodes.dds_profile import (DEFAULT_PORT_QUEUE, RECORDER_HEALTH_CHECK_MS, RECORDER_HEARTBEAT_S, env_count,
                                         heartbeat_period, listening_ports, remove_stale_ports, shallow_ports,
                                         single_host, use_profile)
-from oddchain_nodes.launcher import end_process, stacks_on_signal, teardown_limit
+from oddchain_nodes.launcher import end_process, stacks_on_signal
 from oddchain_nodes.node_main import use_rt_priority
+from oddchain_nodes.take_loop import shut_down_rclpy
 from sim_bridge.recorder_pace import RECORDER_WAIT_S
 from sim_bridge.ros_params import declare_number
 from sim_bridge.topics import (EVENTS_TOPIC, RECORDER_LEAVING_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
@@ -400,10 +401,7 @@ def main(args=None) -> None:
     finally:
         if node is not None:
             node.close()
-            with teardown_limit():
-                node.destroy_node()
-        with teardown_limit():
-            rclpy.try_shutdown()
+        shut_down_rclpy(node)
         end_process()
 
 

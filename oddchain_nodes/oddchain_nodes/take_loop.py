@@ -62,16 +62,20 @@ def kept_executor(node):
     return executor
 
 
-def shut_down_rclpy() -> None:
-    """``rclpy.try_shutdown()`` of the default context, rclpy's signal handlers uninstalled first
-    (this module's note); a signal that comes after is the default action's (SIGTERM ends the process).
-    Under :func:`launcher.teardown_limit`: not to be called inside another such block."""
+def shut_down_rclpy(*nodes) -> None:
+    """Destroy ``nodes`` (None: skipped), then ``rclpy.try_shutdown()`` of the default context,
+    rclpy's signal handlers uninstalled first (this module's note); a signal that comes after is the
+    default action's (SIGTERM ends the process). All under :func:`launcher.teardown_limit` (the last
+    node's destruction destroys the DDS participant): not to be called inside another such block."""
     import rclpy
     from rclpy.signals import uninstall_signal_handlers
 
     from .launcher import teardown_limit
-    uninstall_signal_handlers()
-    with teardown_limit():               # it destroys the context's nodes, and with the last the participant
+    with teardown_limit():
+        for node in nodes:
+            if node is not None:
+                node.destroy_node()
+        uninstall_signal_handlers()
         rclpy.try_shutdown()
 
 
