@@ -24,7 +24,10 @@ does, with less care for faults):
   keep last 1 (and the torque from the newest neighbour angles at once).
 * **Start-up order:** the bridge starts tick 0 once it sees every vertex's torque writer; so create
   the torque writer last, once the node's other links are matched (its readers have their writers,
-  its angle writer has its neighbours' readers), or a first reading can be lost.
+  its angle writer has its neighbours' readers), or a first reading can be lost. And send on it only
+  once it has matched the bridge's reader from its own side: the bridge may see the writer before
+  the writer knows the reader, and a first torque sent then is lost (the tick is sent again after
+  ``tick_resend``).
 * **End:** the run is over when the bridge's encoder writer has gone.
 """
 from __future__ import annotations
@@ -125,7 +128,10 @@ def main() -> None:
     try:
         while not node.links_matched():                    # the start-up order: torque writer last
             rclpy.spin_once(node, timeout_sec=0.02)
-        node.torque_pub = node.create_publisher(TorqueCommand, f'/chain/v{index:02d}/torque', node.qos)
+        torque_pub = node.create_publisher(TorqueCommand, f'/chain/v{index:02d}/torque', node.qos)
+        while torque_pub.get_subscription_count() < 1:     # the bridge's reader, seen from the writer's side
+            rclpy.spin_once(node, timeout_sec=0.02)
+        node.torque_pub = torque_pub
         node._try_command()
         seen = time.monotonic()
         while time.monotonic() - seen < 1.0:               # until the bridge's encoder writer has gone
