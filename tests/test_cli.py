@@ -135,6 +135,61 @@ def test_ctrl_c_on_a_local_run_exits_130_without_a_traceback(tmp_path):
         assert err.strip().splitlines()[-1] == 'oddchain run: interrupted (SIGINT)', err[-500:]
 
 
+def test_a_handled_interrupt_keeps_the_status_of_a_command_run_with_dash_m(tmp_path):
+    """CPython ends a ``python -m`` program with SIGINT after its exit, whatever status it gave, once a
+    KeyboardInterrupt has passed through an ``exec``/``eval`` of a string, even one caught later
+    (``./oddchain`` runs ``python -m oddchain_nodes``; scipy's imports exec strings). One string eval
+    after the handling (launcher.forget_interrupt) keeps the status."""
+    import subprocess
+    from conftest import ROOT
+    (tmp_path / 'interrupted.py').write_text(
+        'import sys\n'
+        'from oddchain_nodes.launcher import forget_interrupt\n'
+        'try:\n'
+        '    exec("raise KeyboardInterrupt")\n'
+        'except KeyboardInterrupt:\n'
+        '    if sys.argv[1] == "forget":\n'
+        '        forget_interrupt()\n'
+        'sys.exit(130)\n')
+    codes = {how: subprocess.run([str(ROOT / 'tools' / 'in-env'), 'python', '-m', 'interrupted', how], cwd=tmp_path,
+                                 capture_output=True, text=True).returncode for how in ('keep', 'forget')}
+    assert codes == {'keep': -2, 'forget': 130}, codes
+
+
+def _maps(pid: int) -> str:
+    try:
+        with open(f'/proc/{pid}/maps') as f:
+            return f.read()
+    except OSError:
+        return ''
+
+
+@pytest.mark.parametrize('library', ['_multiarray_umath', 'scipy', '_rclpy_pybind11'])
+def test_ctrl_c_while_a_command_loads_its_modules_exits_130_in_one_line(library):
+    """A Ctrl-C while ``oddchain run`` is still importing (the moment ``library`` is mapped into the
+    process): one line and status 130. Interrupts that passed through a string ``eval`` of an import
+    (namedtuple's, a library's generated code) left CPython's "Ctrl-C not handled" flag set, and the
+    interpreter ended itself with SIGINT after saying the line (launcher.forget_interrupt)."""
+    import os
+    import signal
+    import subprocess
+    from conftest import ROOT, wait_for
+    p = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '5'],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        wait_for(lambda: library in _maps(p.pid) or p.poll() is not None, 120, interval=0.002,
+                 what=f'{library} to be loaded')
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130 and 'Traceback' not in err, err[-2000:]
+    assert err.strip().splitlines()[-1] in ('oddchain run: interrupted (SIGINT)',
+                                            'oddchain: interrupted (SIGINT) while starting'), err[-500:]
+
+
 def test_bootstrap_asks_the_python_it_runs_in_for_its_version_without_starting_it_again(monkeypatch):
     """Every command runs tools/bootstrap.py first: where PYTHON is the interpreter running it, its
     version comes from sys.version_info (no subprocess); another PYTHON is asked in one, and refused

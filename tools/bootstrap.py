@@ -314,4 +314,8 @@ def main() -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:        # a stage not finished keeps its old stamp: the next run redoes it
+        print('\noddchain bootstrap: interrupted (SIGINT)', file=sys.stderr)
+        sys.exit(130)

@@ -190,6 +190,18 @@ def signal_exit_code(name: str) -> int:
     return 128 + signal.Signals[name].value
 
 
+def forget_interrupt() -> None:
+    """Call once a KeyboardInterrupt has been handled and the process is to end with a status of ours.
+
+    A KeyboardInterrupt that passed through an ``eval`` or ``exec`` of a string on its way to our
+    handler (namedtuple's, a library's generated code, during the ~0.5 s of imports of a command)
+    leaves CPython's flag "Ctrl-C not handled" set (pythonrun.c, ``run_eval_code_obj``). The
+    interpreter then ends itself with SIGINT after its exit, whatever status we gave: ``oddchain run``
+    interrupted 0.6 s after its start said so in one line and ended with -SIGINT in 5 of 6 tries
+    (2026-12-25). Each such eval clears the flag as it starts; this one is that eval."""
+    eval('0')
+
+
 def worker_signals() -> None:
     """Pool workers (the sweep's and the report's) leave Ctrl-C to the command, which terminates them
     with SIGTERM; that must end a worker at once, not run the handler it inherited from ``cli.main``.
