@@ -322,7 +322,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .core.recording_analysis import SOURCES
+    from sim_bridge.topic_names import POSITION_SOURCES as SOURCES
     from .core.scenario import list_scenarios
     ap = argparse.ArgumentParser(prog='oddchain', description='ROS 2 distributed emulation of the odd active '
                                  'filament of "Nonreciprocal buckling makes active filaments polyfunctional".')

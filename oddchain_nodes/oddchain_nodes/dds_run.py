@@ -182,7 +182,8 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
                   options: dict[str, Any] | None = None) -> NodeSpec:
     """The recorder node: every chain topic of the scenario (and the tracker's markers in a camera
     run) from the start, the rest discovered; ``meta`` is the run's :func:`run_metadata` file."""
-    from sim_bridge.topics import EVENTS_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, angle_topic, encoder_topic, torque_topic
+    from sim_bridge.topics import (EVENTS_TOPIC, MARKER_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, angle_topic, encoder_topic,
+                                   torque_topic)
     hinged, enabled = _vertex_roles(scn)
     topics = {STATE_TOPIC: 'oddchain_msgs/msg/ChainState', '/clock': 'rosgraph_msgs/msg/Clock',
               EVENTS_TOPIC: 'oddchain_msgs/msg/RunEvent'}
@@ -195,7 +196,6 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
         # Given, not left to discovery: the recorder's ready (which tick 0 waits for) then covers it
         # by its matched count. Seen on the graph only (the bridge's look), a realtime camera run's
         # recording lacked the tracker's first 15 markers (0.3 s) in a run of 2026-12-25.
-        from .core.recording_analysis import MARKER_TOPIC
         topics[MARKER_TOPIC] = 'oddchain_msgs/msg/TrackedMarkers'
     per_tick = per_tick_topics(scn, clock)
     opts = dict(options or {})

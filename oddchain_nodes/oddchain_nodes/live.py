@@ -589,7 +589,8 @@ def vertex(index: int, timeout: float, say=print, overrides: dict | None = None)
 
 
 def _sim_time(rec) -> float | None:
-    raw = rec.rec.last_data.get('/chain/state')
+    from sim_bridge.topics import STATE_TOPIC
+    raw = rec.rec.last_data.get(STATE_TOPIC)
     if raw is None:
         return None
     from oddchain_msgs.msg import ChainState
@@ -692,17 +693,17 @@ def add_parsers(sub) -> None:
     timeout_arg(rc, what="the run's /chain/state to appear")
     rc.set_defaults(func=main_args)
 
-    from .core.chain_markers import DEFAULT_FRAME, DEFAULT_RATE_HZ
+    from sim_bridge.topic_names import VIZ_FRAME, VIZ_RATE_HZ
     vz = sub.add_parser('viz', help='draw a running emulation or a replay for RViz2 / Foxglove (MarkerArray)',
                         description='Draw the chain of the run (or replay) going on on this ROS_DOMAIN_ID as '
                         'visualization_msgs/MarkerArray on /chain/visualization, for RViz2 or Foxglove: the bonds, '
                         'the vertices coloured by their torque (blue -tau_max, grey 0, red +tau_max; dark grey: no '
                         'motor), the ground line and obstacles, the time. Until Ctrl-C, --duration or the end of '
                         'the run. A recorder (run --record, record) records the markers too.')
-    vz.add_argument('--rate', type=float, default=DEFAULT_RATE_HZ, metavar='HZ',
-                    help=f'draw at most HZ times a second of wall-clock time (default {DEFAULT_RATE_HZ:g})')
-    vz.add_argument('--frame', default=DEFAULT_FRAME, metavar='ID',
-                    help=f"the markers' frame id: the table plane (default {DEFAULT_FRAME!r}, RViz2's default fixed frame)")
+    vz.add_argument('--rate', type=float, default=VIZ_RATE_HZ, metavar='HZ',
+                    help=f'draw at most HZ times a second of wall-clock time (default {VIZ_RATE_HZ:g})')
+    vz.add_argument('--frame', default=VIZ_FRAME, metavar='ID',
+                    help=f"the markers' frame id: the table plane (default {VIZ_FRAME!r}, RViz2's default fixed frame)")
     vz.add_argument('--duration', type=float, default=0.0, metavar='S',
                     help='stop after S seconds of wall-clock time (default 0: at Ctrl-C or when the run ends)')
     vz.add_argument('--json', action='store_true', help='print the summary as one JSON object')

@@ -31,9 +31,8 @@ from oddchain_msgs.msg import ChainState, EncoderReading, TorqueCommand, Tracked
 from oddchain_nodes.dds_profile import RUN_SEGMENT_BYTES, use_profile
 from oddchain_nodes.node_main import run_node, wait_for_subscribers
 from sim_bridge.ros_params import declare_number
-from sim_bridge.topics import STATE_TOPIC, angle_topic, encoder_topic, torque_topic
+from sim_bridge.topics import MARKER_TOPIC, STATE_TOPIC, angle_topic, encoder_topic, torque_topic
 
-MARKER_TOPIC = '/chain/markers'
 TICK_RATE = 100.0
 
 

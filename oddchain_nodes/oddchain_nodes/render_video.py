@@ -29,11 +29,12 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
-import numpy as np
+from sim_bridge.topic_names import POSITION_SOURCES as SOURCES
 
-from .core.recording_analysis import SOURCES
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Codecs offered (FourCC) and the containers they are written to.
 CODECS = {'ffv1': 'FFV1', 'mjpg': 'MJPG', 'mp4v': 'mp4v'}
@@ -48,6 +49,7 @@ class RenderError(ValueError):
 def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     """The recorded sample nearest each frame time k / fps (a camera running on the run's clock) from
     the first sample to the last."""
+    import numpy as np
     t = np.asarray(t, float)
     if t.size == 0:
         return np.zeros(0, int)
@@ -65,6 +67,7 @@ def render(recording: Path, out: Path, fps: float = 50.0, metres_per_pixel: floa
            progress: Optional[Callable[[int, int], None]] = None) -> dict:
     """Render ``recording`` to the video ``out`` (module docstring); returns what was written."""
     import cv2
+    import numpy as np
 
     from .core.camera import Calibration, CameraModel, Renderer
     from .core.mcap_io import read_recording

@@ -138,7 +138,7 @@ def write_recording(out: dict, path: Path, overrides: dict[str, str], base: str 
     from sim_bridge.stamps import time_msg
 
     from .core.mcap_io import McapRecorder, message_definition
-    from .core.recording_analysis import MARKER_TOPIC
+    from sim_bridge.topic_names import MARKER_TOPIC
     from .core.tracker import hinge_angles
     from .dds_run import run_metadata
     from .recorder_node import find_msg

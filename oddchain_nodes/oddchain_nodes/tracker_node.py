@@ -36,6 +36,7 @@ from std_msgs.msg import String
 from oddchain_msgs.msg import TrackedMarkers
 from sim_bridge.ros_params import declare_number
 from sim_bridge.stamps import seconds
+from sim_bridge.topic_names import MARKER_TOPIC
 
 from .camera_node import CALIBRATION_TOPIC, IMAGE_TOPIC, calibration_qos, image_qos
 from .core.analysis import robust_growth
@@ -43,8 +44,6 @@ from .core.camera import Calibration
 from .core.tracker import MarkerTracker, TrackerError, hinge_angles
 from .image_cdr import parse_mono8
 from .node_main import run_node
-
-MARKER_TOPIC = '/chain/markers'
 
 
 class TrackerNode(Node):

@@ -23,11 +23,10 @@ import time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from sim_bridge.topics import NAMESPACE, RUN_INFO_TOPIC, STATE_TOPIC, latched_qos
+from sim_bridge.topics import NAMESPACE, RUN_INFO_TOPIC, STATE_TOPIC, VIZ_FRAME, VIZ_RATE_HZ, VIZ_TOPIC, latched_qos
 
-from .core.chain_markers import DEFAULT_FRAME, DEFAULT_RATE_HZ, Scene, chain_markers, scene_from_metadata
+from .core.chain_markers import Scene, chain_markers, scene_from_metadata
 
-VIZ_TOPIC = f'{NAMESPACE}/visualization'
 #: How long the node waits for the run's metadata after the first state before it draws with the
 #: default scene [s].
 SCENE_WAIT_S = 5.0
@@ -63,10 +62,10 @@ class VizNode(Node):
         from oddchain_msgs.msg import ChainState
         from std_msgs.msg import String
         from visualization_msgs.msg import MarkerArray
-        rate = float(self.declare_parameter('rate', DEFAULT_RATE_HZ).value)
+        rate = float(self.declare_parameter('rate', VIZ_RATE_HZ).value)
         if not 0 < rate <= 1000:
             raise ValueError(f'rate = {rate!r} is not allowed: must be in (0, 1000] Hz')
-        self.frame_id = str(self.declare_parameter('frame_id', DEFAULT_FRAME).value)
+        self.frame_id = str(self.declare_parameter('frame_id', VIZ_FRAME).value)
         if not self.frame_id:
             raise ValueError('frame_id = "" is not allowed: RViz2 and Foxglove need a frame to draw in')
         self.scene, self.have_scene = Scene(), False
@@ -99,7 +98,7 @@ class VizNode(Node):
         self.published += 1
 
 
-def add_markers(recording, out, rate: float = DEFAULT_RATE_HZ, frame_id: str = DEFAULT_FRAME,
+def add_markers(recording, out, rate: float = VIZ_RATE_HZ, frame_id: str = VIZ_FRAME,
                 progress=None) -> dict:
     """``oddchain render RECORDING.mcap OUT.mcap``: a copy of ``recording`` with the viz node's
     markers added on ``/chain/visualization``, for Foxglove (open OUT.mcap, a 3D panel in frame

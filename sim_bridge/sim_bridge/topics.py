@@ -1,4 +1,5 @@
-"""QoS profiles and topic names of the emulated chain, in one place.
+"""QoS profiles of the emulated chain, with its topic names (defined in ``topic_names``, which needs
+no ROS, and given here too), in one place.
 
 Control loop QoS (why):
 * lockstep: RELIABLE, KEEP_LAST 50, VOLATILE. A lost encoder reading or torque would stall a tick
@@ -13,48 +14,16 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-NAMESPACE = '/chain'
+from .topic_names import (EVENTS_TOPIC, KICK_SERVICE, MARKER_TOPIC, NAMESPACE, POSITION_SOURCES,
+                          RECORDER_LEAVING_TOPIC, RECORDER_PROGRESS_TOPIC, RECORDER_READY_TOPIC,
+                          RUN_INFO_TOPIC, RUN_RECORDER_NODE, STATE_TOPIC, VIZ_FRAME, VIZ_RATE_HZ, VIZ_TOPIC,
+                          angle_topic, encoder_topic, torque_topic, vertex_name)
 
-
-def vertex_name(i: int) -> str:
-    return f'v{i:02d}'
-
-
-def encoder_topic(i: int) -> str:
-    return f'{NAMESPACE}/{vertex_name(i)}/encoder'
-
-
-def angle_topic(i: int) -> str:
-    return f'{NAMESPACE}/{vertex_name(i)}/angle'
-
-
-def torque_topic(i: int) -> str:
-    return f'{NAMESPACE}/{vertex_name(i)}/torque'
-
-
-STATE_TOPIC = f'{NAMESPACE}/state'
-#: The recorder says here (std_msgs/Empty, latched) that every topic it was given has matched a
-#: publisher; a bridge with wait_for_recorder holds tick 0 until then. Outside the recorded prefixes.
-RECORDER_READY_TOPIC = '/oddchain/recorder_ready'
-#: The run's own recorder node (``run --record``): a bridge with wait_for_recorder waits for it by this
-#: name from tick 0 on, before its first progress message.
-RUN_RECORDER_NODE = '/chain/recorder'
-#: Every recorder of ours (the run's own, ``run --record``, and one that joins, ``oddchain record``)
-#: says here (oddchain_msgs/RecorderProgress: its name, the tick of the last state it has taken)
-#: about 50 times a second; a lockstep bridge keeps within ``recorder_pace.RECORDER_LAG_TICKS`` of
-#: the slowest. Outside the recorded prefixes.
-RECORDER_PROGRESS_TOPIC = '/oddchain/recorder_progress'
-#: A recorder says here once, as it stops, that it leaves (the same message: its name and last tick);
-#: the bridge no longer waits for it. Why a topic of its own: ``leaving_qos``.
-RECORDER_LEAVING_TOPIC = '/oddchain/recorder_leaving'
-KICK_SERVICE = f'{NAMESPACE}/kick'
-#: The changes made to a run from outside (kicks, the bridge's parameters set live), as the bridge
-#: applied them (oddchain_msgs/RunEvent): recorded, so that a recording's analysis knows of them.
-EVENTS_TOPIC = f'{NAMESPACE}/events'
-#: What the run is (std_msgs/String, latched: the JSON of ``dds_run.run_metadata``: scenario, every
-#: parameter, schedule, clock, git revision, command), so that a recorder started later
-#: (``oddchain record``) can say in its file what it recorded. Outside the recorded prefixes.
-RUN_INFO_TOPIC = '/oddchain/run_info'
+__all__ = ['EVENTS_TOPIC', 'KICK_SERVICE', 'MARKER_TOPIC', 'NAMESPACE', 'POSITION_SOURCES',
+           'RECORDER_LEAVING_TOPIC', 'RECORDER_PROGRESS_TOPIC', 'RECORDER_READY_TOPIC', 'RUN_INFO_TOPIC',
+           'RUN_RECORDER_NODE', 'STATE_TOPIC', 'VIZ_FRAME', 'VIZ_RATE_HZ', 'VIZ_TOPIC', 'angle_topic',
+           'encoder_topic', 'torque_topic', 'vertex_name', 'control_qos', 'events_qos', 'latched_qos',
+           'leaving_qos', 'progress_qos', 'state_qos']
 
 
 def control_qos(clock: str) -> QoSProfile:

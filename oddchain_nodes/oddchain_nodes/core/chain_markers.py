@@ -30,10 +30,6 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-#: The viz node's defaults: RViz2's default fixed frame, and a rate RViz2 and Foxglove draw smoothly.
-DEFAULT_FRAME = 'map'
-DEFAULT_RATE_HZ = 30.0
-
 # visualization_msgs/Marker types and actions (the message's constants).
 LINE_STRIP, LINE_LIST, SPHERE_LIST, CYLINDER, TEXT_VIEW_FACING = 4, 5, 7, 3, 9
 ADD = 0

@@ -18,8 +18,10 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
-import numpy as np
 import yaml
+
+# numpy is imported where it is used: the command line's parser loads this module (live.py), and
+# numpy was half of every command's parser time (0.08 of 0.16 s).
 
 #: Sequences longer than this are summarised by their type and length (unless ``max_array`` is None).
 DEFAULT_MAX_ARRAY = 64
@@ -38,6 +40,7 @@ def message_to_dict(msg, max_array: int | None = DEFAULT_MAX_ARRAY) -> dict:
 
 
 def _value(v, ftype: str, max_array: int | None) -> Any:
+    import numpy as np
     if _is_message(v):
         return message_to_dict(v, max_array)
     if isinstance(v, (bytes, bytearray)) or (hasattr(v, '__len__') and not isinstance(v, str)):
@@ -56,6 +59,7 @@ def _element_type(ftype: str) -> str:
 
 
 def _scalar(x):
+    import numpy as np
     if isinstance(x, (np.generic,)):
         return x.item()
     if isinstance(x, bytes) and len(x) == 1:       # a rosidl byte / char field
@@ -87,6 +91,7 @@ def parse_value(text: str):
 def rate_stats(times: Sequence[float], window_s: float) -> dict:
     """Rate of a topic from its messages' receipt times [s, monotonic]: ``count``, ``rate_hz`` (over
     the intervals), ``min_s`` / ``max_s`` / ``std_s`` of the intervals, ``window_s`` listened."""
+    import numpy as np
     t = np.asarray(times, dtype=float)
     out = {'count': int(t.size), 'window_s': float(window_s)}
     if t.size < 2:

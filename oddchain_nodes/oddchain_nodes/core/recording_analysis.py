@@ -33,15 +33,13 @@ import numpy as np
 
 from sim_bridge.encoder import counts_to_angle
 from sim_bridge.physics.params import rest_direction
+from sim_bridge.topic_names import EVENTS_TOPIC, MARKER_TOPIC, POSITION_SOURCES, STATE_TOPIC
 
 from .analysis import (REST_SWING_COUNTS, TRANSIENT_FRACTION, Trajectory, changed_in_window, generic_observables,
                        locomotion_axis, truss_observables, turning_angles, value_in_force)
 from .mcap_io import RecordingContents
 
-STATE_TOPIC = '/chain/state'
-MARKER_TOPIC = '/chain/markers'
-EVENTS_TOPIC = '/chain/events'          # sim_bridge.topics.EVENTS_TOPIC (that module needs rclpy)
-SOURCES = ('auto', 'state', 'markers')
+SOURCES = POSITION_SOURCES
 
 
 class AnalysisError(ValueError):
