@@ -424,18 +424,22 @@ import rclpy
 from std_msgs.msg import String
 rclpy.init()
 node = rclpy.create_node(f'pair_{sys.argv[1]}')
-heard = set()
+me = sys.argv[1]
+heard = {}                                            # who -> whether it says it has heard the other
 pub = node.create_publisher(String, '/oddchain_test/pair', 10)
-node.create_subscription(String, '/oddchain_test/pair', lambda m: heard.add(m.data), 10)
+node.create_subscription(String, '/oddchain_test/pair', lambda m: heard.update([m.data.split(':')]), 10)
+def say():
+    rclpy.spin_once(node, timeout_sec=0.02)
+    pub.publish(String(data=f"{me}:{int(any(w != me for w in heard))}"))
+# Until the other has heard us too (it says so): one that stopped on hearing the other first left it
+# nothing to hear when its reader matched later (a make test of 2026-12-25, with 0.5 s left to it).
 t0 = time.monotonic()
-while time.monotonic() - t0 < 20 and (heard - {sys.argv[1]}) == set():
-    rclpy.spin_once(node, timeout_sec=0.02)
-    pub.publish(String(data=sys.argv[1]))
-for _ in range(25):                                   # the other one may still be waiting for us
-    rclpy.spin_once(node, timeout_sec=0.02)
-    pub.publish(String(data=sys.argv[1]))
+while time.monotonic() - t0 < 20 and not any(w != me and said == '1' for w, said in heard.items()):
+    say()
+for _ in range(25):                                   # and that we have heard it
+    say()
 threads = sorted({open(f'/proc/self/task/{t}/comm').read().strip() for t in os.listdir('/proc/self/task')})
-print(sorted(heard - {sys.argv[1]}), ' '.join(threads), flush=True)
+print(sorted(w for w in heard if w != me), ' '.join(threads), flush=True)
 '''
 
 

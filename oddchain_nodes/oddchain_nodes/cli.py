@@ -322,7 +322,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from sim_bridge.topic_names import POSITION_SOURCES as SOURCES
+    from sim_bridge.topic_names import POSITION_SOURCES
     from .core.scenario import list_scenarios
     ap = argparse.ArgumentParser(prog='oddchain', description='ROS 2 distributed emulation of the odd active '
                                  'filament of "Nonreciprocal buckling makes active filaments polyfunctional".')
@@ -379,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument('recording', help='path of the .mcap file')
     an.add_argument('--json', action='store_true', help='print one JSON object with the figures')
     an.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
-    an.add_argument('--source', choices=SOURCES, default='auto',
+    an.add_argument('--source', choices=POSITION_SOURCES, default='auto',
                     help='ground-truth state or tracked markers (auto: state if recorded)')
     an.set_defaults(func=cmd_analyze)
 

@@ -31,9 +31,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Optional
 
-from sim_bridge.topic_names import POSITION_SOURCES as SOURCES
+from sim_bridge.topic_names import POSITION_SOURCES
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:        # numpy is imported where it is used: the command line's parser loads this module
     import numpy as np
 
 #: Codecs offered (FourCC) and the containers they are written to.
@@ -152,7 +152,7 @@ def add_parser(sub) -> None:
     rn.add_argument('--seed', type=int, default=0, help='seed of the sensor noise (default 0)')
     rn.add_argument('--codec', choices=sorted(CODECS), default='ffv1',
                     help='ffv1: lossless (default; for track); mjpg, mp4v: smaller, lossy (for watching)')
-    rn.add_argument('--source', choices=SOURCES, default='auto',
+    rn.add_argument('--source', choices=POSITION_SOURCES, default='auto',
                     help='which trajectory of the recording (default auto: the state where recorded)')
     rn.add_argument('--json', action='store_true', help='print one JSON object with what was written')
     rn.set_defaults(func=main_args)

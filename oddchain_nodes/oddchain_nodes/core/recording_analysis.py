@@ -39,8 +39,6 @@ from .analysis import (REST_SWING_COUNTS, TRANSIENT_FRACTION, Trajectory, change
                        locomotion_axis, truss_observables, turning_angles, value_in_force)
 from .mcap_io import RecordingContents
 
-SOURCES = POSITION_SOURCES
-
 
 class AnalysisError(ValueError):
     """A recording that cannot be analysed (no positions on the chosen source)."""
@@ -48,8 +46,8 @@ class AnalysisError(ValueError):
 
 def trajectory(contents: RecordingContents, source: str = 'auto') -> Trajectory:
     """The recording's vertex trajectory from the ground-truth state or the tracked markers."""
-    if source not in SOURCES:
-        raise AnalysisError(f'source = {source!r} is not allowed: one of {", ".join(SOURCES)}')
+    if source not in POSITION_SOURCES:
+        raise AnalysisError(f'source = {source!r} is not allowed: one of {", ".join(POSITION_SOURCES)}')
     have_state = contents.count(STATE_TOPIC) > 0
     have_markers = contents.count(MARKER_TOPIC) > 0
     if source == 'auto':
@@ -433,5 +431,5 @@ def public(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if not k.startswith('_')}
 
 
-__all__ = ['AnalysisError', 'SOURCES', 'TRANSIENT_FRACTION', 'analyze', 'public', 'scenario_of_recording',
+__all__ = ['AnalysisError', 'TRANSIENT_FRACTION', 'analyze', 'public', 'scenario_of_recording',
            'shape_modes', 'trajectory', 'write_plots']
