@@ -113,25 +113,34 @@ def test_second_bootstrap_installs_and_builds_nothing():
     assert (ROOT / 'ros_ws' / 'install' / 'oddchain_msgs').stat().st_mtime_ns == install
 
 
-def test_ctrl_c_on_a_local_run_exits_130_without_a_traceback(tmp_path):
-    """Ctrl-C lands inside a compiled kernel most of the time; numba's dispatcher then used to turn it
-    into a SystemError (a traceback, exit 1) in about half the tries. Four tries, at different times."""
+def _ctrl_c_when(args: list, ready, what: str, interval: float = 0.02) -> tuple:
+    """``./oddchain ARGS`` in a session of its own, Ctrl-C'd (SIGINT to the session, as a terminal
+    does) once ``ready(pid)``: (its exit status, its stderr). Killed if it outlives the test."""
     import os
     import signal
     import subprocess
-    from conftest import ROOT, cpu_ticks, wait_for
+    from conftest import ROOT, wait_for
+    p = subprocess.Popen([str(ROOT / 'oddchain'), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        wait_for(lambda: ready(p.pid) or p.poll() is not None, 120, interval=interval, what=what)
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    return p.returncode, err
+
+
+def test_ctrl_c_on_a_local_run_exits_130_without_a_traceback(tmp_path):
+    """Ctrl-C lands inside a compiled kernel most of the time; numba's dispatcher then used to turn it
+    into a SystemError (a traceback, exit 1) in about half the tries. Four tries, at different times."""
+    from conftest import cpu_ticks
     for cpu in (220, 250, 280, 310):            # [1/100 s] of CPU: imports and kernels done, ticking
-        p = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'crawler', '--transport', 'local', '--duration', '5000'],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-        try:
-            wait_for(lambda: cpu_ticks(p.pid) > cpu, 120, what='the run to tick')
-            os.killpg(p.pid, signal.SIGINT)
-            _, err = p.communicate(timeout=30)
-        finally:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-        assert p.returncode == 130 and 'Traceback' not in err, (cpu, err[-2000:])
+        rc, err = _ctrl_c_when(['run', 'crawler', '--transport', 'local', '--duration', '5000'],
+                               lambda pid: cpu_ticks(pid) > cpu, 'the run to tick')
+        assert rc == 130 and 'Traceback' not in err, (cpu, err[-2000:])
         assert err.strip().splitlines()[-1] == 'oddchain run: interrupted (SIGINT)', err[-500:]
 
 
@@ -167,25 +176,11 @@ def _maps(pid: int) -> str:
 @pytest.mark.parametrize('library', ['_multiarray_umath', 'scipy', '_rclpy_pybind11'])
 def test_ctrl_c_while_a_command_loads_its_modules_exits_130_in_one_line(library):
     """A Ctrl-C while ``oddchain run`` is still importing (the moment ``library`` is mapped into the
-    process): one line and status 130. Interrupts that passed through a string ``eval`` of an import
-    (namedtuple's, a library's generated code) left CPython's "Ctrl-C not handled" flag set, and the
-    interpreter ended itself with SIGINT after saying the line (launcher.forget_interrupt)."""
-    import os
-    import signal
-    import subprocess
-    from conftest import ROOT, wait_for
-    p = subprocess.Popen([str(ROOT / 'oddchain'), 'run', 'truss', '--duration', '5'],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        wait_for(lambda: library in _maps(p.pid) or p.poll() is not None, 120, interval=0.002,
-                 what=f'{library} to be loaded')
-        os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    assert p.returncode == 130 and 'Traceback' not in err, err[-2000:]
+    process): one line and status 130, not the import's traceback (``__main__.py``; the console
+    script imported the command's modules before any code of ours ran)."""
+    rc, err = _ctrl_c_when(['run', 'truss', '--duration', '5'], lambda pid: library in _maps(pid),
+                           f'{library} to be loaded', interval=0.002)
+    assert rc == 130 and 'Traceback' not in err, err[-2000:]
     assert err.strip().splitlines()[-1] in ('oddchain run: interrupted (SIGINT)',
                                             'oddchain: interrupted (SIGINT) while starting'), err[-500:]
 
