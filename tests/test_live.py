@@ -588,11 +588,21 @@ def test_a_vertex_left_out_of_the_launch_runs_from_another_terminal_and_the_run_
     assert_no_leftovers(nodes)
 
 
+#: Resends a 1000-tick lockstep run may need from the transport alone (its docstring).
+OCCASIONAL_RESENDS = 3
+
+
 @pytest.mark.integration
 def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
     """The README's example of a vertex of one's own (``oddchain_nodes/examples/own_vertex.py``: plain
     rclpy and oddchain_msgs, nothing else of ours) as vertex 2 of a lockstep truss: the run equals the
-    local run to 1e-9 rad, and the node ends by itself when the run does."""
+    local run to 1e-9 rad, and the node ends by itself when the run does.
+
+    Resends: answering a reading sent again is part of the contract, and the transport needs one now
+    and then whoever runs vertex 2 (2026-12-25, this run 8 times each way: the stock `oddchain vertex 2`
+    needed one at tick 747 in one run, the example none; the test had failed twice on one). So the
+    test allows OCCASIONAL_RESENDS of the 1000 ticks; an example that leaned on them (an answer lost
+    at every tick) would need hundreds."""
     work = tmp_path / 'work'
     run, nodes = _start_waiting_run(work, 'truss', '--duration', '10', '--external-vertices', '2')
     own = subprocess.Popen([str(ROOT / 'tools' / 'in-env'), 'python', '-m', 'oddchain_nodes.examples.own_vertex', '2', '4',
@@ -606,7 +616,8 @@ def test_a_node_of_ones_own_in_plain_rclpy_takes_a_vertexs_place(tmp_path):
     assert own.returncode == 0, o_err
     s = json.loads(out)
     resent = [ln for ln in (work / 'logs' / 'chain_bridge.log').read_text().splitlines() if 'sent again' in ln]
-    assert s['tick_timeouts'] == 0 and s['tick_resends'] == 0, ({k: s[k] for k in ('tick_timeouts', 'tick_resends')}, resent)
+    assert s['tick_timeouts'] == 0 and s['tick_resends'] <= OCCASIONAL_RESENDS, \
+        ({k: s[k] for k in ('tick_timeouts', 'tick_resends')}, resent)
     _assert_as_local(work, 'truss', duration=10)
     assert_no_leftovers(nodes)
 
