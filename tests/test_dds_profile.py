@@ -307,6 +307,17 @@ def test_stale_shm_files_are_those_no_process_maps_or_locks(tmp_path):
     assert sorted(f.name for f in tmp_path.iterdir()) == sorted(locked + mapped + ['other_file'])
 
 
+def test_a_lock_file_removed_before_its_probe_is_not_made_again(tmp_path):
+    """Between the listing of /dev/shm and the probe of a lock file, its owner may remove it: the probe
+    must not create it again (a stray lock file of a port that is gone), and it leaves that group alone."""
+    from oddchain_nodes.dds_profile import _lock_held
+    gone = tmp_path / 'fastdds_port12351_el'
+    assert _lock_held(gone) and not gone.exists()
+    free = tmp_path / 'fastdds_port12353_el'
+    free.write_bytes(b'')
+    assert not _lock_held(free) and free.read_bytes() == b''
+
+
 def test_the_ports_a_process_listens_on_are_those_whose_lock_it_holds(tmp_path):
     import fcntl
 

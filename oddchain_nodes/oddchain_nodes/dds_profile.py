@@ -129,8 +129,12 @@ def _mapped_shm_files(shm_dir: Path) -> set[str]:
 
 
 def _lock_held(path: Path) -> bool:
+    """Whether a process holds the flock of ``path`` (a port's or segment's lock file): probed with a
+    lock of our own, taken and let go at once. Opened read-only, so that a file removed since it was
+    listed is not made again (it was opened for appending: an empty lock file of a port that had
+    gone); such a file counts as held, and its port or segment is left alone."""
     try:
-        with open(path, 'ab') as fh:
+        with open(path, 'rb') as fh:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
             fcntl.flock(fh, fcntl.LOCK_UN)
         return False
