@@ -1,4 +1,4 @@
-"""Topic, service and node names of the emulated chain, in one place: no ROS imported, so that the
+"""Topic and service names of the emulated chain, in one place: no ROS imported, so that the
 pure core (recording analysis) and the command line's parser use the same names as the nodes.
 ``sim_bridge.topics`` gives them with the QoS profiles.
 """
