@@ -195,8 +195,9 @@ def forget_interrupt() -> None:
 
     A KeyboardInterrupt that passed through an ``eval`` or ``exec`` of a string on its way to our
     handler (namedtuple's, a library's generated code, during the ~0.5 s of imports of a command)
-    leaves CPython's flag "Ctrl-C not handled" set (pythonrun.c, ``run_eval_code_obj``). The
-    interpreter then ends itself with SIGINT after its exit, whatever status we gave: ``oddchain run``
+    leaves CPython's flag "Ctrl-C not handled" set (pythonrun.c, ``run_eval_code_obj``). A program
+    run with ``python -m`` (``./oddchain``) then ends itself with SIGINT after its exit, whatever
+    status we gave (a script's ``sys.exit`` ends it before the flag is looked at): ``oddchain run``
     interrupted 0.6 s after its start said so in one line and ended with -SIGINT in 5 of 6 tries
     (2026-12-25). Each such eval clears the flag as it starts; this one is that eval."""
     eval('0')
