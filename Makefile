@@ -13,7 +13,7 @@ demo: bootstrap
 test: bootstrap
 	@tools/in-env python -m pytest -q tests -m "not long"
 
-# The checks of many minutes that make test leaves out (the full report: ~4-6 min on 2 cores).
+# The checks of many minutes that make test leaves out (the full report: ~2-6 min on 2 cores).
 test-long: bootstrap
 	@tools/in-env python -m pytest -q tests -m long
 
