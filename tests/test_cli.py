@@ -181,7 +181,7 @@ def test_ctrl_c_while_a_command_loads_its_modules_exits_130_in_one_line(library)
     rc, err = _ctrl_c_when(['run', 'truss', '--duration', '5'], lambda pid: library in _maps(pid),
                            f'{library} to be loaded', interval=0.002)
     assert rc == 130 and 'Traceback' not in err, err[-2000:]
-    assert err.strip().splitlines()[-1] in ('oddchain run: interrupted (SIGINT)',
+    assert err.strip().splitlines()[-1] in ('oddchain run: interrupted (SIGINT)', 'oddchain: interrupted (SIGINT)',
                                             'oddchain: interrupted (SIGINT) while starting'), err[-500:]
 
 

@@ -14,9 +14,9 @@ import sys
 SIGINT_EXIT = 130
 
 
-def _interrupted() -> int:
+def _interrupted(when: str) -> int:
     eval('0')                        # launcher.forget_interrupt, which may not be imported yet
-    print('\noddchain: interrupted (SIGINT) while starting', file=sys.stderr)
+    print(f'\noddchain: interrupted (SIGINT){when}', file=sys.stderr)
     return SIGINT_EXIT
 
 
@@ -25,11 +25,11 @@ def run() -> int:
     try:
         from .cli import console_main
     except KeyboardInterrupt:
-        return _interrupted()
+        return _interrupted(' while starting')
     try:
         return console_main()
-    except KeyboardInterrupt:        # outside the command's own handler: parsing its arguments
-        return _interrupted()
+    except KeyboardInterrupt:        # outside the command's own handler: parsing its arguments (while
+        return _interrupted('')      # starting, mostly) or the quick exit after its work
 
 
 if __name__ == '__main__':
