@@ -199,7 +199,9 @@ def forget_interrupt() -> None:
     run with ``python -m`` (``./oddchain``) then ends itself with SIGINT after its exit, whatever
     status we gave (a script's ``sys.exit`` ends it before the flag is looked at): ``oddchain run``
     interrupted 0.6 s after its start said so in one line and ended with -SIGINT in 5 of 6 tries
-    (2026-12-25). Each such eval clears the flag as it starts; this one is that eval."""
+    (2026-12-25). Each such eval clears the flag as it starts; this one is that eval. Called by every
+    handler of ours that ends a process with its own status: ``cli.main``, ``__main__``, the nodes'
+    ``run_node``, the bridge's tick loop, ``replay`` and ``sweep`` (nodes run with ``python -m`` too)."""
     eval('0')
 
 
