@@ -1,6 +1,7 @@
-"""Topic and service names of the emulated chain, in one place: no ROS imported, so that the
-pure core (recording analysis) and the command line's parser use the same names as the nodes.
-``sim_bridge.topics`` gives them with the QoS profiles.
+"""Topic and service names of the emulated chain, in one place: no ROS imported, so that the pure
+core (recording analysis) and the command line's parser use the same names as the nodes.
+``sim_bridge.topics`` gives them with the QoS profiles. The camera's image and calibration topics are
+in camera_node, beside their QoS.
 """
 from __future__ import annotations
 
