@@ -147,18 +147,19 @@ def test_ctrl_c_on_a_local_run_exits_130_without_a_traceback(tmp_path):
 def test_a_handled_interrupt_keeps_the_status_of_a_command_run_with_dash_m(tmp_path):
     """CPython ends a ``python -m`` program with SIGINT after its exit, whatever status it gave, once a
     KeyboardInterrupt has passed through an ``exec``/``eval`` of a string, even one caught later
-    (``./oddchain`` runs ``python -m oddchain_nodes``; scipy's imports exec strings). One string eval
-    after the handling (launcher.forget_interrupt) keeps the status."""
+    (``./oddchain`` runs ``python -m oddchain_nodes``, and the nodes run with ``-m`` too; scipy's imports
+    exec strings). Every process of ours ends through launcher.end_process, whose string eval
+    (forget_interrupt) keeps the status."""
     import subprocess
     from conftest import ROOT
     (tmp_path / 'interrupted.py').write_text(
         'import sys\n'
-        'from oddchain_nodes.launcher import forget_interrupt\n'
+        'from oddchain_nodes.launcher import end_process\n'
         'try:\n'
         '    exec("raise KeyboardInterrupt")\n'
         'except KeyboardInterrupt:\n'
         '    if sys.argv[1] == "forget":\n'
-        '        forget_interrupt()\n'
+        '        end_process()\n'
         'sys.exit(130)\n')
     codes = {how: subprocess.run([str(ROOT / 'tools' / 'in-env'), 'python', '-m', 'interrupted', how], cwd=tmp_path,
                                  capture_output=True, text=True).returncode for how in ('keep', 'forget')}

@@ -18,7 +18,7 @@ from sim_bridge.controller import ControllerError
 from sim_bridge.physics import ParameterError
 
 from .dds_profile import MULTIHOST_HEARTBEAT_S
-from .launcher import Interrupted, forget_interrupt, signal_exit_code, signal_name
+from .launcher import Interrupted, signal_exit_code, signal_name
 
 PAPER_KO_C_OVER_B = 1.0 / (2.0 * 5 ** 0.5)
 
@@ -617,7 +617,6 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt as exc:
         name = signal_name(exc)
-        forget_interrupt()
         print(f'\noddchain {args.command}: interrupted ({name})', file=sys.stderr)
         return signal_exit_code(name)
     except BrokenPipeError:          # `oddchain info X | head`: the reader has what it wanted

@@ -117,8 +117,11 @@ def end_process() -> None:
     that was most of the time a process took to end: a realtime truss's five nodes ended 0.62-0.65 s
     after a SIGINT, 0.24-0.27 s with this, a recorder 0.53 s instead of ~1.0 s (2026-12-24; /dev/shm as
     clean after; a command's figures at :func:`cli.console_main`). Our files are written and closed before this point.
-    rclpy is not imported here: a local command must not load it for this."""
+    rclpy is not imported here: a local command must not load it for this. Any interrupt the process
+    took has been handled by now (or is still on its way out, and ends it as it should): the status
+    is ours (:func:`forget_interrupt`)."""
     import gc
+    forget_interrupt()
     rclpy = sys.modules.get('rclpy')
     if rclpy is not None:
         try:
@@ -199,9 +202,10 @@ def forget_interrupt() -> None:
     run with ``python -m`` (``./oddchain``) then ends itself with SIGINT after its exit, whatever
     status we gave (a script's ``sys.exit`` ends it before the flag is looked at): ``oddchain run``
     interrupted 0.6 s after its start said so in one line and ended with -SIGINT in 5 of 6 tries
-    (2026-12-25). Each such eval clears the flag as it starts; this one is that eval. Called by every
-    handler of ours that ends a process with its own status: ``cli.main``, ``__main__``, the nodes'
-    ``run_node``, the bridge's tick loop, ``replay`` and ``sweep`` (nodes run with ``python -m`` too)."""
+    (2026-12-25). Each such eval clears the flag as it starts; this one is that eval. Every process
+    of ours ends through :func:`end_process`, which calls it (nodes run with ``python -m`` too); an
+    interrupt still unhandled when the program ends sets the flag again there, and ends it with
+    SIGINT as before. ``__main__`` does the same for a command interrupted before ``cli`` is loaded."""
     eval('0')
 
 

@@ -30,7 +30,7 @@ from rclpy.executors import ExternalShutdownException
 
 from sim_bridge.controller import ControllerError
 
-from .launcher import end_process, forget_interrupt, stacks_on_signal
+from .launcher import end_process, stacks_on_signal
 from .take_loop import shut_down_rclpy
 
 
@@ -131,9 +131,7 @@ def run_node(factory: Callable[[], object], body: Optional[Callable[[object], No
             shut_down_rclpy()
             sys.exit(2)
         (body or rclpy.spin)(node)
-    except KeyboardInterrupt:        # the launcher's stop: the node ends with status 0, as asked
-        forget_interrupt()           # (nodes run with python -m)
-    except ExternalShutdownException:
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ControllerError as exc:                   # a user's control law failed: say so, no traceback
         print(f'{Path(sys.argv[0]).stem}: {exc}', file=sys.stderr, flush=True)

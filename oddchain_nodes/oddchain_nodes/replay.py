@@ -149,8 +149,6 @@ def replay(path: Path, rate: float = 1.0, loop: bool = False, topics: Optional[l
             say(f'oddchain replay: warning: after {ACK_TIMEOUT_S:g} s, not every subscriber has acknowledged '
                 f'the last messages on {", ".join(unacked)}')
     except KeyboardInterrupt:
-        from .launcher import forget_interrupt
-        forget_interrupt()               # it ends with its own status (0 for --loop)
         say('oddchain replay: interrupted')
     finally:
         shut_down_rclpy()                  # its signal handlers first: take_loop's note

@@ -29,7 +29,7 @@ from typing import Optional
 
 from sim_bridge.physics import ParameterError
 
-from .launcher import Interrupted, forget_interrupt, signal_exit_code, signal_name, worker_signals
+from .launcher import Interrupted, signal_exit_code, signal_name, worker_signals
 
 
 def parse_values(values: Optional[str], rng: Optional[list[float]], param: str = '', unit: str = '') -> list[float]:
@@ -281,7 +281,6 @@ def main_args(args) -> int:
         return 1
     except KeyboardInterrupt as exc:          # Ctrl-C, or SIGTERM (cli.main raises Interrupted for it)
         name = signal_name(exc)
-        forget_interrupt()
         if args.protocol:
             kept = f'the finished branches are kept in {out / "protocol.jsonl"}'
         else:

@@ -439,9 +439,6 @@ class BridgeNode(Node):
             signalled = isinstance(exc, (KeyboardInterrupt, ExternalShutdownException))
             if not signalled and self.context.ok():
                 raise
-            if isinstance(exc, KeyboardInterrupt):     # the bridge ends with its own status
-                from oddchain_nodes.launcher import forget_interrupt
-                forget_interrupt()
             if not signalled:
                 self.get_logger().info(f'stopped by a signal during the tick loop ({type(exc).__name__}: '
                                        f'{str(exc).splitlines()[0] if str(exc) else ""})')
