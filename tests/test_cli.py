@@ -100,6 +100,31 @@ def test_bad_parameter_names_field_value_and_range():
     assert r.returncode == 1 and 'no_such_field' in r.stderr and 'unknown parameter' in r.stderr
 
 
+def test_a_static_truss_says_how_it_rests_and_only_the_4_vertex_truss_gets_the_papers_threshold():
+    """Below its onset the truss rests buckled (theta_S), and polarised (theta_A) once ko != 0, the
+    sign of theta_A following the sign of ko; the paper's ko_c/B is the 4-vertex truss's, so a truss of
+    another length is not set beside it as if it were."""
+    import json
+    rest = {}
+    for ko in ('0', '0.004', '-0.004'):
+        r = oddchain('run', 'truss', '--transport', 'local', '--duration', '6', '--set', f'ko={ko}', '--json')
+        assert r.returncode == 0, r.stderr
+        out = json.loads(r.stdout)
+        assert out['snapping'] is False and out['paper_ko_c_over_b'] == pytest.approx(0.2236, abs=1e-4)
+        rest[ko] = out
+    assert abs(rest['0']['theta_a_mean_rad']) < 1e-9 < rest['0']['theta_s_mean_rad']
+    a_plus, a_minus = rest['0.004']['theta_a_mean_rad'], rest['-0.004']['theta_a_mean_rad']
+    assert abs(a_plus) > 0.05 and a_plus == pytest.approx(-a_minus, rel=1e-6)
+    r = oddchain('run', 'truss', '--transport', 'local', '--duration', '6', '--set', 'ko=0.004')
+    line = r.stdout.strip().splitlines()[-1]
+    assert line.startswith(f'  -> static (theta_S {rest["0.004"]["theta_s_mean_rad"]:+.3f} rad, '
+                           f'theta_A {a_plus:+.3f} rad) at ko/B = 0.200; paper: snapping above'), line
+    r = oddchain('run', 'truss', '--transport', 'local', '--duration', '6', '--set', 'n_vertices=6', '--json')
+    assert r.returncode == 0 and 'paper_ko_c_over_b' not in json.loads(r.stdout)
+    r = oddchain('run', 'truss', '--transport', 'local', '--duration', '6', '--set', 'n_vertices=6')
+    assert "is the 4-vertex truss's threshold, not that of 6 vertices" in r.stdout.strip().splitlines()[-1]
+
+
 def test_second_bootstrap_installs_and_builds_nothing():
     import subprocess
     import sys

@@ -31,6 +31,32 @@ def test_compression_needs_fixed_ends():
         build('x', '', {'n_vertices': 5, 'strain': 0.1, 'left_end': 'free', 'right_end': 'clamped'})
 
 
+@pytest.mark.parametrize('scenario, n, ok', [
+    ('truss', 2, False), ('truss', 3, True),                 # clamp_anchor: each clamp fixes its end vertex
+    ('buckled-chain', 4, False), ('buckled-chain', 5, True),  # each clamp fixes its two end vertices
+])
+def test_a_chain_its_ends_leave_no_vertex_free_is_refused(scenario, n, ok):
+    """A chain of n vertices between two clamps: with no free vertex there is nothing to integrate
+    (the engine would run zero equations and report a chain at rest), so it is refused by name."""
+    overrides = {'n_vertices': n, 'strain': 0}
+    if ok:
+        assert load(scenario, overrides).chain.free_vertices() == 1
+        return
+    with pytest.raises(ParameterError) as err:
+        load(scenario, overrides)
+    msg = str(err.value)
+    assert f'n_vertices = {n} is not allowed' in msg and 'no vertex free' in msg and 'clamped' in msg, msg
+
+
+def test_free_vertices_count_what_the_ends_fix():
+    from sim_bridge.physics import ChainParams
+    assert ChainParams(n_vertices=6, left_end='clamped', right_end='free').free_vertices() == 4
+    assert ChainParams(n_vertices=6, left_end='clamped', right_end='free', clamp_anchor=True).free_vertices() == 5
+    assert ChainParams(n_vertices=3, left_end='pinned', right_end='pinned').free_vertices() == 1
+    assert ChainParams(n_vertices=3, left_end='clamped', right_end='clamped').free_vertices() == 0   # share vertex 1
+    assert ChainParams(n_vertices=2, left_end='free', right_end='free').free_vertices() == 2
+
+
 def test_set_strings_are_typed():
     s = load('truss', {'ko': '5e-3', 'n_vertices': '4', 'clamp_anchor': 'true'})
     assert s.chain.ko == 5e-3 and s.chain.n_vertices == 4 and s.chain.clamp_anchor is True

@@ -161,7 +161,8 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
         if r.get('problem'):
             print(f'  warning: {r["problem"]}', file=sys.stderr)
     odd_truss = scn.analysis == 'truss' and not scn.chain.follower_force
-    if odd_truss:
+    papers_truss = odd_truss and scn.chain.n_vertices == 4     # the paper's threshold is the 4-vertex truss's
+    if papers_truss:
         summary['paper_ko_c_over_b'] = PAPER_KO_C_OVER_B
     if args.json:
         print(json.dumps(summary, indent=1, default=float))
@@ -169,16 +170,30 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
         print(f'{scn.name}: {scn.description.strip().splitlines()[0] if scn.description else ""}')
         _print_human({k: v for k, v in summary.items() if k != 'plots'})
         if odd_truss and 'snapping' in summary:        # not for a run stopped before its first tick
-            state = 'self-snapping' if summary['snapping'] else 'static (polarised)'
-            part = (f' in the {summary.get("sim_time_s", 0):.2f} s run before the interruption'
-                    if summary.get('interrupted') else '')
-            print(f'  -> {state} at ko/B = {summary.get("ko_over_b", 0):.3f}{part}; paper: snapping above '
-                  f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}')
+            print(f'  -> {truss_verdict(summary, scn.chain.n_vertices)}')
         for p in summary.get('plots') or []:
             print(f'  plot: {p}')
     if summary.get('interrupted'):
         return signal_exit_code(summary['interrupted'])
     return 1 if summary.get('error') else 0
+
+
+def truss_verdict(summary: dict, n_vertices: int) -> str:
+    """The line ``run`` ends a truss's figures with: snapping or static (with its mean theta_S and
+    theta_A: buckled, polarised), beside the paper's threshold, which is the 4-vertex truss's."""
+    if summary['snapping']:
+        state = 'self-snapping'
+    else:
+        s, a = (round(summary.get(k, 0.0), 3) + 0.0 for k in ('theta_s_mean_rad', 'theta_a_mean_rad'))   # no -0.000
+        state = f'static (theta_S {s:+.3f} rad, theta_A {a:+.3f} rad)'
+    part = (f' in the {summary.get("sim_time_s", 0):.2f} s run before the interruption'
+            if summary.get('interrupted') else '')
+    paper = f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}'
+    if n_vertices == 4:
+        paper = f'paper: snapping above {paper}'
+    else:
+        paper = f'the paper\'s {paper} is the 4-vertex truss\'s threshold, not that of {n_vertices} vertices'
+    return f'{state} at ko/B = {summary.get("ko_over_b", 0):.3f}{part}; {paper}'
 
 
 def _int_list(text: str, field_name: str) -> list[int]:
@@ -474,7 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
                         'gait vs ko), the walker (velocity vs tilt, its regimes vs ko and rail friction, which '
                         'sign of ko walks, the stability of its lean), kick recovery, the follower-force truss and the digger (hole width '
                         'for both signs of ko), and '
-                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~4-6 min on '
+                        'writes OUT_DIR/report.md with PNG figures, each number beside the paper\'s (~2-6 min on '
                         '2 cores). Each finished experiment is kept in OUT_DIR/partial.json: started again at the '
                         'same clean git revision, an interrupted report goes on from there.')
     rp.add_argument('out_dir', metavar='OUT_DIR', help='folder for report.md, the figures and results.json')

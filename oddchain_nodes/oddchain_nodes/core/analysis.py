@@ -98,12 +98,16 @@ def changed_in_window(tr: 'Trajectory', series: dict) -> list[str]:
 
 def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: float, ko: float,
                       outer: tuple[int, int] = (0, -1)) -> dict:
-    """Snapping or static, frequency, theta_S peak to peak, for the 4-vertex truss.
+    """Snapping or static, frequency, theta_S peak to peak and mean, the mean of theta_A, for the truss
+    (the paper's has 4 vertices; a chain of another length gets the same figures of its end hinges).
 
-    ``outer``: the vertices whose angles are theta_L and theta_R (the first and last hinge).
+    ``outer``: the vertices whose angles are theta_L and theta_R (the first and last hinge);
+    theta_S = (dtheta_L + dtheta_R) / 2 (buckling), theta_A = (dtheta_L - dtheta_R) / 2 (polarisation:
+    non-zero in the static state once ko != 0, paper Fig. 3).
     """
     w = tr.window()
     th_s = 0.5 * (tr.dtheta[w, outer[0]] + tr.dtheta[w, outer[1]])
+    th_a = 0.5 * (tr.dtheta[w, outer[0]] - tr.dtheta[w, outer[1]])
     dt = float(np.median(np.diff(tr.t))) if len(tr.t) > 1 else 0.0
     crossings = int(np.sum(np.diff(np.sign(th_s)) != 0)) if len(th_s) > 1 else 0
     ptp = float(np.ptp(th_s)) if len(th_s) else 0.0
@@ -119,6 +123,7 @@ def truss_observables(tr: Trajectory, hinge_stiffness: float, hinge_damping: flo
         'theta_s_peak_to_peak_rad': ptp,
         'theta_s_mean_rad': float(np.mean(th_s)) if len(th_s) else 0.0,
         'theta_s_sign_changes': crossings,
+        'theta_a_mean_rad': float(np.mean(th_a)) if len(th_a) else 0.0,
         'ko_over_b': ko / hinge_stiffness,
     }
 

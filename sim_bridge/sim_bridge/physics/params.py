@@ -202,6 +202,12 @@ class ChainParams:
                'must be > 0 somewhere, or set bond_stiffness')
         for name in ('left_end', 'right_end'):
             _check(name, getattr(self, name), getattr(self, name) in END_TYPES, f'one of {END_TYPES}')
+        free = self.free_vertices()
+        _check('n_vertices', self.n_vertices, free > 0,
+               f'leaves no vertex free to move with left_end = {self.left_end}, right_end = {self.right_end}'
+               f'{" and clamp_anchor" if self.clamp_anchor else ""} ('
+               + ('a pinned end, or a clamped one with clamp_anchor, fixes its end vertex)' if self.clamp_anchor
+                  else 'a pinned end fixes its end vertex, a clamped one its two end vertices)'))
         _check('slide_end', self.slide_end, self.slide_end in ('', 'left', 'right'), "'', 'left' or 'right'")
         if self.slide_end:
             end = self.left_end if self.slide_end == 'left' else self.right_end
@@ -282,6 +288,16 @@ class ChainParams:
     def ground_compression(self) -> float:
         """dl [m] by which the ground pushes in the foot of a standing chain (ground_strain)."""
         return self.ground_strain * (self.n_vertices - 1) * self.arm_length
+
+    def free_vertices(self) -> int:
+        """How many vertices the ends leave free to move: a pinned end fixes its end vertex, a clamped
+        end its two end vertices, or with ``clamp_anchor`` its end vertex (and an anchor node beyond
+        it, the clamp bar); the two ends may fix the same vertex."""
+        def fixed(end: str) -> int:
+            return {'free': 0, 'pinned': 1, 'clamped': 1 if self.clamp_anchor else 2}[end]
+        n = self.n_vertices
+        left, right = fixed(self.left_end), fixed(self.right_end)
+        return max(0, n - len(set(range(left)) | set(range(n - right, n))))
 
     def span_bonds(self) -> int:
         """Number of arms between the innermost fixed vertices of the two ends (0 if an end is free)."""
