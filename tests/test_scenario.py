@@ -57,6 +57,34 @@ def test_free_vertices_count_what_the_ends_fix():
     assert ChainParams(n_vertices=2, left_end='free', right_end='free').free_vertices() == 2
 
 
+def test_a_dds_run_that_would_not_fit_in_memory_is_refused_before_anything_starts(tmp_path, monkeypatch):
+    """A process per vertex: a chain of hundreds over DDS would run the machine out of memory, so it
+    is refused by name with the most vertices that fit (dds_run.check_memory); the ordinary runs fit."""
+    from oddchain_nodes.dds_run import available_memory_mb, check_memory, memory_needed_mb, run_dds
+    wave = load('wave', {'n_vertices': 200})
+    check_memory(wave, 201, available_mb=memory_needed_mb(201))           # just fits
+    with pytest.raises(ParameterError) as err:
+        check_memory(wave, 201, available_mb=memory_needed_mb(201) - 1)
+    msg = str(err.value)
+    assert msg.startswith('n_vertices = 200 is not allowed over DDS on this machine: its 201 processes'), msg
+    assert 'at most ~199 vertices here' in msg and '--transport local' in msg, msg
+    assert memory_needed_mb(23) < 2048                    # the 22-vertex wave (bench dds): well under 2 GB
+    avail = available_memory_mb()
+    assert avail is not None and avail > 0
+    n = 1000                                              # run_dds refuses it before it makes a process or a file
+    if memory_needed_mb(n + 1) <= avail:
+        pytest.skip(f'this machine could hold {n} vertex processes ({avail / 1024:.0f} GB available)')
+    from oddchain_nodes import dds_run
+
+    def no_launch(*args, **kwargs):                       # a run_dds without the check fails here, unlaunched
+        raise AssertionError('run_dds went on to launch the run')
+    monkeypatch.setattr(dds_run, 'Launcher', no_launch)
+    before = set(tmp_path.iterdir())
+    with pytest.raises(ParameterError, match=f'n_vertices = {n} is not allowed over DDS'):
+        run_dds(load('wave', {'n_vertices': n}), {}, work_dir=tmp_path / 'run')
+    assert set(tmp_path.iterdir()) == before
+
+
 def test_set_strings_are_typed():
     s = load('truss', {'ko': '5e-3', 'n_vertices': '4', 'clamp_anchor': 'true'})
     assert s.chain.ko == 5e-3 and s.chain.n_vertices == 4 and s.chain.clamp_anchor is True

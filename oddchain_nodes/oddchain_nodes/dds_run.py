@@ -41,6 +41,48 @@ CONTROLLER_FILE = 'controller.json'
 DEFAULT_EXTERNAL_WAIT = 300.0
 
 
+#: [MB] what one process of a run takes of the machine's memory (its PSS: the shared libraries counted
+#: once over the processes that map them). Measured (2026-12-25, /proc/PID/smaps_rollup): a vertex 35 MB
+#: in a 12-vertex run and 38 MB in a 40-vertex one, as each participant keeps what it has discovered of
+#: the others (~0.1 MB per other process); the bridge ~140 MB, the command itself ~120 MB.
+VERTEX_PROCESS_MB, PER_PEER_MB, BRIDGE_AND_COMMAND_MB = 40.0, 0.1, 300.0
+
+
+def memory_needed_mb(n_processes: int) -> float:
+    """[MB] the estimated memory of a run of ``n_processes`` processes (bridge and vertices)."""
+    return BRIDGE_AND_COMMAND_MB + n_processes * (VERTEX_PROCESS_MB + PER_PEER_MB * n_processes)
+
+
+def available_memory_mb() -> Optional[float]:
+    """[MB] MemAvailable of /proc/meminfo (what can be had without swapping); None where unknown."""
+    try:
+        with open('/proc/meminfo') as f:
+            kb = next(int(line.split()[1]) for line in f if line.startswith('MemAvailable:'))
+    except (OSError, StopIteration, ValueError, IndexError):
+        return None
+    return kb / 1024.0
+
+
+def check_memory(scn: Scenario, n_processes: int, available_mb: Optional[float] = None) -> None:
+    """Refuse (ParameterError, naming n_vertices) a run whose processes would not fit in this machine's
+    available memory (:func:`memory_needed_mb`), before any starts: a 500-vertex chain over DDS would
+    start 500 interpreters and run the machine out of memory. The local transport has no such limit."""
+    from sim_bridge.physics import ParameterError
+    avail = available_memory_mb() if available_mb is None else available_mb
+    need = memory_needed_mb(n_processes)
+    if avail is None or need <= avail:
+        return
+    extra = n_processes - scn.chain.n_vertices           # the bridge and the run's other processes
+    most = scn.chain.n_vertices
+    while most > 0 and memory_needed_mb(most + extra) > avail:
+        most -= 1
+    raise ParameterError(
+        f'n_vertices = {scn.chain.n_vertices} is not allowed over DDS on this machine: its {n_processes} processes '
+        f'need ~{need / 1024:.1f} GB of memory (~{VERTEX_PROCESS_MB:g} MB each and {PER_PEER_MB:g} MB more per other '
+        f'process) and {avail / 1024:.1f} GB are available: at most ~{most} vertices here. '
+        '--transport local runs a chain of any length in one process')
+
+
 def check_external(scn: Scenario, external: Sequence[int]) -> list[int]:
     """The vertices to leave out of the launch (``run --external-vertices``): each must exist and have a
     hinge (a free end has no motor and gets no reading: nothing to run outside); else a ParameterError."""
@@ -316,6 +358,8 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
     if not p.mass > 0:                 # only overdamped dynamics can be singular (no engine, no bed built else)
         from sim_bridge.physics import ChainEngine
         ChainEngine(p, backend='numpy').check_dynamics()    # the reference: no compiled kernels to load here
+    # a process per vertex (but the external ones), the bridge, a recorder, a camera and its tracker
+    check_memory(scn, 1 + p.n_vertices - len(set(external)) + (record is not None) + 2 * bool(scn.run['camera']))
     if work_dir is not None:
         work = Path(work_dir).resolve()
         work.mkdir(parents=True, exist_ok=True)
