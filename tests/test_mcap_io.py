@@ -85,7 +85,9 @@ def test_a_cut_file_reads_up_to_its_last_complete_chunk(tmp_path):
 
 @pytest.mark.parametrize('content,expect', [
     (None, 'no such file'), (b'', 'empty file'), (b'hello, this is not a recording', 'not an MCAP file'),
-    (b'\x89MCAP0\r\n\x01\x02', 'not a readable MCAP recording')])
+    (b'\x89MCAP0\r\n\x01\x02', 'not a readable MCAP recording'),
+    # a header record whose length runs past the end: a recording killed before its first chunk was whole
+    (b'\x89MCAP0\r\n\x01' + (29).to_bytes(8, 'little') + b'\x04\x00', 'cut short before anything in it can be read')])
 def test_bad_files_give_one_clear_line(tmp_path, content, expect):
     path = tmp_path / 'bad.mcap'
     if content is not None:

@@ -388,9 +388,15 @@ def read_recording(path: Path | str, topics: Optional[set[str]] = None) -> Recor
                     out.complete = True
     except Exception as exc:   # a broken tail can fail in many ways (short read, bad length, bad CRC)
         out.problem = f'{type(exc).__name__}: {exc}'.strip().rstrip(':') or type(exc).__name__
+        cut_short = type(exc).__name__ in ('EndOfFile', 'RecordLengthLimitExceeded')
+    else:
+        cut_short = False
     if not out.complete and not out.problem:
         out.problem = 'no footer'
     if not out.complete and not out.topics and not out.messages:
+        if cut_short:       # MCAP's magic, then a record longer than the rest of the file
+            raise RecordingError(f'{path}: an MCAP recording cut short before anything in it can be read: '
+                                 f'it ends ({size} bytes) before its first chunk is whole ({out.problem})')
         raise RecordingError(f'{path}: not a readable MCAP recording ({out.problem})')
     out.messages.sort(key=lambda m: m.log_time_ns)
     return out
