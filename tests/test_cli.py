@@ -98,6 +98,9 @@ def test_bad_parameter_names_field_value_and_range():
     assert 'hinge_damping' in line and '-1' in line and '>= 0' in line
     r = oddchain('run', 'truss', '--transport', 'local', '--set', 'no_such_field=3')
     assert r.returncode == 1 and 'no_such_field' in r.stderr and 'unknown parameter' in r.stderr
+    assert 'did you mean' not in r.stderr
+    r = oddchain('run', 'walker', '--transport', 'local', '--set', 'frcition_coefficient=0.2')   # a typo
+    assert r.returncode == 1 and 'unknown parameter; did you mean friction_coefficient?' in r.stderr, r.stderr
 
 
 def test_a_static_truss_says_how_it_rests_and_only_the_4_vertex_truss_gets_the_papers_threshold():

@@ -192,7 +192,10 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
     params = dict(parameters or {})
     unknown = [k for k in params if k not in _CHAIN_FIELDS and k not in RUN_FIELDS]
     if unknown:
-        raise ParameterError(f'{unknown[0]} = {params[unknown[0]]!r} is not allowed: unknown parameter '
+        import difflib
+        near = difflib.get_close_matches(unknown[0], allowed_keys(), n=3, cutoff=0.6)
+        hint = f'; did you mean {" or ".join(near)}?' if near else ''
+        raise ParameterError(f'{unknown[0]} = {params[unknown[0]]!r} is not allowed: unknown parameter{hint} '
                              f'(known: {", ".join(allowed_keys())})')
     run = {k: d for k, (_, d, _) in RUN_FIELDS.items()}
     for k in RUN_FIELDS:
