@@ -225,8 +225,12 @@ def plot_rows(rows: list[dict], param: str, path: Path) -> Optional[Path]:
     ncol = min(3, len(cols))
     nrow = math.ceil(len(cols) / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 2.8 * nrow), squeeze=False)
+    from matplotlib.ticker import MaxNLocator
     branches = sorted({r.get('branch', '') for r in rows})
+    whole = all(isinstance(r[param], int) and not isinstance(r[param], bool) for r in rows)   # n_vertices, seeds
     for ax, col in zip(axes.flat, cols):
+        if whole:
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         for b in branches:
             pts = sorted((r[param], _number(r.get(col))) for r in rows if r.get('branch', '') == b
                          and _number(r.get(col)) is not None)
