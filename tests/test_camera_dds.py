@@ -33,7 +33,12 @@ def test_realtime_run_with_camera_tracker_keeps_up_and_matches_ground_truth(tmp_
         st = states[(mk.stamp.sec, mk.stamp.nanosec)]        # a frame carries its state's stamp
         valid.append(all(mk.valid))
         errs.append(np.hypot(np.array(mk.x) - st.x, np.array(mk.y) - st.y))
-    assert len(errs) == trk['frames_processed']
+    # a shortfall says where it was: gaps the recorder saw ('lost', 'before_first') or a missing tail
+    assert len(errs) == trk['frames_processed'], json.dumps(
+        {'recorded': len(errs), 'recording': run['recording']['topics'].get('/chain/markers'),
+         'last_marker_stamp': [mk.stamp.sec + mk.stamp.nanosec * 1e-9 for _r, mk in got.decoded('/chain/markers')][-1:],
+         'last_state_stamp': max((s[0] + s[1] * 1e-9 for s in states), default=None),
+         **{k: trk[k] for k in ('frames_processed', 'frames_dropped', 'gaps', 'first_frame_seq')}})
     assert all(valid)
     assert np.median(np.concatenate(errs)) < 0.8e-3           # the lab's 0.8 mm resolution
     # The same recording analysed from the markers alone finds the same snapping.

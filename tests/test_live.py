@@ -494,7 +494,10 @@ def test_a_recorder_that_leaves_while_the_bridge_is_held_up_is_not_taken_for_gon
     w = json.loads(out)['recorder_waits']
     name = {k: f'/oddchain/record_{procs[k].pid}' for k in names}
     assert sorted(w['recorders']) == sorted(name.values()), w
-    assert w['gone'] == [] and w['gave_up_on'] == [], w
+    # a failure says whether the leaver had its word acknowledged, and what the run said of it
+    assert w['gone'] == [] and w['gave_up_on'] == [], json.dumps(
+        {'recorder_waits': w, 'leaver': {k: left.get(k) for k in ('leaving_acknowledged', 'leaving_ack_wait_s')},
+         'run_said': [line for line in err.splitlines() if 'recorder' in line][-5:]})
     assert 'is gone' not in log.read_text()
     assert left['leaving_acknowledged'] is True and stayed['leaving_acknowledged'] is True, (left, stayed)
     assert_no_leftovers(nodes + [p.pid for p in procs.values()])

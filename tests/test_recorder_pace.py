@@ -106,6 +106,26 @@ def test_a_recorder_that_gets_no_further_is_given_up_after_wait_s_and_the_others
     assert p.slowest() == ('/chain/recorder', 1010) and len(said) == 1
 
 
+def test_a_recorder_that_ended_after_its_leaving_word_was_acknowledged_is_not_taken_for_gone():
+    """The bridge held up (SIGSTOP) while a recorder leaves: on resuming, DDS's threads take the word
+    into the bridge's reader and acknowledge it, the recorder ends, and the pace finds it not alive
+    before it has spun again. The word is there: the spin before calling it gone takes it."""
+    p, clock = pace(expected=['/chain/recorder'], wait_s=5.0)
+    p.heard('/chain/recorder', 1000)
+    p.heard('/oddchain/record_7', 900)
+    waiting = []
+
+    def spin():
+        if waiting:                                  # the spin after the resume: the word is in the reader
+            p.leaves('/oddchain/record_7')
+        else:                                        # the bridge was held up 1.5 s in this one
+            clock.t += 1.5
+            waiting.append(True)
+    p.keep_behind(1150, spin, warn=pytest.fail, alive=lambda name: name != '/oddchain/record_7')
+    s = p.summary()
+    assert s['gone'] == [] and p.left == ['/oddchain/record_7'] and not s['gave_up'], s
+
+
 def test_a_recorder_that_catches_up_slowly_is_waited_for_as_long_as_it_gets_further():
     p, clock = pace(expected=['/chain/recorder'], wait_s=1.0)
     p.heard('/chain/recorder', 0)

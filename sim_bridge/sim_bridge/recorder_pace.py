@@ -21,7 +21,8 @@ How the pieces fit:
   then on, not.
 * A recorder that is gone (killed: it said nothing) is not waited for: while the run waits for a
   recorder that has not got further for ``GONE_CHECK_S``, it asks ``alive(name)`` (the bridge checks
-  the recorder's process where it runs on the same host), and drops one that is not.
+  the recorder's process where it runs on the same host), and drops one that is not, once one more
+  ``spin`` has not brought its leaving word (a recorder ends only after that word is in our reader).
 * A recorder that has not got further for ``wait_s`` while the run waits for it is given up (the
   run must not hang on a recorder that hangs, or that is gone on another host): it is named once
   through ``warn`` and not waited for again, the others still are.
@@ -113,10 +114,16 @@ class RecorderPace:
                 name, tick = slow
                 stuck = self.clock() - max(t0, self.at[name][1])
                 if stuck > GONE_CHECK_S and not alive(name):
-                    self.at.pop(name)
-                    self.gone.append(name)
-                    warn(f'tick {n}: the recorder {name} is gone (at tick {tick}, without a word); '
-                         'the run no longer waits for it')
+                    # A recorder ends once its leaving word is acknowledged, i.e. in our reader: a spin
+                    # now takes it if it said one. Without this spin a bridge held up while a recorder
+                    # left took it for gone: on resuming, the word was acknowledged by DDS's threads and
+                    # the recorder had ended before this loop had spun again (CI, 2026-12-25).
+                    spin()
+                    if name in self.at:
+                        self.at.pop(name)
+                        self.gone.append(name)
+                        warn(f'tick {n}: the recorder {name} is gone (at tick {tick}, without a word); '
+                             'the run no longer waits for it')
                 elif stuck > self.wait_s:
                     self.at.pop(name)
                     self.gave_up_on.append(name)
