@@ -5,7 +5,11 @@ camera's ``image_qos``: reliable, keep last ``IMAGE_DEPTH`` = 24 frames, 480 ms 
 is bounded; a frame the tracker was too slow for is replaced by a newer one and counted as dropped,
 from the gaps in the camera's publication sequence numbers) and
 ``/camera/calibration``; publishes ``/chain/markers`` (``oddchain_msgs/TrackedMarkers``, the image's
-stamp) with the hinge angles computed from the tracked positions.
+stamp) with the hinge angles computed from the tracked positions. It creates that publisher only once
+it has the calibration and its image reader has matched the camera's writer (``READY_CHECK_S``): a run's
+tick 0 waits for the publisher (the bridge sees it on the graph), so its first frames are not lost
+before the link is up. Seen on the graph only, the image link was not always matched at tick 0: two
+fresh-clone CI runs (2026-12-25) lost the first ~0.4 s of frames, or 8 markers, of their first camera run.
 
 At exit it writes ``stats_path`` (JSON): frames processed, dropped, processing time and image age
 (now - stamp, meaningful in realtime runs) median / p99 / max, split into its three stages from the
@@ -46,6 +50,11 @@ from .image_cdr import parse_mono8
 from .node_main import run_node
 
 
+#: [s] how often the tracker looks whether it can create its markers publisher (calibration in, image
+#: reader matched), until it has.
+READY_CHECK_S = 0.05
+
+
 class TrackerNode(Node):
     def __init__(self) -> None:
         super().__init__('tracker', namespace='/camera')
@@ -69,13 +78,23 @@ class TrackerNode(Node):
         # waits for that publisher before tick 0, so the first frames meet a ready tracker.
         self._pub = None
         self.create_subscription(String, CALIBRATION_TOPIC, self._on_cal, calibration_qos())
-        self.create_subscription(Image, IMAGE_TOPIC, self._on_image, image_qos(), raw=True)
+        self._img_sub = self.create_subscription(Image, IMAGE_TOPIC, self._on_image, image_qos(), raw=True)
+        self._ready_timer = self.create_timer(READY_CHECK_S, self._publish_when_ready)
 
     def _on_cal(self, msg: String) -> None:
         self.cal = Calibration.from_json(msg.data)
         self.tracker = MarkerTracker(self.n, self.marker_radius_m / self.cal.metres_per_pixel)
-        if self._pub is None:
+        self._publish_when_ready()
+
+    def _publish_when_ready(self, matched: bool = False) -> None:
+        """Create the markers publisher once the calibration is in and the image reader has matched
+        the camera's writer (``matched``: an image has come, so it has)."""
+        if self._pub is None and self.tracker is not None and (matched or self._img_sub.get_publisher_count() >= 1):
             self._pub = self.create_publisher(TrackedMarkers, MARKER_TOPIC, 10)
+        if self._pub is not None and self._ready_timer is not None:
+            self._ready_timer.cancel()
+            self.destroy_timer(self._ready_timer)
+            self._ready_timer = None
 
     def _on_image(self, raw: bytes, info) -> None:
         seq = info.get('publication_sequence_number')
@@ -91,6 +110,7 @@ class TrackerNode(Node):
         if self.tracker is None:
             self.dropped += 1                       # no calibration yet: cannot map pixels to metres
             return
+        self._publish_when_ready(matched=True)
         t0 = time.perf_counter()
         now_ns = time.time_ns()
         sec, nanosec, _enc, frame = parse_mono8(raw)     # serialized Image: no 2 MB conversion

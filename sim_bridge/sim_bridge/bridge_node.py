@@ -389,7 +389,8 @@ class BridgeNode(Node):
         extra = 1 if self.wait_for_recorder else 0
         out = [f'{encoder_topic(i)} readers' for i in self.hinged if self._enc_pub[i].get_subscription_count() < 1 + extra]
         out += [f'{torque_topic(i)} writer' for i in self.enabled if self._torque_sub[i].get_publisher_count() < 1]
-        if self._state_pub.get_subscription_count() < extra + self.state_listeners:
+        # the camera renders the states: its reader too (else its first frames are of no state)
+        if self._state_pub.get_subscription_count() < extra + self.state_listeners + int(self.wait_for_camera):
             out.append(f'{STATE_TOPIC} readers')
         if self._clock_pub.get_subscription_count() < extra:
             out.append('/clock recorder')
@@ -397,7 +398,8 @@ class BridgeNode(Node):
             out.append(f'the recorder ({RECORDER_READY_TOPIC})')
         if self.wait_for_camera:
             for topic, pubs, subs in (('/camera/image_raw', 1, 1), ('/chain/markers', 1, extra)):
-                # a recorder finds /chain/markers by discovery, once the tracker has created it
+                # the tracker creates /chain/markers once its image reader has matched the camera's
+                # writer (tracker_node), so the publisher on the graph means the image link is up
                 if self.count_publishers(topic) < pubs or self.count_subscribers(topic) < subs:
                     out.append(topic)
         for i in self.hinged:
