@@ -8,8 +8,8 @@ from the gaps in the camera's publication sequence numbers) and
 stamp) with the hinge angles computed from the tracked positions. It creates that publisher only once
 it has the calibration and its image reader has matched the camera's writer (``READY_CHECK_S``): a run's
 tick 0 waits for the publisher (the bridge sees it on the graph), so its first frames are not lost
-before the link is up. Seen on the graph only, the image link was not always matched at tick 0: two
-fresh-clone CI runs (2026-12-25) lost the first ~0.4 s of frames, or 8 markers, of their first camera run.
+before the link is up. Seen on the graph only, the image link was not always matched at tick 0: a
+fresh-clone CI run (2026-12-25) lost the first ~0.4 s of frames of its first camera run.
 
 At exit it writes ``stats_path`` (JSON): frames processed, dropped, processing time and image age
 (now - stamp, meaningful in realtime runs) median / p99 / max, split into its three stages from the
@@ -92,8 +92,7 @@ class TrackerNode(Node):
         if self._pub is None and self.tracker is not None and (matched or self._img_sub.get_publisher_count() >= 1):
             self._pub = self.create_publisher(TrackedMarkers, MARKER_TOPIC, 10)
         if self._pub is not None and self._ready_timer is not None:
-            self._ready_timer.cancel()
-            self.destroy_timer(self._ready_timer)
+            self._ready_timer.cancel()           # (cancelled, not destroyed: this may be its own callback)
             self._ready_timer = None
 
     def _on_image(self, raw: bytes, info) -> None:
