@@ -109,7 +109,8 @@ class TrackerNode(Node):
         if self.tracker is None:
             self.dropped += 1                       # no calibration yet: cannot map pixels to metres
             return
-        self._publish_when_ready(matched=True)
+        if self._pub is None:                       # the first image: the link is up
+            self._publish_when_ready(matched=True)
         t0 = time.perf_counter()
         now_ns = time.time_ns()
         sec, nanosec, _enc, frame = parse_mono8(raw)     # serialized Image: no 2 MB conversion

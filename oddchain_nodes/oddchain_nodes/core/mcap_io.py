@@ -350,6 +350,7 @@ def read_recording(path: Path | str, topics: Optional[set[str]] = None) -> Recor
     Raises :class:`RecordingError` with one line for a missing, empty or non-MCAP file. A file that
     ends early (no footer) is returned with ``complete=False`` and everything up to the break.
     """
+    from mcap.exceptions import EndOfFile, RecordLengthLimitExceeded
     from mcap.records import Channel, Footer, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     path = Path(path)
@@ -388,7 +389,7 @@ def read_recording(path: Path | str, topics: Optional[set[str]] = None) -> Recor
                     out.complete = True
     except Exception as exc:   # a broken tail can fail in many ways (short read, bad length, bad CRC)
         out.problem = f'{type(exc).__name__}: {exc}'.strip().rstrip(':') or type(exc).__name__
-        cut_short = type(exc).__name__ in ('EndOfFile', 'RecordLengthLimitExceeded')
+        cut_short = isinstance(exc, (EndOfFile, RecordLengthLimitExceeded))
     else:
         cut_short = False
     if not out.complete and not out.problem:

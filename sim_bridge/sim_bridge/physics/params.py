@@ -289,23 +289,23 @@ class ChainParams:
         """dl [m] by which the ground pushes in the foot of a standing chain (ground_strain)."""
         return self.ground_strain * (self.n_vertices - 1) * self.arm_length
 
+    def fixed_at(self, end: str) -> int:
+        """How many vertices an end of type ``end`` fixes: none when free, its end vertex when pinned,
+        its two end vertices when clamped, or with ``clamp_anchor`` its end vertex (and an anchor
+        node beyond it, the clamp bar)."""
+        return {'free': 0, 'pinned': 1, 'clamped': 1 if self.clamp_anchor else 2}[end]
+
     def free_vertices(self) -> int:
-        """How many vertices the ends leave free to move: a pinned end fixes its end vertex, a clamped
-        end its two end vertices, or with ``clamp_anchor`` its end vertex (and an anchor node beyond
-        it, the clamp bar); the two ends may fix the same vertex."""
-        def fixed(end: str) -> int:
-            return {'free': 0, 'pinned': 1, 'clamped': 1 if self.clamp_anchor else 2}[end]
+        """How many vertices the ends leave free to move (the two ends may fix the same vertex)."""
         n = self.n_vertices
-        left, right = fixed(self.left_end), fixed(self.right_end)
+        left, right = self.fixed_at(self.left_end), self.fixed_at(self.right_end)
         return max(0, n - len(set(range(left)) | set(range(n - right, n))))
 
     def span_bonds(self) -> int:
         """Number of arms between the innermost fixed vertices of the two ends (0 if an end is free)."""
         if self.left_end == 'free' or self.right_end == 'free':
             return 0
-        inner_left = 1 if (self.left_end == 'clamped' and not self.clamp_anchor) else 0
-        inner_right = 1 if (self.right_end == 'clamped' and not self.clamp_anchor) else 0
-        return self.n_vertices - 1 - inner_left - inner_right
+        return self.n_vertices + 1 - self.fixed_at(self.left_end) - self.fixed_at(self.right_end)
 
     def compression(self) -> float:
         """End-to-end compression dl [m]."""
