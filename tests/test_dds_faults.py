@@ -18,7 +18,7 @@ from conftest import assert_no_leftovers, oddchain, wait_for
 from oddchain_nodes.core.local_run import run_local
 from oddchain_nodes.core.scenario import load
 from oddchain_nodes.dds_run import run_dds
-from oddchain_nodes.launcher import NodeSpec
+from oddchain_nodes.launcher import PROBE_END_S, NodeSpec
 
 pytestmark = pytest.mark.integration
 LOCKSTEP_ANGLE_TOL = 1e-9        # rad, as for the plain lockstep test (issue 7)
@@ -529,8 +529,12 @@ def test_a_graph_probe_that_does_not_end_with_the_launch_is_killed_and_the_run_i
     assert out['launcher_exit_code'] == 0 and not out.get('error'), out.get('error')
     assert out['ticks'] == 6000 and probe and probe[0] not in out['pids'].values()
     killed = [e for e in out['launcher_events'] if e.startswith('SIGKILL to the graph probe: ')]
-    assert len(killed) == 1 and re.fullmatch(r'SIGKILL to the graph probe: still running 1\.\d s after its SIGTERM',
-                                             killed[0]), out['launcher_events']
+    m = re.fullmatch(r'SIGKILL to the graph probe: still running (\d+\.\d) s after its SIGTERM', killed[0]) \
+        if len(killed) == 1 else None
+    # Killed once its PROBE_END_S is over, and not before. The probe is reaped after the run's nodes
+    # have ended, so the figure is the longer of the two: 1.x s here, 2.2 s in a fresh-clone CI
+    # (2026-12-25) whose nodes took that long to stop. How long a stop takes is not this test's to bound.
+    assert m and float(m.group(1)) >= PROBE_END_S, out['launcher_events']
     assert_no_leftovers([probe[0], *out['pids'].values()])
 
 
