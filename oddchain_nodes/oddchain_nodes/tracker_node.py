@@ -22,7 +22,10 @@ how much the whole age grew
 along its trend (``core.analysis.robust_growth``: Theil-Sen slope x span, robust to a few late
 outliers; the first-vs-last-quarter medians it replaced read 28 ms of "growth" in a CI run that
 processed 98 % of the frames) -- the sign of a growing queue -- and the first 50 gaps in the camera's
-sequence as (frames processed before, frames missed), to see when frames were lost.
+sequence as (frames processed before, frames missed), to see when frames were lost, and
+``published_unread``: the markers published before the markers' writer had matched any reader
+(itself, not the reader's side: a recorder's ready says only that its reader has matched this writer),
+which no recorder can have.
 Parameters: n_markers, marker_radius_m (5 mm), stats_path.
 """
 from __future__ import annotations
@@ -77,6 +80,8 @@ class TrackerNode(Node):
         # /chain/markers appears once the calibration is in and the tracker is built: the bridge
         # waits for that publisher before tick 0, so the first frames meet a ready tracker.
         self._pub = None
+        self.published_unread = 0                  # markers published before the writer matched a reader
+        self._pub_matched = False
         self.create_subscription(String, CALIBRATION_TOPIC, self._on_cal, calibration_qos())
         self._img_sub = self.create_subscription(Image, IMAGE_TOPIC, self._on_image, image_qos(), raw=True)
         self._ready_timer = self.create_timer(READY_CHECK_S, self._publish_when_ready)
@@ -130,6 +135,9 @@ class TrackerNode(Node):
         out.x_px, out.y_px = res.px[:, 0].tolist(), res.px[:, 1].tolist()
         out.valid = res.valid.tolist()
         out.angles = hinge_angles(xy, res.valid).tolist()
+        if not self._pub_matched:
+            self._pub_matched = self._pub.get_subscription_count() >= 1
+            self.published_unread += not self._pub_matched
         self._pub.publish(out)
         self.processed += 1
         self.proc_ms.append((time.perf_counter() - t0) * 1e3)
@@ -150,6 +158,7 @@ class TrackerNode(Node):
                 'image_age_growth_ms': grew, 'render_ms': summary(self.render_ms),
                 'transport_ms': summary(self.transport_ms), 'delivery_ms': summary(self.delivery_ms),
                 'delivery_growth_ms': robust_growth(self.delivery_ms), 'n_markers': self.n, 'first_frame_seq': self._first_seq,
+                'published_unread': self.published_unread,
                 'gaps': self.gaps[:50]}
 
     def write_stats(self) -> None:
