@@ -146,7 +146,7 @@ def test_in_the_walker_window_only_waves_led_from_the_foot_walk_locally():
     foot, clamp = walker('0.019'), walker('-0.019')
     assert foot['com_stroke_m'] > 5e-3 and foot['velocity_m_s'] < -1e-4, foot      # strokes, walks toward the lean
     assert clamp['com_stroke_m'] < 1e-3 and abs(clamp['velocity_m_s']) < 1e-5, clamp   # at rest
-    assert clamp['gait'] == 'at rest' and foot['gait'] == 'crawling', (clamp, foot)
+    assert clamp['gait'] == 'at rest' and foot['gait'] == 'stepping', (clamp, foot)
 
 
 def test_a_chain_that_does_not_move_is_reported_at_rest_locally():

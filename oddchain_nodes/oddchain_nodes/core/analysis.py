@@ -259,7 +259,7 @@ def locomotion_axis(slide_end: str, slide_direction, chain_direction) -> tuple[s
 
 
 def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices: list[int],
-                           encoder_count_rad: float) -> dict:
+                           encoder_count_rad: float, moving_gait: str = 'crawling') -> dict:
     """Locomotion over the analysed window (crawler, walker; paper Fig. 4).
 
     velocity: slope of a linear fit of the centre of mass along ``axis`` (unit vector) [m/s], and in
@@ -267,7 +267,10 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     its own dominant frequency (a moving average), so that a slow back-and-forth stroke with a
     fraction of a cycle in the window does not pass for net motion; shape-wave direction: the phase
     of the transverse motion of the last free vertex relative to the first, +1 when the wave runs toward vertex N-1 (the last lags);
-    airborne fraction: time with no vertex in contact (below the ground line) and the gait it implies;
+    airborne fraction: time with no vertex in contact (below the ground line) and the gait it implies
+    ("at rest", "bouncing", else ``moving_gait``: "crawling" for the crawler, "stepping" for a chain
+    whose clamp slides on a rail, the walker, whose stroke is the paper's "stepping motion" whether
+    or not it walks: its net motion is the velocity);
     frequency: dominant frequency of the first free vertex's angle;
     com_stroke_m: the back-and-forth of the centre of mass along ``axis`` about its linear trend (5th
     to 95th percentile) [m]: a chain that steps forward and back by the same amount has a stroke and
@@ -304,7 +307,7 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     swing_rad = hinge_swing(tr.dtheta[w])
     at_rest = is_at_rest(swing_rad, encoder_count_rad)
     out.update({'airborne_fraction': airborne, 'hinge_swing_rad': swing_rad,
-                'gait': 'at rest' if at_rest else 'bouncing' if airborne > BOUNCING_AIRBORNE_FRACTION else 'crawling',
+                'gait': 'at rest' if at_rest else 'bouncing' if airborne > BOUNCING_AIRBORNE_FRACTION else moving_gait,
                 'contact_fraction_per_vertex': [float(c) for c in contact.mean(axis=0)]})
     if len(free_vertices) >= 2:
         normal = np.array([-tr.chain_direction[1], tr.chain_direction[0]])

@@ -196,7 +196,8 @@ def scenario_observables(scn: Scenario, tr: Trajectory, eng: ChainEngine, kick_v
         out.update(wave_observables(tr, kick_vertex))
     if scn.analysis in ('locomotion', 'kick_recovery'):
         _, axis = locomotion_axis(scn.chain.slide_end, scn.chain.slide_direction, scn.chain.direction())
-        out.update(locomotion_observables(tr, axis, eng.ground_y, free, count))
+        out.update(locomotion_observables(tr, axis, eng.ground_y, free, count,
+                                          'stepping' if scn.chain.slide_end else 'crawling'))
         out['ground_y_m'] = eng.ground_y
     if scn.analysis == 'digger':
         loco = locomotion_observables(tr, scn.chain.direction(), eng.ground_y, free, count)
