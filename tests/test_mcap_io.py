@@ -190,7 +190,9 @@ def test_a_recording_gets_its_scenarios_observables(tmp_path, scenario, override
         from oddchain_nodes.core.recording_analysis import analyze, write_plots
         full = analyze(read_recording(path))
         write_plots(full, tmp_path / 'plots')
-        assert full['_locomotion_axis'][0] == 'the rail' and full['_locomotion_bl_s'] < 0
+        assert full['_locomotion_axis'][0] == 'the rail'
+        # and its title is the run's velocity (the same fit: one sample apart, as above)
+        assert full['_locomotion_m_s'] == pytest.approx(run['velocity_m_s'], rel=0.02)
 
 
 SCHEDULED_SATURATION = """

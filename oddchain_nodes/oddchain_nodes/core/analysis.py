@@ -250,6 +250,21 @@ def _cycle_averaged(t: np.ndarray, x: np.ndarray, swing: np.ndarray, dt: float) 
     return t[n - 1:] - 0.5 * (n - 1) * dt, avg
 
 
+def net_velocity(t: np.ndarray, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """(velocity, times, x averaged) of a position ``x`` [m] sampled at ``t`` [s] (evenly): x is first
+    averaged over one period of its own dominant oscillation about its linear trend (a moving
+    average), so that a back-and-forth stroke with a fraction of a cycle in the window does not pass
+    for net motion; the velocity is the slope of a linear fit of that average. The run's locomotion
+    velocity, a recording's velocity along the chain and its locomotion figure all use it."""
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    if len(t) < 3:
+        return 0.0, t, x
+    dt = float(np.median(np.diff(t)))
+    swing = x - np.polyval(np.polyfit(t, x, 1), t)
+    ta, xa = _cycle_averaged(t, x, swing, dt)
+    return float(np.polyfit(ta, xa, 1)[0]), ta, xa
+
+
 def locomotion_axis(slide_end: str, slide_direction, chain_direction) -> tuple[str, np.ndarray]:
     """(name, unit vector) of what a chain's locomotion is measured along: the rail for a chain whose
     clamp slides on one (the walker walks along it), else the chain's rest direction (the crawler)."""
@@ -262,10 +277,8 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
                            encoder_count_rad: float, moving_gait: str = 'crawling') -> dict:
     """Locomotion over the analysed window (crawler, walker; paper Fig. 4).
 
-    velocity: slope of a linear fit of the centre of mass along ``axis`` (unit vector) [m/s], and in
-    body lengths (N - 1 arms) per second; the centre of mass is first averaged over one period of
-    its own dominant frequency (a moving average), so that a slow back-and-forth stroke with a
-    fraction of a cycle in the window does not pass for net motion; shape-wave direction: the phase
+    velocity: :func:`net_velocity` of the centre of mass along ``axis`` (unit vector) [m/s], and in
+    body lengths (N - 1 arms) per second; shape-wave direction: the phase
     of the transverse motion of the last free vertex relative to the first, +1 when the wave runs toward vertex N-1 (the last lags);
     airborne fraction: time with no vertex in contact (below the ground line) and the gait it implies
     ("at rest", "bouncing", else ``moving_gait``: "crawling" for the crawler, "stepping" for a chain
@@ -294,7 +307,7 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
     dt = float(np.median(np.diff(t)))
     com = tr.positions[w].mean(axis=1) @ axis
     swing = com - np.polyval(np.polyfit(t, com, 1), t)
-    v = float(np.polyfit(*_cycle_averaged(t, com, swing, dt), 1)[0])
+    v = net_velocity(t, com)[0]
     body = float(np.sum(np.linalg.norm(np.diff(tr.positions[0], axis=0), axis=1)))
     out.update({'velocity_m_s': v, 'velocity_bl_s': v / body if body > 0 else 0.0,
                 'displacement_m': float(com[-1] - com[0])})

@@ -19,8 +19,10 @@ Observables (paper Methods Sec. 2 and the captions of Figs. 2-4):
   (a_1..a_K) at each instant, so that sum_k a_k^2 = 1 (the paper's Fig. 2c);
 * theta_S = (dtheta_L + dtheta_R)/2 and theta_A = dtheta_L - dtheta_R of the two outer hinges (phase
   portrait); kymographs of dtheta and of the motor torques (vertex x time);
-* locomotion: centre-of-mass velocity along the rest chain direction, least-squares over the
-  analysis window, in m/s and body lengths per second (body length = (N - 1) l0).
+* locomotion: centre-of-mass velocity along the rest chain direction over the analysis window
+  (``analysis.net_velocity``: averaged over one stroke, then least squares), in m/s and body lengths
+  per second (body length = (N - 1) l0); the figure is along the axis the run's own locomotion is
+  measured on (the rail, for the walker), with the same fit, so its title is the run's velocity.
 """
 from __future__ import annotations
 
@@ -36,7 +38,7 @@ from sim_bridge.physics.params import rest_direction
 from sim_bridge.topic_names import EVENTS_TOPIC, MARKER_TOPIC, POSITION_SOURCES, STATE_TOPIC
 
 from .analysis import (REST_SWING_COUNTS, TRANSIENT_FRACTION, Trajectory, changed_in_window, generic_observables,
-                       locomotion_axis, truss_observables, turning_angles, value_in_force)
+                       locomotion_axis, net_velocity, truss_observables, turning_angles, value_in_force)
 from .mcap_io import RecordingContents
 
 
@@ -276,9 +278,8 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
     modes = shape_modes(tr, max(1, min(n_modes, n - 2)))     # no more modes than interior vertices
     a1 = modes[w, 0]
     a1_changes = int(np.sum(np.diff(np.sign(a1[np.abs(a1) > 0.2])) != 0))
-    along = com[w] @ tr.chain_direction
     tw = tr.t[w]
-    v = float(np.polyfit(tw, along, 1)[0]) if len(tw) > 2 else 0.0
+    v = net_velocity(tw, com[w] @ tr.chain_direction)[0]
     hinged = [i for i in range(n) if np.any(tr.dtheta[:, i] != 0)]
     out: dict[str, Any] = {
         'recording': str(contents.path), 'complete': contents.complete, 'source': tr.source,
@@ -328,13 +329,14 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         out['frames_filled'] = tr.filled_frames     # missing frames, interpolated (_with_missing_frames)
     out['_trajectory'] = tr
     # The locomotion figure: the centre of mass along the axis the run's own locomotion is measured on
-    # (the rail, for the walker), in body lengths, and its linear fit over the analysis window.
+    # (the rail, for the walker), and over the analysis window its average over one stroke and the
+    # fit of that average, whose slope is the run's velocity (net_velocity, as the run computes it).
     name, axis = locomotion_axis(params.get('slide_end', ''), params.get('slide_direction', (1.0, 0.0)),
                                  tr.chain_direction)
-    along = ((com - com[0]) @ axis) / (body or 1.0)
+    along = (com - com[0]) @ axis
     out['_locomotion_axis'] = (name, axis)
-    out['_locomotion_along_bl'] = along
-    out['_locomotion_bl_s'] = float(np.polyfit(tw, along[w], 1)[0]) if len(tw) > 2 else 0.0
+    out['_locomotion_along_m'] = along
+    out['_locomotion_m_s'], out['_locomotion_avg_t'], out['_locomotion_avg_m'] = net_velocity(tw, along[w])
     out['_modes'] = modes
     out['_hinged'] = hinged
     return out
@@ -416,12 +418,18 @@ def write_plots(result: dict[str, Any], out_dir: Path) -> list[Path]:
         save(fig, name)
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    name = result['_locomotion_axis'][0]
-    ax.plot(tr.t, result['_locomotion_along_bl'])
+    name, v = result['_locomotion_axis'][0], result['_locomotion_m_s']
+    ta, xa = result['_locomotion_avg_t'], result['_locomotion_avg_m']
+    ax.plot(tr.t, result['_locomotion_along_m'] * 1e3, lw=0.9, label='centre of mass')
+    if len(ta) > 2:
+        ax.plot(ta, xa * 1e3, lw=1.6, label='averaged over one stroke (analysis window)')
+        ax.plot(ta, (xa.mean() + v * (ta - ta.mean())) * 1e3, 'k--', lw=1, label='linear fit of the average')
     ax.set_xlabel('time t [s]')
-    ax.set_ylabel(f'centre of mass along {name} [body lengths]')
-    ax.set_title(f'locomotion along {name}: {result["_locomotion_bl_s"]:.3g} BL/s (linear fit over the '
-                 'analysis window)', fontsize=9)
+    ax.set_ylabel(f'centre of mass along {name} [mm]')
+    body = result.get('body_length_m') or 0.0
+    per_body = f', {v / body:.3g} BL/s' if body > 0 else ''
+    ax.set_title(f'locomotion along {name}: {v * 1e3:.3g} mm/s{per_body}', fontsize=9)
+    ax.legend(fontsize=7, loc='best')
     save(fig, 'locomotion.png')
     return written
 
