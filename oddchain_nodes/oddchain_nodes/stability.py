@@ -89,8 +89,8 @@ def main_args(args) -> int:
         raise ParameterError(f'--settle = {settle!r} is not allowed: must be > 0 [s]')
     grid = _ko_grid(args.ko_range)
     if not args.json:
-        print(f'settling {scn.name} for {settle:g} s at ko = {from_ko * 1e3:g} mN m/rad, then '
-              f'{len(grid)} ko values', file=sys.stderr)
+        then = f', then following it over {len(grid)} ko values' if grid else ''
+        print(f'settling {scn.name} for {settle:g} s at ko = {from_ko * 1e3:g} mN m/rad{then}', file=sys.stderr)
     rows, start = settle_and_scan(scn, from_ko, grid, settle)
     out = {'scenario': scn.name, 'from_ko_nm_per_rad': from_ko, 'settle_s': settle,
            'equilibrium_found': start.converged, 'start': _row(start),
