@@ -57,6 +57,14 @@ def test_the_figure_draws_the_observables_that_change(tmp_path):
     assert figure_columns(many, 'ko') == [f'c{i}' for i in range(1, MAX_PANELS + 1)]
 
 
+def test_the_figure_gives_the_swept_parameter_its_si_unit():
+    """The x axis says the table's unit, from the parameter's own doc (a sweep given in degrees is
+    tabled in rad); none where the doc gives none."""
+    from oddchain_nodes.core.scenario import field_unit
+    assert [field_unit(k) for k in ('tilt', 'ko', 'duration', 'n_vertices', 'friction_coefficient', 'nope')] == \
+        ['rad', 'N m/rad', 's', None, None, None]
+
+
 def test_sweep_bad_input_is_one_line(tmp_path):
     for args, expect in ((['--param', 'nope', '--values', '1'], 'nope'),
                          (['--param', 'ko', '--range', '1', '0', '0.1'], '--range'),

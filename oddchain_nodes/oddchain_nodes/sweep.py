@@ -228,6 +228,9 @@ def plot_rows(rows: list[dict], param: str, path: Path) -> Optional[Path]:
     from matplotlib.ticker import MaxNLocator
     branches = sorted({r.get('branch', '') for r in rows})
     whole = all(isinstance(r[param], int) and not isinstance(r[param], bool) for r in rows)   # n_vertices, seeds
+    from .core.scenario import field_unit
+    unit = field_unit(param)
+    xlabel = f'{param} [{unit}]' if unit else param           # the table's SI unit (--unit is for the input)
     for ax, col in zip(axes.flat, cols):
         if whole:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
@@ -239,7 +242,7 @@ def plot_rows(rows: list[dict], param: str, path: Path) -> Optional[Path]:
         if all(isinstance(r.get(col), bool) for r in rows if r.get(col) is not None):
             ax.set_yticks([0, 1], ['no', 'yes'])
         ax.set_title(col, fontsize=9)
-        ax.set_xlabel(param, fontsize=8)
+        ax.set_xlabel(xlabel, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
         if branches != ['']:

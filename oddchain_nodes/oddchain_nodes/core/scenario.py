@@ -359,6 +359,13 @@ def field_docs() -> dict[str, str]:
     return docs
 
 
+def field_unit(name: str) -> str | None:
+    """The SI unit of a parameter, the first ``[...]`` of its :func:`field_docs` ('tilt' -> 'rad'),
+    or None where its doc gives none (a count, a flag, a ratio such as mu)."""
+    m = re.search(r'\[([^\]]+)\]', field_docs().get(name, ''))
+    return m.group(1) if m else None
+
+
 def to_file(scn: Scenario) -> dict[str, Any]:
     """``scn`` as a complete scenario file (every parameter, defaults included, in SI units): what
     ``oddchain scenario NAME --yaml`` prints, for a user to copy and edit. Loading it gives ``scn``
