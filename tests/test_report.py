@@ -214,3 +214,16 @@ def test_the_truss_onsets_step_together_and_equal_one_bisection_per_material():
     steps = math.ceil(math.log2(0.4 / report.ONSET_RESOLUTION))
     assert together == alone and len(ticks) == len(alone) * (2 + steps)
     assert all(abs(r / (1 / (2 * math.sqrt(5))) - 1) < KO_C_TOL for r in together), together
+
+
+def test_a_walking_speed_grows_with_phi_only_by_what_the_report_can_show():
+    """'Grows with phi up to' counts a step only where the speed toward the lean (-v) grows by the
+    0.01 mm/s the report prints: the window's 18.5 mN m/rad row went 0.000 -> 0.0025 mm/s from
+    phi = 0 to 0.05, which its summary called growth."""
+    from oddchain_nodes.report import _increasing_up_to
+
+    def grid(speeds_mm_s):
+        return [{'tilt_rad': 0.05 * i, 'velocity_mean_m_s': -v * 1e-3} for i, v in enumerate(speeds_mm_s)]
+    assert _increasing_up_to(grid([0.0, 0.0025, 0.0015, 0.0297, 0.19])) == 0.0
+    assert _increasing_up_to(grid([0.0, 0.10, 0.20, 0.34, 0.30])) == pytest.approx(0.15)
+    assert _increasing_up_to(grid([0.0, 0.10, 0.20, 0.34, 0.52])) == pytest.approx(0.2)

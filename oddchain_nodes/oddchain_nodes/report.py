@@ -261,13 +261,20 @@ def _tilt_grids(tick: Callable[[], None], tilts, settings: list[dict]) -> list[l
     return grids
 
 
+#: [m/s] the report gives walking speeds to 0.01 mm/s: a speed that grows by less from one tilt to
+#: the next has not grown in its tables (the window's 18.5 mN m/rad "grew" by round-off from
+#: 0.000 to 0.000 mm/s between phi = 0 and 0.05, and its summary said "growing up to 0.05 rad").
+SPEED_RESOLUTION_M_S = 1e-5
+
+
 def _increasing_up_to(grid: list[dict]) -> float:
-    """The largest phi >= 0 up to which the mean speed toward the lean grows at every step of the grid.
-    Toward the lean: phi > 0 puts the foot at +x of the clamp, so the chain leans toward -x."""
+    """The largest phi >= 0 up to which the mean speed toward the lean grows, by at least
+    SPEED_RESOLUTION_M_S, at every step of the grid. Toward the lean: phi > 0 puts the foot at +x of
+    the clamp, so the chain leans toward -x."""
     pos = [r for r in grid if r['tilt_rad'] >= 0]
     up_to = pos[0]['tilt_rad']
     for a, b in zip(pos, pos[1:]):
-        if -b['velocity_mean_m_s'] <= -a['velocity_mean_m_s']:
+        if -b['velocity_mean_m_s'] < -a['velocity_mean_m_s'] + SPEED_RESOLUTION_M_S:
             break
         up_to = b['tilt_rad']
     return up_to
