@@ -50,3 +50,29 @@ def test_a_node_given_a_bad_parameter_says_which_and_exits_2():
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().splitlines()[-1] == "loadgen: parameter scale = 'abc' is not allowed: must be a number"
     assert 'Traceback' not in r.stderr
+
+
+def test_a_vertex_without_a_hinge_writes_no_angle_or_torque_and_keeps_it_so(context):
+    """The end vertex of a free end (the walker's foot) has no hinge angle: no angle writer, and after
+    its join no torque writer, whose empty topics stood in every walker and crawler recording (0
+    messages) and in ``topic list``. has_hinge is geometry: fixed at start, as the index is."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from oddchain_nodes.vertex_node import VertexNode
+
+    node = VertexNode(context=context, parameter_overrides=[
+        Parameter('index', value=5), Parameter('n_vertices', value=6), Parameter('has_hinge', value=False)])
+    hinged = VertexNode(context=context, parameter_overrides=[
+        Parameter('index', value=4), Parameter('n_vertices', value=6), Parameter('enabled', value=False)])
+    ex = SingleThreadedExecutor(context=context)
+    try:
+        assert node.join(ex, 0.5) and hinged.join(ex, 0.1) is False     # no bridge: the hinged one times out
+        assert [n for n, _t in node.get_publisher_names_and_types_by_node(node.get_name(), node.get_namespace())
+                if n.startswith('/chain/v05/')] == []
+        assert '/chain/v04/angle' in {n for n, _t in hinged.get_publisher_names_and_types_by_node(hinged.get_name(), hinged.get_namespace())}
+        r = node.set_parameters([Parameter('has_hinge', value=True)])[0]
+        assert not r.successful and 'has_hinge cannot change at run time' in r.reason
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        hinged.destroy_node()

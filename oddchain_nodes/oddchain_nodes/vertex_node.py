@@ -17,9 +17,11 @@ rclpy timer: timers are costly in rclpy (rclpy issue 1389) and would add up to o
   bridge's ``tick_resend``) sends the angle again and the same torque again; an older one, nothing.
 * realtime: the torque is computed at once from the newest neighbour angles received.
 
-Parameters (all settable at run time; a sweep changes ``ko`` live): index, n_vertices, ko,
-tau_max, digital_stiffness, enabled, has_hinge, control_rate, theta0, clock, neighbor_timeout.
-Fixed at start: ``join_timeout`` (how long :meth:`VertexNode.join` waits for the vertex's links,
+Parameters settable at run time (a sweep changes ``ko`` live): ko, tau_max, digital_stiffness,
+enabled, control_rate, theta0, neighbor_timeout. Fixed at start: index, n_vertices, clock,
+``has_hinge`` (false for the end vertex of a free end, the walker's foot: it has no hinge angle, gets
+no reading and never commands, so it has no angle or torque writer, whose empty topics would stand
+in a recording and in ``topic list``), ``join_timeout`` (how long :meth:`VertexNode.join` waits for the vertex's links,
 10 s; a run with an external vertex gives its vertices as long as the bridge waits for it) and
 ``exit_with_bridge`` (a vertex started on its own, ``oddchain vertex``: exit once the bridge's
 encoder writer has been gone for ``node_main.BRIDGE_GONE_S``, i.e. the run has ended; launched vertices are
@@ -76,7 +78,8 @@ class VertexNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         qos = control_qos(self.clock_mode)
-        self._angle_pub = self.create_publisher(VertexAngle, angle_topic(self.index), qos)
+        # A vertex without a hinge has no angle to share (and no torque: join()).
+        self._angle_pub = self.create_publisher(VertexAngle, angle_topic(self.index), qos) if self.has_hinge else None
         self._qos = qos
         self._torque_pub = None       # created by join(), once the vertex's links are matched
         self._enc_sub = self.create_subscription(EncoderReading, encoder_topic(self.index), self._on_encoder, qos)
@@ -135,14 +138,16 @@ class VertexNode(Node):
                 if not math.isfinite(v) or (p.name in ('tau_max', 'control_rate') and v <= 0):
                     return SetParametersResult(successful=False, reason=f'{p.name} = {v} is not allowed')
                 setattr(self, p.name, v)
-            elif p.name in ('enabled', 'has_hinge'):
+            elif p.name == 'enabled':
                 setattr(self, p.name, bool(p.value))
-            elif p.name in ('index', 'n_vertices', 'clock', 'spin', 'controller_file'):
+            elif p.name in ('index', 'n_vertices', 'clock', 'spin', 'controller_file', 'has_hinge'):
                 return SetParametersResult(successful=False, reason=f'{p.name} cannot change at run time')
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------ callbacks
     def _on_encoder(self, msg: EncoderReading) -> None:
+        if not self.has_hinge:          # no bridge sends one a reading; one from elsewhere has nothing to go to
+            return
         dev = msg.angle - self.theta0
         out = VertexAngle()
         out.stamp = msg.stamp
@@ -246,8 +251,9 @@ class VertexNode(Node):
             if ok or time.monotonic() >= deadline:
                 break
             executor.spin_once(timeout_sec=0.02)
-        self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), self._qos)
-        while ok and self.enabled and self._torque_pub.get_subscription_count() < 1 + self.recorders:
+        if self.has_hinge:
+            self._torque_pub = self.create_publisher(TorqueCommand, torque_topic(self.index), self._qos)
+        while ok and self.enabled and self.has_hinge and self._torque_pub.get_subscription_count() < 1 + self.recorders:
             if time.monotonic() >= deadline:
                 ok = False
                 break
