@@ -17,10 +17,9 @@ from typing import Any
 from sim_bridge.controller import ControllerError
 from sim_bridge.physics import ParameterError
 
+from .core.verdicts import PAPER_KO_C_OVER_B, verdict
 from .dds_profile import MULTIHOST_HEARTBEAT_S
 from .launcher import Interrupted, signal_exit_code, signal_name
-
-PAPER_KO_C_OVER_B = 1.0 / (2.0 * 5 ** 0.5)
 
 
 def _on_sigterm(_sig, _frame):
@@ -169,31 +168,14 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
     else:
         print(f'{scn.name}: {scn.description.strip().splitlines()[0] if scn.description else ""}')
         _print_human({k: v for k, v in summary.items() if k != 'plots'})
-        if odd_truss and 'snapping' in summary:        # not for a run stopped before its first tick
-            print(f'  -> {truss_verdict(summary, scn.chain.n_vertices)}')
+        line = verdict(scn, summary)                  # what it found, beside the paper
+        if line:
+            print(f'  -> {line}')
         for p in summary.get('plots') or []:
             print(f'  plot: {p}')
     if summary.get('interrupted'):
         return signal_exit_code(summary['interrupted'])
     return 1 if summary.get('error') else 0
-
-
-def truss_verdict(summary: dict, n_vertices: int) -> str:
-    """The line ``run`` ends a truss's figures with: snapping or static (with its mean theta_S and
-    theta_A: buckled, polarised), beside the paper's threshold, which is the 4-vertex truss's."""
-    if summary['snapping']:
-        state = 'self-snapping'
-    else:
-        s, a = (round(summary.get(k, 0.0), 3) + 0.0 for k in ('theta_s_mean_rad', 'theta_a_mean_rad'))   # no -0.000
-        state = f'static (theta_S {s:+.3f} rad, theta_A {a:+.3f} rad)'
-    part = (f' in the {summary.get("sim_time_s", 0):.2f} s run before the interruption'
-            if summary.get('interrupted') else '')
-    paper = f'ko_c/B = 1/(2 sqrt 5) = {PAPER_KO_C_OVER_B:.3f}'
-    if n_vertices == 4:
-        paper = f'paper: snapping above {paper}'
-    else:
-        paper = f'the paper\'s {paper} is the 4-vertex truss\'s threshold, not that of {n_vertices} vertices'
-    return f'{state} at ko/B = {summary.get("ko_over_b", 0):.3f}{part}; {paper}'
 
 
 def _int_list(text: str, field_name: str) -> list[int]:
@@ -254,9 +236,23 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     else:
         print(f'{args.recording}: {out["frames"]} frames, {out["duration_s"]:.2f} s, source: {out["source"]}')
         _print_human({k: v for k, v in out.items() if k not in ('recording', 'source', 'plots')})
+        line = _recording_verdict(contents, out)
+        if line:
+            print(f'  -> {line}')
         for p in out.get('plots', []):
             print(f'  plot: {p}')
     return 0
+
+
+def _recording_verdict(contents, result: dict):
+    """The run's verdict line (core.verdicts) for an analysed recording, from the scenario it
+    recorded; None for a recording without a run's metadata (a tracked video)."""
+    from .core.recording_analysis import AnalysisError, scenario_of_recording
+    try:
+        scn = scenario_of_recording(contents)
+    except AnalysisError:
+        return None
+    return verdict(scn, result)
 
 
 def cmd_info(args: argparse.Namespace) -> int:

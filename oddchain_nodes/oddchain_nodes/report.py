@@ -57,8 +57,9 @@ import numpy as np
 
 from .core.local_run import run_local
 from .core.scenario import load
+from .core.verdicts import PAPER_KO_C_OVER_B
 
-CEP_KO_C_OVER_B = 1 / (2 * math.sqrt(5))       # paper Methods Sec. 2: critical exceptional point
+CEP_KO_C_OVER_B = PAPER_KO_C_OVER_B             # paper Methods Sec. 2: critical exceptional point
 PAPER_EXPONENT = 0.5                            # omega ~ sqrt(ko - ko_c)
 TRUSS_MATERIALS = (('silicone', 20e-3), ('digital-8.5', 8.5e-3), ('digital-6.8', 6.8e-3))
 TRUSS_DURATION = '30'                           # [s], as in the paper's protocol (30 s per ko)
