@@ -59,6 +59,6 @@ def test_bad_arguments_are_named_in_one_line(tmp_path, truss_recording):
         r = oddchain('render', str(truss_recording), str(tmp_path / 'x.avi'), *args)
         assert r.returncode == 1 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
     r = oddchain('render', str(truss_recording), str(tmp_path / 'x.txt'))
-    assert r.returncode == 1 and 'a .avi, .mkv, .mp4 or .mov file' in r.stderr
+    assert r.returncode == 1 and 'a video (.avi, .mkv, .mp4 or .mov), or a .mcap' in r.stderr
     r = oddchain('render', str(tmp_path / 'none.mcap'), str(tmp_path / 'x.avi'))
     assert r.returncode == 1 and 'none.mcap' in r.stderr and 'Traceback' not in r.stderr

@@ -81,7 +81,7 @@ def render(recording: Path, out: Path, fps: float = 50.0, metres_per_pixel: floa
     if codec not in CODECS:
         raise RenderError(f'--codec = {codec!r} is not allowed: one of {", ".join(CODECS)}')
     if out.suffix.lower() not in ('.avi', '.mkv', '.mp4', '.mov'):
-        raise RenderError(f'OUT = {out} is not allowed: a .avi, .mkv, .mp4 or .mov file')
+        raise RenderError(f'OUT = {out} is not allowed: a video (.avi, .mkv, .mp4 or .mov), or a .mcap for the chain drawn for Foxglove / RViz2')
     contents = read_recording(recording)
     tr = trajectory(contents, source)
     if len(tr.t) == 0:
