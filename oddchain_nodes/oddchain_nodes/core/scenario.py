@@ -228,12 +228,11 @@ def build(name: str, description: str, parameters: dict[str, Any], schedule: lis
     if not 0 <= run['rt_priority'] <= 99:
         raise ParameterError(f'rt_priority = {run["rt_priority"]!r} is not allowed: 0 (normal scheduling) or a '
                              'SCHED_FIFO priority in [1, 99]')
-    for key, lo in (('encoder_counts', 2), ('watchdog_timeout', 1e-9), ('tick_timeout', 1e-9), ('tick_resend', 1e-3),
-                    ('camera_fps', 1e-9),
-                    ('recovery_window', 1e-9),
-                    ('camera_metres_per_pixel', 1e-12), ('camera_noise', 0.0)):
-        if not run[key] >= lo or not math.isfinite(run[key]):
-            raise ParameterError(f'{key} = {run[key]!r} is not allowed: must be >= {lo}')
+    for key, lo, strict in (('encoder_counts', 2, False), ('watchdog_timeout', 0.0, True), ('tick_timeout', 0.0, True),
+                            ('tick_resend', 1e-3, False), ('camera_fps', 0.0, True), ('recovery_window', 0.0, True),
+                            ('camera_metres_per_pixel', 0.0, True), ('camera_noise', 0.0, False)):
+        if not (run[key] > lo if strict else run[key] >= lo) or not math.isfinite(run[key]):
+            raise ParameterError(f'{key} = {run[key]!r} is not allowed: must be {">" if strict else ">="} {lo:g}')
     _check_controller(run)
     events = [_event(i, e, chain, d) for i, e in enumerate(schedule or [])]
     events.sort(key=lambda e: e.t)
