@@ -1,5 +1,6 @@
 """The paper's qualitative facts, each from a real DDS run of its scenario (issue 6).
 
+Truss (Fig. 3): static below the onset of self-snapping, snapping above it.
 One-way waves (paper Fig. 2): in the unbuckled 22-vertex chain a kick of the middle vertex sends
 the bending one way, and the way flips with the sign of ko; a passive chain's bump stays in place.
 Crawler (Fig. 4a-c): it moves the way its shape wave runs, and both flip with the sign of ko.
@@ -35,6 +36,17 @@ def _dds(name: str, n_processes: int, **overrides: str) -> dict:
     assert 'error' not in out, out['error']
     assert_no_leftovers(out['pids'].values())
     return out
+
+
+def test_truss_snaps_only_above_its_threshold_over_dds():
+    """Fig. 3: static below the onset, self-snapping above it: ko/B = 0.22 and 0.24 on either side of
+    the paper's 1/(2 sqrt 5) = 0.224 (ours 0.229: the report bisects it). 8 s runs: the local run's
+    static truss at 0.22 has settled and the one at 0.24 snaps by then."""
+    from oddchain_nodes.core.verdicts import PAPER_KO_C_OVER_B
+    below, above = (_dds('truss', 5, ko=ko, duration='8') for ko in ('0.0044', '0.0048'))
+    assert below['ko_over_b'] < PAPER_KO_C_OVER_B < above['ko_over_b']
+    assert below['snapping'] is False and above['snapping'] is True, (below, above)
+    assert above['snap_frequency_hz'] > 0 and below['snap_frequency_hz'] == 0
 
 
 def _wave(ko: float) -> dict:
