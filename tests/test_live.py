@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import time
@@ -343,6 +344,9 @@ def test_a_recorder_that_joins_a_lockstep_run_records_it_to_its_end_with_what_wa
     r = oddchain('info', str(mcap), timeout=120)
     assert r.returncode == 0 and 'joined the run going on (oddchain record)' in r.stdout, r.stdout
     assert f'Run again: ./oddchain scenario {mcap} --yaml > again.yaml' in r.stdout, r.stdout
+    # the simulated span it holds, and the lockstep run's pace against the wall clock of its log times
+    assert f's of the run\'s clock, ticks {st["first_tick"]} to {st["last_tick"]} (' in r.stdout, r.stdout
+    assert re.search(r'states, [0-9.]+x realtime\)', r.stdout), r.stdout
     assert_no_leftovers(nodes)
 
 

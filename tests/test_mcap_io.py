@@ -120,6 +120,10 @@ def test_info_says_what_a_recording_holds(tmp_path):
     human = oddchain('info', str(path)).stdout
     assert 'complete)' in human and 'log times 0.010 to 1.990 s' in human and 'set {"ko": 0.003}' in human
     assert any(line.split()[:4] == ['/chain/state', 'oddchain_msgs/msg/ChainState', '199', 'msgs'] for line in human.splitlines())
+    # the run's own clock, from the first and last state: its log times are that clock here, so no pace
+    assert d['simulated'] == {'first_s': pytest.approx(0.01), 'last_s': pytest.approx(1.99), 'states': 199,
+                              'first_tick': 1, 'last_tick': 199, 'realtime_factor': None}
+    assert 'Simulated: 0.010 to 1.990 s of the run\'s clock, ticks 1 to 199 (199 states)' in human
 
 
 def test_local_run_recording_analyses_like_the_run(tmp_path):

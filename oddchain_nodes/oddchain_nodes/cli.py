@@ -279,6 +279,11 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f'Duration:  {d["duration_s"]:.3f} s, {when(d["start_unix_s"])} to {when(d["end_unix_s"])}')
     else:
         print(f'Duration:  {d["duration_s"]:.3f} s, log times {d["start_unix_s"]:.3f} to {d["end_unix_s"]:.3f} s')
+    sim = d.get('simulated')
+    if sim:
+        pace = (f', {sim["realtime_factor"]:.2f}x realtime' if sim.get('realtime_factor') else '')
+        print(f'Simulated: {sim["first_s"]:.3f} to {sim["last_s"]:.3f} s of the run\'s clock, ticks {sim["first_tick"]} to '
+              f'{sim["last_tick"]} ({sim["states"]} states{pace})')
     print(f'Messages:  {d["messages"]}')
     run = d['run']
     if run:

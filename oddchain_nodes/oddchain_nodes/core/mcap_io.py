@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Optional
 
+from sim_bridge.topic_names import STATE_TOPIC
+
 SEPARATOR = '=' * 80
 PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16', 'int32',
               'uint32', 'int64', 'uint64', 'string', 'wstring'}
@@ -312,13 +314,26 @@ class RecordingContents:
         meta = self.run_metadata()
         run = {k: meta[k] for k in ('scenario', 'transport', 'clock', 'seed', 'git_revision', 'command',
                                     'started_unix_s') if k in meta}
+        # The run's own clock: a lockstep run goes as fast as DDS allows, so its log times (wall clock)
+        # say little of the chain; the first and last state say which simulated span the file holds.
+        states = [m for m in self.messages if m.topic == STATE_TOPIC]
+        simulated = {}
+        if states and self.topics.get(STATE_TOPIC) == 'oddchain_msgs/msg/ChainState':
+            first, last = (self.decode(m) for m in (states[0], states[-1]))
+            span = last.sim_time - first.sim_time
+            simulated = {'first_s': float(first.sim_time), 'last_s': float(last.sim_time), 'states': len(states),
+                         'first_tick': int(first.tick), 'last_tick': int(last.tick),
+                         # simulated over wall-clock seconds, where the log times are the wall clock
+                         'realtime_factor': span / ((states[-1].log_time_ns - states[0].log_time_ns) * 1e-9)
+                         if states[-1].log_time_ns > states[0].log_time_ns and meta.get('time_base') != 'sim'
+                         and states[0].log_time_ns > 1e18 else None}
         joined = ({k: stats[k] for k in ('first_tick', 'last_tick', 'all_topics_from_tick', 'stopped_because',
                                          'silent_before_end_s', 'problem')
                    if k in stats} if stats.get('attached') else {})
         return {'path': str(self.path), 'bytes': size, 'complete': self.complete, 'problem': self.problem,
                 'joined_run': joined,
                 'messages': len(self.messages), 'start_unix_s': t0 * 1e-9, 'end_unix_s': t1 * 1e-9,
-                'duration_s': (t1 - t0) * 1e-9, 'topics': rows, 'run': run,
+                'duration_s': (t1 - t0) * 1e-9, 'simulated': simulated, 'topics': rows, 'run': run,
                 'schedule': meta.get('schedule', []), 'metadata_records': sorted(self.metadata)}
 
     def recovered_line(self) -> str:
