@@ -14,6 +14,7 @@ def test_each_experiment_says_what_it_found_beside_the_paper():
     line = verdict(load('truss', {}), {'snapping': True, 'ko_over_b': 0.3, 'ticks': 10})
     assert line.startswith('self-snapping at ko/B = 0.300') and 'ko_c/B = 1/(2 sqrt 5) = 0.224' in line
     assert 'no oscillation' in verdict(load('follower', {}), {'snapping': False, 'theta_s_peak_to_peak_rad': 0.0})
+    assert 'does not have' not in verdict(load('follower', {}), {'snapping': True, 'snap_frequency_hz': 1.0})
     wave = verdict(load('wave', {}), {'wave_direction': 1, 'wave_travel_vertices': 2.4, 'wave_asymmetry': 0.8})
     assert wave.startswith('the bending travels toward vertex 21 (+2.40 vertices') and 'flips with the sign of ko' in wave
     assert verdict(load('wave', {}), {'wave_direction': 0}).startswith('the bump stays')

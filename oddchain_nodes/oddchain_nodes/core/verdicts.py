@@ -37,10 +37,12 @@ def truss(summary: dict, n_vertices: int) -> str:
 
 def follower(summary: dict, force_n: float) -> str:
     peak = summary.get('theta_s_peak_to_peak_rad', 0.0)
-    state = (f'oscillating at {summary.get("snap_frequency_hz", 0):.3g} Hz' if summary['snapping'] else
-             f'no oscillation (theta_S peak to peak {peak:.2g} rad)')
-    return (f'{state} under follower forces of {force_n:g} N; the SI finds a critical exceptional point, '
-            'which the SI\'s own model does not have (README, Known gaps: follower truss)')
+    if summary['snapping']:
+        return (f'oscillating at {summary.get("snap_frequency_hz", 0):.3g} Hz under follower forces of {force_n:g} N; '
+                'the SI finds a critical exceptional point')
+    return (f'no oscillation (theta_S peak to peak {peak:.2g} rad) under follower forces of {force_n:g} N; the SI '
+            'finds a critical exceptional point, which the SI\'s own model does not have (README, Known gaps: '
+            'follower truss)')
 
 
 def wave(summary: dict, ko: float, n_vertices: int) -> Optional[str]:
