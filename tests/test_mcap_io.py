@@ -112,18 +112,19 @@ def test_info_says_what_a_recording_holds(tmp_path):
     assert r.returncode == 0, r.stderr
     d = json.loads(oddchain('info', str(path), '--json').stdout)
     topics = {row['topic']: row for row in d['topics']}
-    assert d['complete'] and d['messages'] == 2 * 199 and set(topics) == {'/chain/state', '/clock'}
-    assert topics['/chain/state']['type'] == 'oddchain_msgs/msg/ChainState' and topics['/chain/state']['messages'] == 199
+    assert d['complete'] and d['messages'] == 2 * 200 and set(topics) == {'/chain/state', '/clock'}
+    assert topics['/chain/state']['type'] == 'oddchain_msgs/msg/ChainState' and topics['/chain/state']['messages'] == 200
     assert topics['/chain/state']['rate_hz'] == pytest.approx(100.0) and topics['/chain/state']['lost'] == 0
     assert d['run']['scenario'] == 'truss' and d['run']['transport'] == 'local'
     assert d['schedule'] == [{'t': 1.0, 'set': {'ko': 0.003}}] and d['live_events'] == []
     human = oddchain('info', str(path)).stdout
-    assert 'complete)' in human and 'log times 0.010 to 1.990 s' in human and 'set {"ko": 0.003}' in human
-    assert any(line.split()[:4] == ['/chain/state', 'oddchain_msgs/msg/ChainState', '199', 'msgs'] for line in human.splitlines())
-    # the run's own clock, from the first and last state: its log times are that clock here, so no pace
-    assert d['simulated'] == {'first_s': pytest.approx(0.01), 'last_s': pytest.approx(1.99), 'states': 199,
-                              'first_tick': 1, 'last_tick': 199, 'realtime_factor': None}
-    assert 'Simulated: 0.010 to 1.990 s of the run\'s clock, ticks 1 to 199 (199 states)' in human
+    assert 'complete)' in human and 'log times 0.010 to 2.000 s' in human and 'set {"ko": 0.003}' in human
+    assert any(line.split()[:4] == ['/chain/state', 'oddchain_msgs/msg/ChainState', '200', 'msgs'] for line in human.splitlines())
+    # the run's own clock, from the first and last state: its log times are that clock here, so no pace.
+    # Ticks 1 to 200, the state after each, as a DDS run's recording (the last is the run's final state).
+    assert d['simulated'] == {'first_s': pytest.approx(0.01), 'last_s': pytest.approx(2.0), 'states': 200,
+                              'first_tick': 1, 'last_tick': 200, 'realtime_factor': None}
+    assert 'Simulated: 0.010 to 2.000 s of the run\'s clock, ticks 1 to 200 (200 states)' in human
 
 
 def test_local_run_recording_analyses_like_the_run(tmp_path):

@@ -44,8 +44,8 @@ def test_a_watchable_video_and_its_calibration(tmp_path, truss_recording):
             break
         n, shape = n + 1, frame.shape
     cap.release()
-    # a 2 s run's states are at 0.01 ... 1.99 s: frames at 0.05 ... 1.95 s
-    assert n == info['frames'] == 39 and shape[:2] == (cal['height'], cal['width'])
+    # a 2 s run's states are at 0.01 ... 2.00 s (after each tick): frames at 0.05 ... 2.00 s
+    assert n == info['frames'] == 40 and shape[:2] == (cal['height'], cal['width'])
     human = oddchain('render', str(truss_recording), str(out), '--codec', 'mjpg')
     assert human.returncode == 0 and f'./oddchain track {out} --markers 4 --calibration' in human.stdout
 

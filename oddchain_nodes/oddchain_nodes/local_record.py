@@ -28,15 +28,22 @@ def record_local(path: Path, scn: Scenario, res: RunResult, metadata: dict) -> d
         rec.add_topic(topic, ty, message_definition(ty, find_msg))
     r = res.recording
     dt = scn.chain.control_period
-    for k in range(1, len(r.t)):
+    # The run's rows are the states before each tick (t = 0 .. T - dt); the state after the last tick
+    # (t = T) is the run's final one, so the file holds ticks 1 .. N as a DDS run's does.
+    times, positions, dtheta = list(r.t), list(r.positions), list(r.dtheta)
+    if res.final_positions is not None and len(times) == len(r.torques):
+        times.append(times[-1] + dt)
+        positions.append(res.final_positions)
+        dtheta.append(res.final_dtheta)
+    for k in range(1, len(times)):
         # The state after tick k-1: positions of tick k, the torques applied during tick k-1.
-        t = r.t[k]
-        pos = np.asarray(r.positions[k])
-        vel = (pos - np.asarray(r.positions[k - 1])) / dt
+        t = times[k]
+        pos = np.asarray(positions[k])
+        vel = (pos - np.asarray(positions[k - 1])) / dt
         m = ChainState(stamp=time_msg(t), sim_time=float(t), tick=k)
         m.x, m.y = pos[:, 0].tolist(), pos[:, 1].tolist()
         m.vx, m.vy = vel[:, 0].tolist(), vel[:, 1].tolist()
-        m.angles = (np.asarray(r.dtheta[k]) + np.where(res.has_hinge, scn.chain.theta0, np.pi)).tolist()
+        m.angles = (np.asarray(dtheta[k]) + np.where(res.has_hinge, scn.chain.theta0, np.pi)).tolist()
         m.torques = np.asarray(r.torques[k - 1], float).tolist()
         ns = int(round(t * 1e9))
         rec.write(STATE_TOPIC, serialize_message(m), ns, ns, k)

@@ -132,6 +132,10 @@ class RunResult:
     error: Optional[str] = None
     has_hinge: tuple = ()
     beads: Optional[np.ndarray] = None       # final bead positions (N_beads, 2) [m] of a granular bed
+    # The chain after the last tick (positions [m], angle deviations [rad]), which the recording's rows
+    # (the state before each tick) leave out; None after an error. A recording's last state.
+    final_positions: Optional[np.ndarray] = None
+    final_dtheta: Optional[np.ndarray] = None
 
 
 def observables(loop: 'TickLoop') -> dict:
@@ -246,8 +250,10 @@ def run_local(scn: Scenario, progress: Callable[[int, int], None] | None = None)
     if error:
         summary['error'] = error
     bed = loop.engine.bed
+    done = error is None and loop.engine.tick > 0
     return RunResult(summary, loop.rec, error, tuple(bool(h) for h in loop.engine.has_hinge),
-                     None if bed is None else bed.pos.copy())
+                     None if bed is None else bed.pos.copy(),
+                     np.array(loop.engine.positions()) if done else None, np.array(loop.engine.dtheta()) if done else None)
 
 
 def final_angles(rec: Recording) -> list[float]:
