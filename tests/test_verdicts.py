@@ -26,7 +26,7 @@ def test_each_experiment_says_what_it_found_beside_the_paper():
     step = {'gait': 'stepping', 'velocity_m_s': -1e-3, 'com_stroke_m': 0.02}
     assert 'toward the lean (phi = 0.1 rad' in verdict(load('walker', {}), step)
     assert 'away from the lean (phi = -0.1 rad' in verdict(load('walker', {'tilt': '-0.1'}), step)
-    assert 'no lean at phi = 0' in verdict(load('walker', {'tilt': '0'}), step)
+    assert 'with no lean' in verdict(load('walker', {'tilt': '0'}), step)
     assert 'Known gaps, walker' in verdict(load('walker', {}), step)
     kicks = {'kick_recovery': [{'ratio': 1.007, 'recovered': True}, {'ratio': 1.2, 'recovered': False}]}
     assert verdict(load('crawler-kicks', {}), kicks).startswith('1 of 2 kicks recovered (amplitude after / before: 1.007, 1.200)')

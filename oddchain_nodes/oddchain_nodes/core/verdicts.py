@@ -81,10 +81,9 @@ def walker(summary: dict, tilt_rad: float, ko: float) -> Optional[str]:
     if summary['gait'] == 'at rest':
         return f'at rest at phi = {tilt_rad:g} rad, ko = {ko * 1e3:g} mN m/rad; {paper}'
     v = summary['velocity_m_s']
-    if tilt_rad == 0:
-        where = 'no lean at phi = 0: a single run walks the way its initial kick breaks the symmetry'
-    else:
-        # phi > 0 puts the foot at +x of the clamp: the chain leans toward -x
+    if tilt_rad == 0:       # which way a walk at phi = 0 goes is its initial kick's (the mirror broken)
+        where = 'with no lean to walk toward'
+    else:                   # phi > 0 puts the foot at +x of the clamp: the chain leans toward -x
         where = 'toward the lean' if v * tilt_rad < 0 else 'away from the lean'
     return (f'{_moving(summary)} along the rail, {where} (phi = {tilt_rad:g} rad, ko = {ko * 1e3:g} mN m/rad, '
             f'stroke {summary.get("com_stroke_m", 0) * 1e3:.1f} mm); {paper}')
