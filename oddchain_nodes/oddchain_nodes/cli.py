@@ -17,7 +17,7 @@ from typing import Any
 from sim_bridge.controller import ControllerError
 from sim_bridge.physics import ParameterError
 
-from .core.verdicts import PAPER_KO_C_OVER_B, verdict
+from .core.verdicts import PAPER_KO_C_OVER_B, papers_threshold_applies, verdict
 from .dds_profile import MULTIHOST_HEARTBEAT_S
 from .launcher import Interrupted, signal_exit_code, signal_name
 
@@ -159,9 +159,7 @@ def _run_and_report(args: argparse.Namespace, scn, overrides: dict, record, plot
               file=sys.stderr)
         if r.get('problem'):
             print(f'  warning: {r["problem"]}', file=sys.stderr)
-    odd_truss = scn.analysis == 'truss' and not scn.chain.follower_force
-    papers_truss = odd_truss and scn.chain.n_vertices == 4     # the paper's threshold is the 4-vertex truss's
-    if papers_truss:
+    if papers_threshold_applies(scn):
         summary['paper_ko_c_over_b'] = PAPER_KO_C_OVER_B
     if args.json:
         print(json.dumps(summary, indent=1, default=float))

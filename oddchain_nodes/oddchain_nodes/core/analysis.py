@@ -250,17 +250,19 @@ def _cycle_averaged(t: np.ndarray, x: np.ndarray, swing: np.ndarray, dt: float) 
     return t[n - 1:] - 0.5 * (n - 1) * dt, avg
 
 
-def net_velocity(t: np.ndarray, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+def net_velocity(t: np.ndarray, x: np.ndarray, swing: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray]:
     """(velocity, times, x averaged) of a position ``x`` [m] sampled at ``t`` [s] (evenly): x is first
-    averaged over one period of its own dominant oscillation about its linear trend (a moving
-    average), so that a back-and-forth stroke with a fraction of a cycle in the window does not pass
-    for net motion; the velocity is the slope of a linear fit of that average. The run's locomotion
-    velocity, a recording's velocity along the chain and its locomotion figure all use it."""
+    averaged over one period of its own dominant oscillation about its linear trend (``swing``: x
+    less that trend, computed here unless the caller has it), so that a back-and-forth stroke with a
+    fraction of a cycle in the window does not pass for net motion; the velocity is the slope of a
+    linear fit of that average. The run's locomotion velocity, a recording's velocity along the chain
+    and its locomotion figure all use it."""
     t, x = np.asarray(t, float), np.asarray(x, float)
     if len(t) < 3:
         return 0.0, t, x
     dt = float(np.median(np.diff(t)))
-    swing = x - np.polyval(np.polyfit(t, x, 1), t)
+    if swing is None:
+        swing = x - np.polyval(np.polyfit(t, x, 1), t)
     ta, xa = _cycle_averaged(t, x, swing, dt)
     return float(np.polyfit(ta, xa, 1)[0]), ta, xa
 
@@ -306,8 +308,8 @@ def locomotion_observables(tr: Trajectory, axis, ground_y: float, free_vertices:
         return out
     dt = float(np.median(np.diff(t)))
     com = tr.positions[w].mean(axis=1) @ axis
-    swing = com - np.polyval(np.polyfit(t, com, 1), t)
-    v = net_velocity(t, com)[0]
+    swing = com - np.polyval(np.polyfit(t, com, 1), t)      # also the stroke below
+    v = net_velocity(t, com, swing)[0]
     body = float(np.sum(np.linalg.norm(np.diff(tr.positions[0], axis=0), axis=1)))
     out.update({'velocity_m_s': v, 'velocity_bl_s': v / body if body > 0 else 0.0,
                 'displacement_m': float(com[-1] - com[0])})

@@ -17,9 +17,15 @@ from typing import Any, Optional
 PAPER_KO_C_OVER_B = 1.0 / (2.0 * math.sqrt(5.0))
 
 
+def papers_threshold_applies(scn: Any) -> bool:
+    """Whether the paper's threshold (PAPER_KO_C_OVER_B) is this run's: an odd truss (no follower
+    forces) of 4 vertices, the one its theory is of. ``run --json`` sets it beside such a run only."""
+    return scn.analysis == 'truss' and not scn.chain.follower_force and scn.chain.n_vertices == 4
+
+
 def truss(summary: dict, n_vertices: int) -> str:
     """Snapping or static (with its mean theta_S and theta_A: buckled, polarised), beside the paper's
-    threshold, which is the 4-vertex truss's."""
+    threshold, which is the 4-vertex truss's (:func:`papers_threshold_applies`)."""
     if summary['snapping']:
         state = 'self-snapping'
     else:
@@ -155,4 +161,4 @@ def verdict(scn: Any, summary: dict) -> Optional[str]:
     return None
 
 
-__all__ = ['PAPER_KO_C_OVER_B', 'verdict']
+__all__ = ['PAPER_KO_C_OVER_B', 'papers_threshold_applies', 'verdict']
