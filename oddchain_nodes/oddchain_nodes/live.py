@@ -639,9 +639,12 @@ def add_parsers(sub) -> None:
 
     pp = sub.add_parser('param', help="list, get or set a running node's parameters (a vertex's ko, live)",
                         description="A running node's parameters through its parameter services (what ros2 param "
-                        'does). A vertex (/chain/v00 ...) takes ko, tau_max, digital_stiffness, enabled, '
-                        'neighbor_timeout live, from its next tick; the bridge keeps clamping torques at the '
-                        "run's own tau_max (a scenario's schedule changes both).")
+                        'does). The bridge (/chain/bridge) takes ko, tau_max, digital_stiffness and strain live '
+                        'for the whole chain: from its next tick in every vertex, its own torque clamp and the '
+                        'engine, recorded on /chain/events, as a scenario\'s scheduled set. A vertex (/chain/v00 '
+                        '...) takes ko, tau_max, digital_stiffness, enabled, control_rate, theta0 and '
+                        'neighbor_timeout live for itself alone, from its next tick; the bridge then keeps '
+                        "clamping its torques at the run's tau_max.")
     psub = pp.add_subparsers(dest='action', metavar='ACTION', required=True)
     pl = psub.add_parser('list', help="every parameter of NODE and its value")
     pl.add_argument('node', help='fully qualified node name, e.g. /chain/v03')
