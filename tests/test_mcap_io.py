@@ -145,7 +145,7 @@ def test_local_run_recording_analyses_like_the_run(tmp_path):
     names = {p.rsplit('/', 1)[1] for p in res['plots']}
     assert {'com_spectrum.png', 'modes.png', 'phase_portrait.png', 'kymograph_angles.png',
             'kymograph_torques.png', 'locomotion.png'} <= names
-    assert np.isfinite(res['velocity_body_lengths_per_s'])
+    assert np.isfinite(res['velocity_along_chain_bl_s'])
     from oddchain_nodes.core.mcap_io import read_recording
     from oddchain_nodes.core.recording_analysis import analyze
     assert analyze(read_recording(path))['_locomotion_axis'][0] == 'the chain'
@@ -171,6 +171,7 @@ def test_a_recording_of_a_chain_at_rest_has_no_dominant_frequency(tmp_path):
 @pytest.mark.parametrize('scenario, overrides, keys', [
     ('walker', ['tilt=0.1', 'duration=20'], ('velocity_m_s', 'com_stroke_m', 'ground_slip_m', 'frequency_hz')),
     ('wave', [], ('wave_travel_vertices', 'wave_speed_vertices_per_s')),
+    ('crawler', ['duration=20'], ('velocity_m_s', 'frequency_hz')),
 ])
 def test_a_recording_gets_its_scenarios_observables(tmp_path, scenario, overrides, keys):
     """analyze rebuilds the scenario from the recorded parameters and computes what the run reported
@@ -186,8 +187,11 @@ def test_a_recording_gets_its_scenarios_observables(tmp_path, scenario, override
     res = json.loads(a.stdout)
     for k in keys:   # one sample apart (see above): equal to within 2 %
         assert res[k] == pytest.approx(run[k], rel=0.02), k
-    direction = 'shape_wave_direction' if scenario == 'walker' else 'wave_direction'
+    direction = 'wave_direction' if scenario == 'wave' else 'shape_wave_direction'
     assert res[direction] == run[direction] != 0
+    if scenario == 'crawler':   # it crawls along its chain: the generic velocity is the run's, by the same rule
+        assert abs(run['velocity_m_s']) > 1e-3
+        assert res['velocity_along_chain_m_s'] == pytest.approx(run['velocity_m_s'], rel=0.02)
     if scenario == 'walker':
         assert run['velocity_m_s'] < 0 and abs(res['velocity_m_s']) > 1e-4     # walks toward the lean
         # The locomotion figure is along the rail it walks on (along the chain it would show the lowering).

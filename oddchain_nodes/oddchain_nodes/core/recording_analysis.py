@@ -295,8 +295,8 @@ def analyze(contents: RecordingContents, source: str = 'auto', n_modes: int = 4)
         'mode_rms': [float(np.sqrt(np.mean(modes[w, k] ** 2))) for k in range(modes.shape[1])],
         'a1_a2_correlation': (float(np.corrcoef(modes[w, 0], modes[w, 1])[0, 1])
                               if len(tw) > 2 and np.std(modes[w, 0]) > 0 and np.std(modes[w, 1]) > 0 else 0.0),
-        'velocity_m_per_s': v,
-        'velocity_body_lengths_per_s': v / body if body > 0 else 0.0,
+        'velocity_along_chain_m_s': v,
+        'velocity_along_chain_bl_s': v / body if body > 0 else 0.0,
         'body_length_m': body,
     }
     events = recorded_events(contents)
