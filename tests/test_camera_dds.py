@@ -39,7 +39,7 @@ def test_realtime_run_with_camera_tracker_keeps_up_and_matches_ground_truth(tmp_
          'last_marker_stamp': [mk.stamp.sec + mk.stamp.nanosec * 1e-9 for _r, mk in got.decoded('/chain/markers')][-1:],
          'last_state_stamp': max((s[0] + s[1] * 1e-9 for s in states), default=None),
          **{k: trk[k] for k in ('frames_processed', 'frames_dropped', 'gaps', 'first_frame_seq',
-                                   'published_unread')}})
+                                   'markers_held', 'markers_unsent')}})
     assert all(valid)
     assert np.median(np.concatenate(errs)) < 0.8e-3           # the lab's 0.8 mm resolution
     # The same recording analysed from the markers alone finds the same snapping.

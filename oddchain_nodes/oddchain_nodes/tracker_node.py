@@ -22,16 +22,22 @@ how much the whole age grew
 along its trend (``core.analysis.robust_growth``: Theil-Sen slope x span, robust to a few late
 outliers; the first-vs-last-quarter medians it replaced read 28 ms of "growth" in a CI run that
 processed 98 % of the frames) -- the sign of a growing queue -- and the first 50 gaps in the camera's
-sequence as (frames processed before, frames missed), to see when frames were lost, and
-``published_unread``: the markers published before the markers' writer had matched any reader
-(itself, not the reader's side: a recorder's ready says only that its reader has matched this writer),
-which no recorder can have.
+sequence as (frames processed before, frames missed), to see when frames were lost.
+
+Markers are held while the markers' writer has matched no reader, and sent in order once it has
+(``markers_held``): a sample written before its volatile writer has matched a reader never reaches
+that reader. Tick 0 waits for the run's recorder to be ready, which is the reader's side of the
+match; the writer's side can come later. A make test of 2026-12-25 lost the first 12 markers
+(240 ms) of a recorded camera run that way: 188 of 200 in the file. The hold keeps the last
+``HOLD_FRAMES``; ``markers_unsent`` counts those it let go (older ones, or still held at exit: no
+reader ever matched), which no reader can have had.
 Parameters: n_markers, marker_radius_m (5 mm), stats_path.
 """
 from __future__ import annotations
 
 import json
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -56,11 +62,15 @@ from .node_main import run_node
 #: [s] how often the tracker looks whether it can create its markers publisher (calibration in, image
 #: reader matched), until it has.
 READY_CHECK_S = 0.05
+#: Markers held at most while the markers' writer has matched no reader: 1 s at 50 fps.
+HOLD_FRAMES = 50
+#: The markers writer's history (reliable, volatile): the held markers go out at once when it matches.
+MARKERS_DEPTH = HOLD_FRAMES + 10
 
 
 class TrackerNode(Node):
-    def __init__(self) -> None:
-        super().__init__('tracker', namespace='/camera')
+    def __init__(self, **node_kwargs) -> None:       # node_kwargs: rclpy Node options (context, overrides)
+        super().__init__('tracker', namespace='/camera', **node_kwargs)
         self.n = int(self.declare_parameter('n_markers', 4).value)
         self.marker_radius_m = declare_number(self, 'marker_radius_m', 5.0e-3)
         self.stats_path = self.declare_parameter('stats_path', '').value
@@ -80,8 +90,10 @@ class TrackerNode(Node):
         # /chain/markers appears once the calibration is in and the tracker is built: the bridge
         # waits for that publisher before tick 0, so the first frames meet a ready tracker.
         self._pub = None
-        self.published_unread = 0                  # markers published before the writer matched a reader
         self._pub_matched = False
+        self._held: deque = deque()                # markers waiting for the writer's first matched reader
+        self.markers_held = 0                      # sent late, after the writer matched
+        self.markers_unsent = 0                    # let go unsent: beyond HOLD_FRAMES, or held at exit
         self.create_subscription(String, CALIBRATION_TOPIC, self._on_cal, calibration_qos())
         self._img_sub = self.create_subscription(Image, IMAGE_TOPIC, self._on_image, image_qos(), raw=True)
         self._ready_timer = self.create_timer(READY_CHECK_S, self._publish_when_ready)
@@ -95,7 +107,7 @@ class TrackerNode(Node):
         """Create the markers publisher once the calibration is in and the image reader has matched
         the camera's writer (``matched``: an image has come, so it has)."""
         if self._pub is None and self.tracker is not None and (matched or self._img_sub.get_publisher_count() >= 1):
-            self._pub = self.create_publisher(TrackedMarkers, MARKER_TOPIC, 10)
+            self._pub = self.create_publisher(TrackedMarkers, MARKER_TOPIC, MARKERS_DEPTH)
         if self._pub is not None and self._ready_timer is not None:
             self._ready_timer.cancel()           # (cancelled, not destroyed: this may be its own callback)
             self._ready_timer = None
@@ -135,10 +147,7 @@ class TrackerNode(Node):
         out.x_px, out.y_px = res.px[:, 0].tolist(), res.px[:, 1].tolist()
         out.valid = res.valid.tolist()
         out.angles = hinge_angles(xy, res.valid).tolist()
-        if not self._pub_matched:
-            self._pub_matched = self._pub.get_subscription_count() >= 1
-            self.published_unread += not self._pub_matched
-        self._pub.publish(out)
+        self._send(out)
         self.processed += 1
         self.proc_ms.append((time.perf_counter() - t0) * 1e3)
         self.age_ms.append((time.time() - seconds(stamp)) * 1e3)
@@ -147,6 +156,21 @@ class TrackerNode(Node):
             self.render_ms.append(src * 1e-6 - seconds(stamp) * 1e3)
             self.transport_ms.append((rcv - src) * 1e-6)
             self.delivery_ms.append((now_ns - rcv) * 1e-6)
+
+    def _send(self, out: TrackedMarkers) -> None:
+        """Publish, or hold while the writer has matched no reader (module doc); the held go first."""
+        if not self._pub_matched:
+            self._pub_matched = self._pub.get_subscription_count() >= 1
+            if not self._pub_matched:
+                self._held.append(out)
+                if len(self._held) > HOLD_FRAMES:
+                    self._held.popleft()
+                    self.markers_unsent += 1
+                return
+            self.markers_held = len(self._held)
+            while self._held:
+                self._pub.publish(self._held.popleft())
+        self._pub.publish(out)
 
     def stats(self) -> dict:
         def summary(v):
@@ -158,7 +182,7 @@ class TrackerNode(Node):
                 'image_age_growth_ms': grew, 'render_ms': summary(self.render_ms),
                 'transport_ms': summary(self.transport_ms), 'delivery_ms': summary(self.delivery_ms),
                 'delivery_growth_ms': robust_growth(self.delivery_ms), 'n_markers': self.n, 'first_frame_seq': self._first_seq,
-                'published_unread': self.published_unread,
+                'markers_held': self.markers_held, 'markers_unsent': self.markers_unsent + len(self._held),
                 'gaps': self.gaps[:50]}
 
     def write_stats(self) -> None:
