@@ -252,8 +252,9 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
     return NodeSpec(RUN_RECORDER_NODE, cmd, stop_stage=RECORDER_STOP_STAGE)
 
 
-def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
-    """The camera (renders /chain/state) and the tracker (images -> /chain/markers)."""
+def camera_specs(scn: Scenario, work: Path, recorders: int = 0) -> list[NodeSpec]:
+    """The camera (renders /chain/state) and the tracker (images -> /chain/markers; it holds its
+    markers until its writer has matched the run's ``recorders``, at least one reader)."""
     from sim_bridge.physics import ChainEngine
     r = scn.run
     # The frame is centred on the chain at rest, so the camera can set up before the run starts.
@@ -263,7 +264,7 @@ def camera_specs(scn: Scenario, work: Path) -> list[NodeSpec]:
            '-p', f'metres_per_pixel:={float(r["camera_metres_per_pixel"])!r}',
            '-p', f'noise:={float(r["camera_noise"])!r}', '-p', f'seed:={int(r["seed"])}']
     trk = [PY, '-m', 'oddchain_nodes.tracker_node', '--ros-args', '-p', f'n_markers:={scn.chain.n_vertices}',
-           '-p', f'stats_path:={work / TRACKER_STATS}']
+           '-p', f'stats_path:={work / TRACKER_STATS}', '-p', f'recorders:={int(recorders)}']
     return [NodeSpec('/camera/camera', cam), NodeSpec('/camera/tracker', trk, stop_stage=TRACKER_STOP_STAGE)]
 
 
@@ -384,7 +385,7 @@ def run_dds(scn: Scenario, overrides: dict[str, Any], clock: str = 'lockstep', l
                                                      work=work, join_timeout=wait)) if i not in external]
     specs = [bridge] + vertices + list(extra_specs or [])
     if scn.run['camera']:
-        specs += camera_specs(scn, work)
+        specs += camera_specs(scn, work, recorders=int(record is not None))
     if record is not None:
         specs.append(recorder_spec(scn, clock, Path(record).resolve(), work, meta, record_options))
     use_sender_segments(bridge, vertices, scn)

@@ -24,14 +24,16 @@ outliers; the first-vs-last-quarter medians it replaced read 28 ms of "growth" i
 processed 98 % of the frames) -- the sign of a growing queue -- and the first 50 gaps in the camera's
 sequence as (frames processed before, frames missed), to see when frames were lost.
 
-Markers are held while the markers' writer has matched no reader, and sent in order once it has
-(``markers_held``): a sample written before its volatile writer has matched a reader never reaches
-that reader. Tick 0 waits for the run's recorder to be ready, which is the reader's side of the
+Markers are held while the markers' writer has matched fewer readers than the run's ``recorders``
+(at least one), and sent in order once it has (``markers_held``): a sample written before its
+volatile writer has matched a reader never reaches that reader, as a vertex's torque would not
+(``VertexNode.join``). Tick 0 waits for the run's recorder to be ready, which is the reader's side of the
 match; the writer's side can come later. A make test of 2026-12-25 lost the first 12 markers
 (240 ms) of a recorded camera run that way: 188 of 200 in the file. The hold keeps the last
 ``HOLD_FRAMES``; ``markers_unsent`` counts those it let go (older ones, or still held at exit: no
 reader ever matched), which no reader can have had.
-Parameters: n_markers, marker_radius_m (5 mm), stats_path.
+Parameters: n_markers, marker_radius_m (5 mm), stats_path, recorders (the run's own: 1 with
+``run --record``, else 0).
 """
 from __future__ import annotations
 
@@ -74,6 +76,7 @@ class TrackerNode(Node):
         self.n = int(self.declare_parameter('n_markers', 4).value)
         self.marker_radius_m = declare_number(self, 'marker_radius_m', 5.0e-3)
         self.stats_path = self.declare_parameter('stats_path', '').value
+        self.recorders = int(self.declare_parameter('recorders', 0).value)
         self.cal = None
         self.tracker = None
         self.processed = 0
@@ -160,7 +163,7 @@ class TrackerNode(Node):
     def _send(self, out: TrackedMarkers) -> None:
         """Publish, or hold while the writer has matched no reader (module doc); the held go first."""
         if not self._pub_matched:
-            self._pub_matched = self._pub.get_subscription_count() >= 1
+            self._pub_matched = self._pub.get_subscription_count() >= max(1, self.recorders)
             if not self._pub_matched:
                 self._held.append(out)
                 if len(self._held) > HOLD_FRAMES:
