@@ -64,7 +64,7 @@ from .node_main import run_node
 #: [s] how often the tracker looks whether it can create its markers publisher (calibration in, image
 #: reader matched), until it has.
 READY_CHECK_S = 0.05
-#: Markers held at most while the markers' writer has matched no reader: 1 s at 50 fps.
+#: Markers held at most while the markers' writer waits for its readers (module doc): 1 s at 50 fps.
 HOLD_FRAMES = 50
 #: The markers writer's history (reliable, volatile): the held markers go out at once when it matches.
 MARKERS_DEPTH = HOLD_FRAMES + 10
@@ -94,7 +94,7 @@ class TrackerNode(Node):
         # waits for that publisher before tick 0, so the first frames meet a ready tracker.
         self._pub = None
         self._pub_matched = False
-        self._held: deque = deque()                # markers waiting for the writer's first matched reader
+        self._held: deque = deque()                # markers waiting for the writer's readers to match
         self.markers_held = 0                      # sent late, after the writer matched
         self.markers_unsent = 0                    # let go unsent: beyond HOLD_FRAMES, or held at exit
         self.create_subscription(String, CALIBRATION_TOPIC, self._on_cal, calibration_qos())
@@ -161,7 +161,8 @@ class TrackerNode(Node):
             self.delivery_ms.append((now_ns - rcv) * 1e-6)
 
     def _send(self, out: TrackedMarkers) -> None:
-        """Publish, or hold while the writer has matched no reader (module doc); the held go first."""
+        """Publish, or hold while the writer has matched fewer readers than it waits for (module doc);
+        the held go first."""
         if not self._pub_matched:
             self._pub_matched = self._pub.get_subscription_count() >= max(1, self.recorders)
             if not self._pub_matched:
