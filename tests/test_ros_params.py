@@ -81,7 +81,8 @@ def test_a_vertex_without_a_hinge_writes_no_angle_or_torque_and_keeps_it_so(cont
 def test_the_tracker_holds_its_markers_until_its_writer_has_matched_a_reader(context):
     """A sample written before its volatile writer has matched a reader never reaches that reader: the
     12 first markers of a recorded camera run were lost so (make test, 2026-12-25). The tracker holds
-    them, the last HOLD_FRAMES, and sends them in order once its writer matches."""
+    them, the last HOLD_FRAMES, and sends them in order once its writer has matched the run's recorder
+    (a run without one holds nothing)."""
     import time
 
     from rclpy.executors import SingleThreadedExecutor
@@ -90,7 +91,7 @@ def test_the_tracker_holds_its_markers_until_its_writer_has_matched_a_reader(con
     from oddchain_nodes import tracker_node
     from sim_bridge.topic_names import MARKER_TOPIC
 
-    node = tracker_node.TrackerNode(context=context)
+    node = tracker_node.TrackerNode(context=context, parameter_overrides=[Parameter('recorders', value=1)])
     reader = rclpy.create_node('markers_reader', context=context)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(node)
@@ -119,3 +120,11 @@ def test_the_tracker_holds_its_markers_until_its_writer_has_matched_a_reader(con
         ex.shutdown()
         reader.destroy_node()
         node.destroy_node()
+    unrecorded = tracker_node.TrackerNode(context=context)       # no recorder: sent at once, no reader or not
+    try:
+        unrecorded._pub = unrecorded.create_publisher(TrackedMarkers, MARKER_TOPIC, tracker_node.MARKERS_DEPTH)
+        unrecorded._send(TrackedMarkers(frame=0))
+        st = unrecorded.stats()
+        assert not unrecorded._held and st['markers_held'] == 0 and st['markers_unsent'] == 0
+    finally:
+        unrecorded.destroy_node()

@@ -254,7 +254,7 @@ def recorder_spec(scn: Scenario, clock: str, path: Path, work: Path, meta: Path,
 
 def camera_specs(scn: Scenario, work: Path, recorders: int = 0) -> list[NodeSpec]:
     """The camera (renders /chain/state) and the tracker (images -> /chain/markers; it holds its
-    markers until its writer has matched the run's ``recorders``, at least one reader)."""
+    markers until its writer has matched the run's ``recorders``)."""
     from sim_bridge.physics import ChainEngine
     r = scn.run
     # The frame is centred on the chain at rest, so the camera can set up before the run starts.

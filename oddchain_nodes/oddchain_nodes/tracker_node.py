@@ -24,14 +24,15 @@ outliers; the first-vs-last-quarter medians it replaced read 28 ms of "growth" i
 processed 98 % of the frames) -- the sign of a growing queue -- and the first 50 gaps in the camera's
 sequence as (frames processed before, frames missed), to see when frames were lost.
 
-Markers are held while the markers' writer has matched fewer readers than the run's ``recorders``
-(at least one), and sent in order once it has (``markers_held``): a sample written before its
+In a recorded run, markers are held while the markers' writer has matched fewer readers than the
+run's ``recorders``, and sent in order once it has (``markers_held``): a sample written before its
 volatile writer has matched a reader never reaches that reader, as a vertex's torque would not
 (``VertexNode.join``). Tick 0 waits for the run's recorder to be ready, which is the reader's side of the
 match; the writer's side can come later. A make test of 2026-12-25 lost the first 12 markers
 (240 ms) of a recorded camera run that way: 188 of 200 in the file. The hold keeps the last
 ``HOLD_FRAMES``; ``markers_unsent`` counts those it let go (older ones, or still held at exit: no
-reader ever matched), which no reader can have had.
+reader ever matched), which no reader can have had. A run without a recorder holds nothing: a
+reader of one's own that came later would first get a burst of old markers.
 Parameters: n_markers, marker_radius_m (5 mm), stats_path, recorders (the run's own: 1 with
 ``run --record``, else 0).
 """
@@ -64,7 +65,7 @@ from .node_main import run_node
 #: [s] how often the tracker looks whether it can create its markers publisher (calibration in, image
 #: reader matched), until it has.
 READY_CHECK_S = 0.05
-#: Markers held at most while the markers' writer waits for its readers (module doc): 1 s at 50 fps.
+#: Markers held at most while the markers' writer waits for the run's recorders (module doc): 1 s at 50 fps.
 HOLD_FRAMES = 50
 #: The markers writer's history (reliable, volatile): the held markers go out at once when it matches.
 MARKERS_DEPTH = HOLD_FRAMES + 10
@@ -93,7 +94,7 @@ class TrackerNode(Node):
         # /chain/markers appears once the calibration is in and the tracker is built: the bridge
         # waits for that publisher before tick 0, so the first frames meet a ready tracker.
         self._pub = None
-        self._pub_matched = False
+        self._pub_matched = self.recorders == 0       # nothing to wait for (module doc)
         self._held: deque = deque()                # markers waiting for the writer's readers to match
         self.markers_held = 0                      # sent late, after the writer matched
         self.markers_unsent = 0                    # let go unsent: beyond HOLD_FRAMES, or held at exit
@@ -161,10 +162,10 @@ class TrackerNode(Node):
             self.delivery_ms.append((now_ns - rcv) * 1e-6)
 
     def _send(self, out: TrackedMarkers) -> None:
-        """Publish, or hold while the writer has matched fewer readers than it waits for (module doc);
-        the held go first."""
+        """Publish, or hold while the writer has matched fewer readers than the run's recorders (module
+        doc); the held go first."""
         if not self._pub_matched:
-            self._pub_matched = self._pub.get_subscription_count() >= max(1, self.recorders)
+            self._pub_matched = self._pub.get_subscription_count() >= self.recorders
             if not self._pub_matched:
                 self._held.append(out)
                 if len(self._held) > HOLD_FRAMES:
