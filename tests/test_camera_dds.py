@@ -54,3 +54,57 @@ def test_realtime_run_with_camera_tracker_keeps_up_and_matches_ground_truth(tmp_
     # to a frame (20 ms) and a tick (10 ms). It is cut in time and missing frames are filled: cut by
     # count, frames dropped before it moved it late (CI, 2026-12-22: 2.05 s against 2.01 s).
     assert res['analysis_window_s'] == pytest.approx(s['analysis_window_s'], abs=0.03)
+
+
+def test_the_tracker_holds_its_markers_until_its_writer_has_matched_a_reader(context):
+    """A sample written before its volatile writer has matched a reader never reaches that reader: the
+    12 first markers of a recorded camera run were lost so (make test, 2026-12-25). The tracker holds
+    them, the last HOLD_FRAMES, and sends them in order once its writer has matched the run's recorder
+    (a run without one holds nothing)."""
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from oddchain_msgs.msg import TrackedMarkers
+    from oddchain_nodes import tracker_node
+    from sim_bridge.topic_names import MARKER_TOPIC
+
+    node = tracker_node.TrackerNode(context=context, parameter_overrides=[Parameter('recorders', value=1)])
+    reader = rclpy.create_node('markers_reader', context=context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(node)
+    ex.add_node(reader)
+    try:
+        node._pub = node.create_publisher(TrackedMarkers, MARKER_TOPIC, tracker_node.MARKERS_DEPTH)
+        n_early = tracker_node.HOLD_FRAMES + 3
+        for i in range(n_early):                       # no reader yet: held, the 3 oldest let go
+            node._send(TrackedMarkers(frame=i))
+        assert node.stats()['markers_unsent'] == 3 + tracker_node.HOLD_FRAMES
+        got = []
+        reader.create_subscription(TrackedMarkers, MARKER_TOPIC, lambda m: got.append(m.frame),
+                                   tracker_node.MARKERS_DEPTH)
+        deadline = time.monotonic() + 10
+        while node._pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert node._pub.get_subscription_count() == 1
+        node._send(TrackedMarkers(frame=n_early))          # matched: the held go first, then this one
+        deadline = time.monotonic() + 10
+        while len(got) < tracker_node.HOLD_FRAMES + 1 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert got == list(range(3, n_early + 1))
+        st = node.stats()
+        assert st['markers_held'] == tracker_node.HOLD_FRAMES and st['markers_unsent'] == 3
+    finally:
+        ex.shutdown()
+        reader.destroy_node()
+        node.destroy_node()
+    unrecorded = tracker_node.TrackerNode(context=context)       # no recorder: sent at once, no reader or not
+    try:
+        unrecorded._pub = unrecorded.create_publisher(TrackedMarkers, MARKER_TOPIC, tracker_node.MARKERS_DEPTH)
+        unrecorded._send(TrackedMarkers(frame=0))
+        st = unrecorded.stats()
+        assert not unrecorded._held and st['markers_held'] == 0 and st['markers_unsent'] == 0
+    finally:
+        unrecorded.destroy_node()

@@ -30,8 +30,8 @@ volatile writer has matched a reader never reaches that reader, as a vertex's to
 (``VertexNode.join``). Tick 0 waits for the run's recorder to be ready, which is the reader's side of the
 match; the writer's side can come later. A make test of 2026-12-25 lost the first 12 markers
 (240 ms) of a recorded camera run that way: 188 of 200 in the file. The hold keeps the last
-``HOLD_FRAMES``; ``markers_unsent`` counts those it let go (older ones, or still held at exit: no
-reader ever matched), which no reader can have had. A run without a recorder holds nothing: a
+``HOLD_FRAMES``; ``markers_unsent`` counts those it let go (older ones, or still held at exit: the
+recorder never matched), which no reader can have had. A run without a recorder holds nothing: a
 reader of one's own that came later would first get a burst of old markers.
 Parameters: n_markers, marker_radius_m (5 mm), stats_path, recorders (the run's own: 1 with
 ``run --record``, else 0).
@@ -95,7 +95,7 @@ class TrackerNode(Node):
         # waits for that publisher before tick 0, so the first frames meet a ready tracker.
         self._pub = None
         self._pub_matched = self.recorders == 0       # nothing to wait for (module doc)
-        self._held: deque = deque()                # markers waiting for the writer's readers to match
+        self._held: deque = deque(maxlen=HOLD_FRAMES)   # markers waiting for the writer's readers to match
         self.markers_held = 0                      # sent late, after the writer matched
         self.markers_unsent = 0                    # let go unsent: beyond HOLD_FRAMES, or held at exit
         self.create_subscription(String, CALIBRATION_TOPIC, self._on_cal, calibration_qos())
@@ -167,10 +167,8 @@ class TrackerNode(Node):
         if not self._pub_matched:
             self._pub_matched = self._pub.get_subscription_count() >= self.recorders
             if not self._pub_matched:
+                self.markers_unsent += len(self._held) == HOLD_FRAMES     # the oldest is let go
                 self._held.append(out)
-                if len(self._held) > HOLD_FRAMES:
-                    self._held.popleft()
-                    self.markers_unsent += 1
                 return
             self.markers_held = len(self._held)
             while self._held:
